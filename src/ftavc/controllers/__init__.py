@@ -1,0 +1,1 @@
+"""ftavc.controllers."""
