@@ -354,6 +354,7 @@ class PiezoBeam:
     def statespace(self) -> control.StateSpace:
         """Continuous-time python-control model with named inputs, outputs and states."""
         A, B, C, D = self.matrices()
+        self._check_io(B, C)
         return control.ss(
             A, B, C, D,
             inputs=self.input_names, outputs=self.output_names, states=self.state_names,
@@ -378,11 +379,20 @@ class PiezoBeam:
         else:
             C = np.hstack([self.charge_gain * S, np.zeros_like(S)])
         D = np.zeros((C.shape[0], B.shape[1]))
+        self._check_io(B, C)
         states = [f"eta{i + 1}" for i in range(n)] + [f"deta{i + 1}" for i in range(n)]
         return control.ss(
             A, B, C, D, inputs=self.input_names, outputs=self.output_names, states=states,
             name=f"piezo_beam_modal_{n}modes",
         )
+
+    def _check_io(self, B: np.ndarray, C: np.ndarray) -> None:
+        if B.shape[1] == 0 or C.shape[0] == 0:
+            raise ModelError(
+                "a state-space model needs at least one driven patch (pair, actuator or "
+                f"disturbance) and one sensing patch (pair or sensor); got {B.shape[1]} inputs "
+                f"and {C.shape[0]} outputs"
+            )
 
     # ------------------------------------------------------------------ changes
     def with_point_mass(self, mass: float, position: float) -> PiezoBeam:

@@ -115,8 +115,28 @@ def modal_reduction(
     raise ModelError(f"method must be 'truncate' or 'residualize', got {method!r}")
 
 
+def _discrete_spa(sys: control.StateSpace, order: int, eq: str):
+    """Discrete singular-perturbation approximation.
+
+    slycot 0.7.1's ``ab09bd`` with ``dico='D'`` corrupts memory (reproducible
+    segmentation fault / abort), so the discrete case is done in two exact steps:
+    square-root balanced truncation (AB09AD) to the minimal part (Hankel singular
+    values above ``1e-13 * hsv[0]``), which is a balanced realization, then static
+    residualisation of the weak balanced states (``x2[k+1] = x2[k]``).
+    """
+    n, m, p = sys.nstates, sys.ninputs, sys.noutputs
+    A, B, C = (np.array(mat, dtype=float, order="F") for mat in (sys.A, sys.B, sys.C))
+    hsv = slycot.ab09ad("D", "B", eq, n, m, p, A.copy("F"), B.copy("F"), C.copy("F"), nr=n)[-1]
+    k = max(order, int(np.sum(hsv > 1e-13 * hsv[0])))
+    nk, Ak, Bk, Ck, _ = slycot.ab09ad("D", "B", eq, n, m, p, A, B, C, nr=k)
+    bal = control.ss(Ak[:nk, :nk], Bk[:nk], Ck[:, :nk], np.asarray(sys.D, float), sys.dt)
+    red = residualize(bal, list(range(min(order, nk))))
+    return red.nstates, np.asarray(red.A), np.asarray(red.B), np.asarray(red.C), \
+        np.asarray(red.D), np.asarray(hsv)
+
+
 def balanced_reduction(
-    sys: control.StateSpace, order: int, method: str = "truncate", equilibrate: bool = True
+    sys: control.StateSpace, order: int, method: str = "truncate", equilibrate: bool = False
 ) -> tuple[control.StateSpace, np.ndarray]:
     """Balanced reduction of a stable model, continuous or discrete by ``sys.dt``.
 
@@ -128,10 +148,14 @@ def balanced_reduction(
         Order of the reduced model.
     method : {"truncate", "residualize"}
         ``truncate``: square-root balanced truncation (SLICOT AB09AD), ``D`` unchanged;
-        ``residualize``: singular perturbation approximation (SLICOT AB09BD), matches
-        the DC gain and gives ``D != 0``.
+        ``residualize``: singular perturbation approximation (SLICOT AB09BD in
+        continuous time; in discrete time AB09AD + residualisation, because slycot's
+        AB09BD wrapper crashes for ``dico='D'``), matches the DC gain, gives ``D != 0``.
     equilibrate : bool
-        Let SLICOT scale ``(A, B, C)`` first (recommended for badly scaled models).
+        Let SLICOT scale ``(A, B, C)`` first. Off by default: with scaling, AB09BD
+        (discrete SPA) was seen to return an unstable model from a stable 24-state beam
+        model. The result is always checked: an unstable reduced model from a stable
+        one is retried without scaling, then rejected.
 
     Returns
     -------
@@ -151,15 +175,25 @@ def balanced_reduction(
             f"balanced_reduction needs a stable model; {int(unstable.sum())} poles are not stable "
             f"(e.g. {poles[unstable][0]:.4g})"
         )
-    A, B, C, D = (np.array(mat, dtype=float, order="F") for mat in (sys.A, sys.B, sys.C, sys.D))
-    eq = "S" if equilibrate else "N"
-    if method == "truncate":
-        nr, Ar, Br, Cr, hsv = slycot.ab09ad(dico, "B", eq, n, m, p, A, B, C, nr=order)
-        Dr = np.asarray(sys.D, float)
-    elif method == "residualize":
-        nr, Ar, Br, Cr, Dr, hsv = slycot.ab09bd(dico, "B", eq, n, m, p, A, B, C, D, nr=order)
-    else:
+    if method not in ("truncate", "residualize"):
         raise ModelError(f"method must be 'truncate' or 'residualize', got {method!r}")
+    for eq in (("S", "N") if equilibrate else ("N",)):
+        A, B, C, D = (np.array(mat, dtype=float, order="F") for mat in (sys.A, sys.B, sys.C, sys.D))
+        if method == "truncate":
+            nr, Ar, Br, Cr, hsv = slycot.ab09ad(dico, "B", eq, n, m, p, A, B, C, nr=order)
+            Dr = np.asarray(sys.D, float)
+        elif dico == "C":
+            nr, Ar, Br, Cr, Dr, hsv = slycot.ab09bd(dico, "B", eq, n, m, p, A, B, C, D, nr=order)
+        else:
+            nr, Ar, Br, Cr, Dr, hsv = _discrete_spa(sys, order, eq)
+        pr = np.linalg.eigvals(Ar[:nr, :nr])
+        if np.all(np.abs(pr) < 1) if dico == "D" else np.all(pr.real < 0):
+            break
+    else:
+        raise ModelError(
+            f"balanced_reduction ({method}) returned an unstable model of order {nr}; "
+            "try method='truncate' or another order"
+        )
     if nr != order:
         raise ModelError(
             f"balanced_reduction: SLICOT returned order {nr} instead of {order} (the model is "

@@ -1,0 +1,553 @@
+"""Scenario files: the TOML schema, validation and variants.
+
+A scenario is a TOML file with the sections below (every key optional unless noted;
+defaults are filled in). Unknown sections or keys, wrong types and out-of-range
+values raise :class:`ftavc.exceptions.ScenarioError` naming the key and what is
+allowed, so that a user who copies a shipped scenario and edits one line gets a
+precise message when the line is wrong.
+
+Sections
+--------
+``[study]``        name, title, description, kind, figures (dissertation figures reproduced)
+``[plant]``        the simulated structure (beam preset, modes, patch positions, damping,
+                   mismatch, or the identified model)
+``[identification]`` virtual laboratory and ARX settings (identified plants, ``sysid``)
+``[controller]``   controller library: SOF (Levine-Athans) or H2, weights, design model
+``[fdi]``          residual generator: Beard-Jones or parity, design model, eigenvalues
+``[supervisor]``   thresholds, hysteresis, debounce, latching/probing
+``[faults]``       the injected fault events (actuator, kind, onset, clearance)
+``[parametric]``   a plant change (added mass) for parametric-fault studies
+``[disturbance]``  band-limited white noise on the disturbance patch
+``[noise]``        sensor noise
+``[run]``          duration, simulation step, seed, the ``--quick`` duration
+``[[variant]]``    named runs, each a set of overrides of the keys above
+``[claim]``        what the study asserts, as checks on the metrics it writes
+
+Actuators are numbered from 1 in scenario files (``actuator = 1`` is ``u1``), as in
+the dissertation; the library uses 0-based indices internally.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..exceptions import ScenarioError
+
+__all__ = ["SCHEMA", "Key", "Scenario", "load_scenario", "parse_scenario", "merge"]
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scenario key: its type, default, allowed values and meaning."""
+
+    kind: str  # "float", "int", "str", "bool", "floats", "ints", "strs", "float|floats"
+    default: Any
+    doc: str
+    choices: tuple | None = None
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    nullable: bool = False
+
+
+INF = math.inf
+
+SCHEMA: dict[str, dict[str, Key]] = {
+    "study": {
+        "name": Key("str", "", "study name (used in summary.json)"),
+        "title": Key("str", "", "one-line title"),
+        "description": Key("str", "", "what the study shows"),
+        "kind": Key("str", "ftc", "which runner executes it",
+                    choices=("ftc", "sysid", "parametric")),
+        "figures": Key("strs", [], "dissertation figures this study reproduces"),
+        "chapter": Key("str", "", "dissertation chapter / manuscript"),
+    },
+    "plant": {
+        "source": Key("str", "beam", "simulated plant: the Rayleigh-Ritz beam, the identified "
+                      "model, or the virtual laboratory (high-order beam with anti-aliasing)",
+                      choices=("beam", "identified", "lab")),
+        "preset": Key("str", "m1", "transducer layout", choices=("m1", "m4", "sysid6")),
+        "n_modes": Key("int", 20, "assumed modes of the simulated beam", min=1, max=200),
+        "pairs": Key("floats", [], "override the collocated pair centres (m); empty = preset"),
+        "disturbance": Key("float", -1.0, "override the disturbance patch centre (m); "
+                           "negative = preset"),
+        "sensing": Key("str", "strain_rate", "sensor read-out",
+                       choices=("strain_rate", "strain")),
+        "damping": Key("float", 0.05, "modal damping ratio (Table 3-1: 0.05)", min=0.0,
+                       max=1.0, min_exclusive=True),
+        "mismatch_mode": Key("int", 0, "beam mode whose natural frequency is changed in the "
+                             "simulated plant only (0 = none; Figure 2-11)", min=0),
+        "mismatch_factor": Key("float", 1.0, "factor applied to that mode's natural "
+                               "frequency (1.5 = 50% off)", min=0.0, min_exclusive=True),
+        "antialiasing_hz": Key("float", 0.0, "sensor Butterworth cut-off in the plant "
+                               "(0 = none)", min=0.0),
+        "antialiasing_order": Key("int", 4, "Butterworth order", min=1, max=10),
+    },
+    "identification": {
+        "pairs": Key("ints", [1, 3, 5], "which of the six identification pairs (1-based) "
+                     "form the control/FDI model (0.25/0.54/0.87 m by default)"),
+        "order": Key("int", 36, "state dimension of the identified model", min=2, max=400),
+        "lab_modes": Key("int", 30, "assumed modes of the virtual laboratory beam", min=3,
+                         max=200),
+        "noise_fraction": Key("float", 0.01, "sensor noise RMS / sensor RMS in the "
+                              "experiments", min=0.0),
+        "sample_rate_hz": Key("float", 0.0, "sample rate of the experiments (0 = the sysid "
+                              "module's default)", min=0.0),
+        "seconds": Key("float", 0.0, "record length per experiment (0 = default)", min=0.0),
+        "seed": Key("int", 0, "seed of the virtual laboratory", min=0),
+    },
+    "controller": {
+        "type": Key("str", "sof", "controller family", choices=("sof", "h2", "none")),
+        "design_modes": Key("int", 0, "modes of the design model (0 = the plant's)", min=0),
+        "sensor_weight": Key("float", 1.0, "W_s of eq. 2-5 / W of eq. 3-6", min=0.0),
+        "modal_weight": Key("float", 0.0, "W_m of eq. 2-5", min=0.0),
+        "control_weight": Key("float", 1.0, "R of eq. 2-5 / 3-6", min=0.0,
+                              min_exclusive=True),
+        "noise_weight": Key("float", 0.01, "H2: sensor-noise level in the generalized plant",
+                            min=0.0),
+        "sample_rate_hz": Key("float", 0.0, "sampled-data control rate (0 = continuous)",
+                              min=0.0),
+        "antialiasing_hz": Key("float", 0.0, "anti-aliasing filters in the design model "
+                               "(0 = none)", min=0.0),
+        "monitored": Key("ints", [1, 2], "actuators that may fail (1-based); one controller "
+                         "per subset"),
+    },
+    "fdi": {
+        "method": Key("str", "beard_jones", "residual generator",
+                      choices=("beard_jones", "parity", "rls", "none")),
+        "design_modes": Key("int", 0, "modes of the filter's design model (0 = the plant's)",
+                            min=0),
+        "eigenvalues": Key("floats", [], "detection-space eigenvalues, one per fault "
+                           "(continuous: rad/s < 0; discrete: |z| < 1); empty = default"),
+        "speed": Key("float", 0.0, "parity: first-order residual pole (rad/s, 0 = default)",
+                     min=0.0),
+        "lowpass_hz": Key("float", 0.0, "low-pass (4-pole Butterworth) on the sensor signals "
+                          "sent to the FDI filter (0 = none; Ch. II / III)", min=0.0),
+        "disturbance_known": Key("bool", True, "feed the disturbance signal to the filter "
+                                 "(the dissertation's set-up)"),
+        "completion_q": Key("float", 1.0, "LQR completion state weight (eq. 3-20)",
+                            min=0.0, min_exclusive=True),
+        "completion_r": Key("float", 1.0, "LQR completion input weight (eq. 3-20)",
+                            min=0.0, min_exclusive=True),
+        "feedthrough_alpha": Key("float", 0.0, "first-order fault dynamics alpha of eq. 3-15 "
+                                 "(0 = the module's default)"),
+        "discrete": Key("bool", False, "design the filter directly in discrete time at the "
+                        "control rate (Ch. IV)"),
+    },
+    "supervisor": {
+        "threshold": Key("float|floats", 0.5, "continuous-residual threshold(s), in the "
+                         "residual's units (fault units for Beard-Jones)", min=0.0,
+                         min_exclusive=True),
+        "hysteresis": Key("float", 0.5, "release level as a fraction of the threshold",
+                          min=0.0, max=1.0),
+        "debounce": Key("float", 0.005, "time the residual must stay over the threshold (s)",
+                        min=0.0),
+        "latch": Key("bool", False, "keep a detected fault until probing clears it"),
+        "probe": Key("bool", False, "probe removed actuators with a small dither to detect "
+                     "recovery"),
+        "residual_filter_hz": Key("float", 0.0, "low-pass on the residual before the "
+                                  "threshold (0 = the supervisor's default)", min=0.0),
+        "dc_block_hz": Key("float", 0.0, "DC block on the residual (0 = none)", min=0.0),
+        "evaluation": Key("str", "auto", "residual evaluation",
+                          choices=("auto", "abs", "lowpass", "rms", "mu_hat")),
+    },
+    "faults": {
+        "kind": Key("str", "additive", "default kind of every event",
+                    choices=("additive", "disconnect", "stuck", "gain")),
+        "events": Key("events", [], "list of {actuator, onset, clear, kind, magnitude}"),
+    },
+    "parametric": {
+        "mass_fraction": Key("float", 0.0, "added point mass as a fraction of the beam mass "
+                             "(0 = none)", min=0.0),
+        "position": Key("float", 0.5325, "position of the added mass (m; midspan 0.5325)",
+                        min=0.0),
+        "onset": Key("float", 2.0, "time the mass is added (s)", min=0.0),
+        "rls_alpha": Key("float", 0.0, "RLS alpha of eq. 6-8 (0 = default)", min=0.0),
+        "threshold": Key("float", 0.0, "parameter-change threshold (0 = default)", min=0.0),
+    },
+    "disturbance": {
+        "kind": Key("str", "band_limited", "disturbance signal",
+                    choices=("band_limited", "none")),
+        "rms": Key("float", 1.0, "RMS of the disturbance voltage (V)", min=0.0),
+        "band_hz": Key("floats", [0.0, 600.0], "pass band (Hz)"),
+    },
+    "noise": {
+        "sensor_rms": Key("float|floats", 0.0, "sensor noise RMS per channel (V)", min=0.0),
+        "relative": Key("bool", False, "sensor_rms is a fraction of each sensor's nominal "
+                        "closed-loop RMS"),
+    },
+    "run": {
+        "duration": Key("float", 1.0, "simulated time (s)", min=0.0, min_exclusive=True),
+        "dt": Key("float", 2e-4, "simulation step (s)", min=0.0, min_exclusive=True),
+        "seed": Key("int", 0, "seed of every random signal (--seed overrides)", min=0),
+        "quick_duration": Key("float", 0.0, "duration with --quick (0 = same); fault times "
+                              "are scaled by quick_duration / duration", min=0.0),
+        "quick_scale": Key("bool", True, "scale fault times with --quick"),
+        "settle": Key("float", 0.0, "start-up time excluded from false-alarm counting (s)",
+                      min=0.0),
+        "bound": Key("float", 1e3, "a sensor signal above this (V) counts as unbounded",
+                     min=0.0, min_exclusive=True),
+    },
+    "claim": {
+        "text": Key("str", "", "the claim, in words"),
+        "checks": Key("checks", [], "list of {metric, op, value | ref, factor, why}"),
+    },
+}
+
+EVENT_KEYS = {
+    "actuator": Key("int", None, "failed actuator, 1-based (u1 = 1)", min=1),
+    "onset": Key("float", None, "time the fault starts (s)", min=0.0),
+    "clear": Key("float", INF, "time it goes away (s; omit = never)", min=0.0),
+    "kind": Key("str", None, "fault kind", choices=("additive", "disconnect", "stuck", "gain")),
+    "magnitude": Key("float", 1.0, "additive: step size; stuck: value; gain: remaining gain"),
+}
+
+CHECK_KEYS = {
+    "metric": Key("str", None, "metric path: '<variant>.<metric>' or '<metric>'"),
+    "op": Key("str", "==", "comparison", choices=("==", "!=", "<", "<=", ">", ">=")),
+    "value": Key("any", None, "number or boolean to compare with", nullable=True),
+    "ref": Key("str", "", "another metric path to compare with (instead of value)"),
+    "factor": Key("float", 1.0, "multiplies ref"),
+    "why": Key("str", "", "what the check means"),
+}
+
+VARIANT_KEYS = ("name", "description", "set", "primary")
+TOP_LEVEL = tuple(SCHEMA) + ("variant",)
+
+
+def _type_name(kind: str) -> str:
+    return {
+        "float": "a number", "int": "an integer", "str": "a string", "bool": "true or false",
+        "floats": "a list of numbers", "ints": "a list of integers", "strs": "a list of strings",
+        "float|floats": "a number or a list of numbers",
+    }.get(kind, kind)
+
+
+def _range_text(key: Key) -> str:
+    parts = []
+    if key.min is not None:
+        parts.append(f"{'>' if key.min_exclusive else '>='} {key.min:g}")
+    if key.max is not None:
+        parts.append(f"<= {key.max:g}")
+    return " and ".join(parts)
+
+
+def _check_number(where: str, v: Any, key: Key) -> None:
+    if not math.isfinite(v) and not (v == INF and key.default == INF):
+        raise ScenarioError(f"{where} = {v!r}: must be finite")
+    if key.min is not None and (v < key.min or (key.min_exclusive and v == key.min)):
+        raise ScenarioError(f"{where} = {v!r}: must be {_range_text(key)}")
+    if key.max is not None and v > key.max:
+        raise ScenarioError(f"{where} = {v!r}: must be {_range_text(key)}")
+
+
+def _coerce(where: str, v: Any, key: Key) -> Any:
+    kind = key.kind
+    if v is None and key.nullable:
+        return None
+    if kind == "any":
+        if not isinstance(v, bool | int | float | str):
+            raise ScenarioError(f"{where} = {v!r}: must be a number, boolean or string")
+        return v
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise ScenarioError(f"{where} = {v!r}: must be true or false")
+        return v
+    if kind == "str":
+        if not isinstance(v, str):
+            raise ScenarioError(f"{where} = {v!r}: must be a string")
+        if key.choices and v not in key.choices:
+            allowed = ", ".join(repr(c) for c in key.choices)
+            raise ScenarioError(f"{where} = {v!r}: must be one of {allowed}")
+        return v
+    if kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ScenarioError(f"{where} = {v!r}: must be an integer")
+        _check_number(where, v, key)
+        return v
+    if kind == "float":
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ScenarioError(f"{where} = {v!r}: must be a number")
+        v = float(v)
+        _check_number(where, v, key)
+        return v
+    if kind in ("floats", "ints", "strs"):
+        if not isinstance(v, list):
+            raise ScenarioError(f"{where} = {v!r}: must be {_type_name(kind)}")
+        item = Key(kind[:-1], None, "", key.choices, key.min, key.max, key.min_exclusive)
+        return [_coerce(f"{where}[{i}]", x, item) for i, x in enumerate(v)]
+    if kind == "float|floats":
+        if isinstance(v, list):
+            return _coerce(where, v, Key("floats", None, "", None, key.min, key.max,
+                                         key.min_exclusive))
+        return _coerce(where, v, Key("float", None, "", None, key.min, key.max,
+                                     key.min_exclusive))
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _table(where: str, data: Any, keys: Mapping[str, Key], required: tuple = ()) -> dict:
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"{where} must be a table, got {data!r}")
+    for k in data:
+        if k not in keys:
+            allowed = ", ".join(keys)
+            raise ScenarioError(f"{where}: unknown key {k!r}; allowed keys: {allowed}")
+    out = {}
+    for k, spec in keys.items():
+        if k in data:
+            out[k] = _coerce(f"{where} {k}", data[k], spec)
+        elif k in required:
+            raise ScenarioError(f"{where}: missing required key {k!r} ({spec.doc})")
+        else:
+            out[k] = copy.deepcopy(spec.default)
+    return out
+
+
+def _events(where: str, data: Any, default_kind: str) -> list[dict]:
+    if not isinstance(data, list):
+        raise ScenarioError(f"{where} must be a list of tables like "
+                            "{{ actuator = 1, onset = 0.2 }}")
+    out = []
+    for i, ev in enumerate(data):
+        e = _table(f"{where}[{i}]", ev, EVENT_KEYS, required=("actuator", "onset"))
+        if e["kind"] is None:
+            e["kind"] = default_kind
+        if e["clear"] <= e["onset"]:
+            raise ScenarioError(f"{where}[{i}] clear = {e['clear']}: must be after onset = "
+                                f"{e['onset']}")
+        out.append(e)
+    return out
+
+
+def _checks(where: str, data: Any) -> list[dict]:
+    if not isinstance(data, list):
+        raise ScenarioError(f"{where} must be a list of tables like "
+                            "{{ metric = 'main.detected', op = '==', value = true }}")
+    out = []
+    for i, c in enumerate(data):
+        chk = _table(f"{where}[{i}]", c, CHECK_KEYS, required=("metric",))
+        if chk["value"] is None and not chk["ref"]:
+            raise ScenarioError(f"{where}[{i}]: give either 'value' or 'ref'")
+        out.append(chk)
+    return out
+
+
+def _validate_body(data: Mapping[str, Any], where: str) -> dict:
+    out: dict[str, Any] = {}
+    for sec in data:
+        if sec not in TOP_LEVEL:
+            raise ScenarioError(f"{where}: unknown section [{sec}]; allowed sections: "
+                                + ", ".join(TOP_LEVEL))
+    for sec, keys in SCHEMA.items():
+        raw = data.get(sec, {})
+        if not isinstance(raw, Mapping):
+            raise ScenarioError(f"[{sec}] must be a table, got {raw!r}")
+        plain = {k: s for k, s in keys.items() if s.kind not in ("events", "checks")}
+        for k in raw:
+            if k not in keys:
+                raise ScenarioError(f"[{sec}]: unknown key {k!r}; allowed keys: "
+                                    + ", ".join(keys))
+        table = _table(f"[{sec}]", {k: v for k, v in raw.items() if k in plain}, plain)
+        for k, s in keys.items():
+            if s.kind == "events":
+                table[k] = _events(f"[{sec}] {k}", raw.get(k, []), table["kind"])
+            elif s.kind == "checks":
+                table[k] = _checks(f"[{sec}] {k}", raw.get(k, []))
+        out[sec] = table
+    _cross_checks(out, where)
+    return out
+
+
+def _cross_checks(s: dict, where: str) -> None:
+    plant, ctrl, fdi = s["plant"], s["controller"], s["fdi"]
+    npairs = len(plant["pairs"]) or {"m1": 3, "m4": 3, "sysid6": 6}[plant["preset"]]
+    if plant["source"] in ("identified", "lab"):
+        npairs = len(s["identification"]["pairs"])
+        for i, p in enumerate(s["identification"]["pairs"]):
+            if not 1 <= p <= 6:
+                raise ScenarioError(f"[identification] pairs[{i}] = {p}: must be 1..6 (the "
+                                    "six identification pairs)")
+    for i, a in enumerate(ctrl["monitored"]):
+        if not 1 <= a <= npairs:
+            raise ScenarioError(f"[controller] monitored[{i}] = {a}: must be 1..{npairs} "
+                                f"(the plant has {npairs} actuators)")
+    for i, e in enumerate(s["faults"]["events"]):
+        if e["actuator"] > npairs:
+            raise ScenarioError(f"[faults] events[{i}] actuator = {e['actuator']}: must be "
+                                f"1..{npairs} (the plant has {npairs} actuators)")
+    if plant["mismatch_mode"] > plant["n_modes"]:
+        raise ScenarioError(f"[plant] mismatch_mode = {plant['mismatch_mode']}: must be "
+                            f"0..n_modes = {plant['n_modes']}")
+    for sec, d in (("controller", ctrl), ("fdi", fdi)):
+        if d["design_modes"] > plant["n_modes"] and plant["source"] == "beam":
+            raise ScenarioError(f"[{sec}] design_modes = {d['design_modes']}: must be 0..n_modes"
+                                f" = {plant['n_modes']} (0 = same as the plant)")
+    band = s["disturbance"]["band_hz"]
+    if len(band) != 2 or not 0 <= band[0] < band[1]:
+        raise ScenarioError(f"[disturbance] band_hz = {band}: must be [low, high] with "
+                            "0 <= low < high")
+    thr = s["supervisor"]["threshold"]
+    if isinstance(thr, list) and len(thr) not in (1, len(ctrl["monitored"])):
+        raise ScenarioError(f"[supervisor] threshold has {len(thr)} values: give one, or one "
+                            f"per monitored actuator ({len(ctrl['monitored'])})")
+    ev = fdi["eigenvalues"]
+    if ev and len(ev) != len(ctrl["monitored"]):
+        raise ScenarioError(f"[fdi] eigenvalues has {len(ev)} values: give one per monitored "
+                            f"actuator ({len(ctrl['monitored'])}) or none")
+    for i, e in enumerate(s["faults"]["events"]):
+        if e["onset"] >= s["run"]["duration"]:
+            raise ScenarioError(f"[faults] events[{i}] onset = {e['onset']}: must be before "
+                                f"[run] duration = {s['run']['duration']}")
+
+
+def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict:
+    """Deep merge of ``over`` into a copy of ``base`` (tables merge, values replace)."""
+    out = copy.deepcopy(dict(base))
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), Mapping):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+@dataclass
+class Scenario:
+    """A validated scenario: the base settings, the variants and the source text."""
+
+    name: str
+    settings: dict
+    variants: list[dict] = field(default_factory=list)  # each {name, description, settings}
+    text: str = ""
+    source: str = "<string>"
+    raw: dict = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        return self.settings["study"]["kind"]
+
+    @property
+    def primary(self) -> dict:
+        for v in self.variants:
+            if v["primary"]:
+                return v
+        return self.variants[0]
+
+    def with_seed(self, seed: int | None) -> Scenario:
+        if seed is None:
+            return self
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError(f"seed = {seed!r}: must be an integer >= 0")
+        out = copy.deepcopy(self)
+        out.settings["run"]["seed"] = seed
+        for v in out.variants:
+            v["settings"]["run"]["seed"] = seed
+        return out
+
+    def quick(self) -> Scenario:
+        """The ``--quick`` form: shorter records, fault times scaled alike."""
+        out = copy.deepcopy(self)
+        for v in out.variants:
+            _quicken(v["settings"])
+        _quicken(out.settings)
+        return out
+
+
+def _quicken(s: dict) -> None:
+    run = s["run"]
+    qd = run["quick_duration"]
+    if not qd or qd >= run["duration"]:
+        return
+    scale = qd / run["duration"]
+    if run["quick_scale"]:
+        for e in s["faults"]["events"]:
+            e["onset"] *= scale
+            if math.isfinite(e["clear"]):
+                e["clear"] *= scale
+        s["parametric"]["onset"] *= scale
+        run["settle"] *= scale
+    run["duration"] = qd
+
+
+def parse_scenario(text: str, source: str = "<string>") -> Scenario:
+    """Parse and validate scenario TOML ``text``."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    where = source
+    try:
+        body = {k: v for k, v in raw.items() if k != "variant"}
+        settings = _validate_body(body, where)
+        variants_raw = raw.get("variant", [])
+        if not isinstance(variants_raw, list):
+            raise ScenarioError("[[variant]] must be an array of tables")
+        variants = []
+        seen = set()
+        for i, v in enumerate(variants_raw):
+            if not isinstance(v, Mapping):
+                raise ScenarioError(f"[[variant]] {i}: must be a table")
+            for k in v:
+                if k not in VARIANT_KEYS:
+                    raise ScenarioError(f"[[variant]] {i}: unknown key {k!r}; allowed keys: "
+                                        + ", ".join(VARIANT_KEYS))
+            name = v.get("name")
+            if not isinstance(name, str) or not name or not all(
+                c.isalnum() or c in "-_" for c in name
+            ):
+                raise ScenarioError(f"[[variant]] {i}: 'name' must be a non-empty string of "
+                                    f"letters, digits, '-' or '_', got {name!r}")
+            if name in seen:
+                raise ScenarioError(f"[[variant]] {i}: duplicate name {name!r}")
+            seen.add(name)
+            over = v.get("set", {})
+            if not isinstance(over, Mapping):
+                raise ScenarioError(f"[[variant]] {name!r} set must be a table of overrides")
+            if "variant" in over:
+                raise ScenarioError(f"[[variant]] {name!r}: variants cannot nest")
+            try:
+                vs = _validate_body(merge(body, over), where)
+            except ScenarioError as exc:
+                raise ScenarioError(f"[[variant]] {name!r}: {exc}") from None
+            primary = v.get("primary", False)
+            if not isinstance(primary, bool):
+                raise ScenarioError(f"[[variant]] {name!r} primary must be true or false")
+            variants.append({"name": name, "description": str(v.get("description", "")),
+                             "settings": vs, "primary": primary, "set": dict(over)})
+        if not variants:
+            variants = [{"name": "main", "description": "", "settings": copy.deepcopy(settings),
+                         "primary": True, "set": {}}]
+        if sum(v["primary"] for v in variants) > 1:
+            raise ScenarioError("[[variant]]: at most one variant may be primary = true")
+        names = {v["name"] for v in variants}
+        for i, c in enumerate(settings["claim"]["checks"]):
+            for path in (c["metric"], c["ref"]):
+                head = path.split(".", 1)[0]
+                if path and "." in path and head not in names:
+                    raise ScenarioError(f"[claim] checks[{i}]: {path!r} names variant {head!r};"
+                                        " variants: " + ", ".join(sorted(names)))
+    except ScenarioError as exc:
+        msg = str(exc)
+        raise ScenarioError(msg if msg.startswith(source) else f"{source}: {msg}") from None
+    name = settings["study"]["name"] or Path(source).stem
+    settings["study"]["name"] = name
+    for v in variants:
+        v["settings"]["study"]["name"] = name
+    return Scenario(name=name, settings=settings, variants=variants, text=text, source=source,
+                    raw=raw)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario {str(p)!r}: {exc.strerror}") from None
+    return parse_scenario(text, source=str(p))
