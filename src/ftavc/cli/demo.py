@@ -1,24 +1,35 @@
-"""``ftavc demo``: the default fault-tolerant control run (see issue 9 for the full chain)."""
+"""``ftavc demo``: the default fault-tolerant control run.
+
+The 20-mode three-pair beam (40 states), one Beard-Jones filter for actuators 1 and 2
+(invariant-zero gain with LQR completion), a library of four Levine-Athans static
+output-feedback controllers, actuator 1 failing at 0.2 s and actuator 2 at 0.4 s
+(the dissertation's Figure 3-5). Writes figures, summary and report.html.
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from ..models import preset
-from .model import frf_figure
+from .study import print_result
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the default fault-tolerant control demo",
-                       description="Build the default 20-mode three-pair beam and write its "
-                       "figures and report to --out.")
+    p = sub.add_parser(
+        "demo", help="run the default fault-tolerant control demo",
+        description="The default fault-tolerant run: 20-mode beam, Beard-Jones filter, "
+        "static output-feedback controller library, two actuator failures. Writes the "
+        "figures, summary.json, timeseries.npz and report.html to --out.")
     p.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
+    p.add_argument("--seed", type=int, default=None, help="seed of the disturbance")
+    p.add_argument("--quick", action="store_true", help="shorter record")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    beam = preset("m1", n_modes=20)
-    for path in frf_figure(beam, args.out):
-        print(f"wrote {path}")
-    return 0
+    from ..studies import run_study
+
+    res = run_study("demo", args.out, seed=args.seed, quick=args.quick,
+                    progress=not args.no_progress)
+    return print_result(res)

@@ -144,18 +144,28 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "threshold": Key("float|floats", 0.5, "continuous-residual threshold(s), in the "
                          "residual's units (fault units for Beard-Jones)", min=0.0,
                          min_exclusive=True),
+        "calibrate": Key("float", 0.0, "if > 0: thresholds = calibrate x the peak continuous "
+                         "residual of a fault-free calibration run (other seed)", min=0.0),
         "hysteresis": Key("float", 0.5, "release level as a fraction of the threshold",
-                          min=0.0, max=1.0),
-        "debounce": Key("float", 0.005, "time the residual must stay over the threshold (s)",
-                        min=0.0),
-        "latch": Key("bool", False, "keep a detected fault until probing clears it"),
-        "probe": Key("bool", False, "probe removed actuators with a small dither to detect "
-                     "recovery"),
-        "residual_filter_hz": Key("float", 0.0, "low-pass on the residual before the "
-                                  "threshold (0 = the supervisor's default)", min=0.0),
-        "dc_block_hz": Key("float", 0.0, "DC block on the residual (0 = none)", min=0.0),
-        "evaluation": Key("str", "auto", "residual evaluation",
-                          choices=("auto", "abs", "lowpass", "rms", "mu_hat")),
+                          min=0.0, max=1.0, min_exclusive=True),
+        "debounce": Key("float", 0.002, "time over the threshold before a fault is declared "
+                        "(s)", min=0.0),
+        "clear_debounce": Key("float", 0.05, "time under the release level before a fault is "
+                              "cleared (s; policy 'follow')", min=0.0),
+        "policy": Key("str", "follow", "what clears a declared fault: the residual falling "
+                      "(follow), nothing (latch), or a clean probing dwell (probe)",
+                      choices=("follow", "latch", "probe")),
+        "dc_block_hz": Key("float", 0.1, "DC block on the residual (0 = none)", min=0.0),
+        "lowpass_hz": Key("float", 200.0, "first-order low-pass on the residual (0 = none)",
+                          min=0.0),
+        "rms_time": Key("float", 0.02, "time constant of the RMS envelope (s)", min=0.0,
+                        min_exclusive=True),
+        "probe_frequency_hz": Key("float", 25.0, "probing dither frequency (Hz)", min=0.0,
+                                  min_exclusive=True),
+        "probe_dwell": Key("float", 0.3, "clean dwell before a probed actuator is released "
+                           "(s)", min=0.0),
+        "probe_amplitude": Key("float", 0.0, "dither amplitude (V; 0 = the supervisor's "
+                               "default)", min=0.0),
     },
     "faults": {
         "kind": Key("str", "additive", "default kind of every event",
@@ -252,8 +262,11 @@ def _coerce(where: str, v: Any, key: Key) -> Any:
     if v is None and key.nullable:
         return None
     if kind == "any":
-        if not isinstance(v, bool | int | float | str):
-            raise ScenarioError(f"{where} = {v!r}: must be a number, boolean or string")
+        ok = (bool, int, float, str)
+        if not (isinstance(v, ok) or (isinstance(v, list) and all(isinstance(x, ok)
+                                                                   for x in v))):
+            raise ScenarioError(f"{where} = {v!r}: must be a number, boolean, string or a "
+                                "list of them")
         return v
     if kind == "bool":
         if not isinstance(v, bool):
@@ -529,7 +542,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         for i, c in enumerate(settings["claim"]["checks"]):
             for path in (c["metric"], c["ref"]):
                 head = path.split(".", 1)[0]
-                if path and "." in path and head not in names:
+                if path and "." in path and head not in names and head != "study":
                     raise ScenarioError(f"[claim] checks[{i}]: {path!r} names variant {head!r};"
                                         " variants: " + ", ".join(sorted(names)))
     except ScenarioError as exc:

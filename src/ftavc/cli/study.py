@@ -1,0 +1,75 @@
+"""``ftavc study``: list and run the dissertation's studies (shipped scenario files)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..exceptions import ScenarioError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "study",
+        help="run one of the dissertation's studies (--list shows them)",
+        description="Run a shipped study: build the plant, controller library and fault "
+        "detection filter its scenario file describes, simulate, and write summary.json, "
+        "timeseries.npz, figures (PNG) and a self-contained report.html to --out. The "
+        "claim the study makes is checked and reported as PASS or FAIL. To study your "
+        "own structure, save a scenario with --print, edit it, and use 'ftavc run'.",
+        epilog="examples:\n  ftavc study --list\n  ftavc study m2-high-order --out "
+        "results/m2 --quick\n  ftavc study m4-h2-ftc --print > my.toml",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("name", nargs="?", help="study name (see --list)")
+    p.add_argument("--list", action="store_true", help="list the studies and exit")
+    p.add_argument("--print", dest="print_scenario", action="store_true",
+                   help="print the study's scenario TOML (to copy and edit) and exit")
+    p.add_argument("--out", type=Path, help="output directory (default results/NAME)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random signal "
+                   "(default: the scenario's [run] seed)")
+    p.add_argument("--quick", action="store_true", help="shortened records (CI); fault "
+                   "times are scaled alike")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def print_result(res) -> int:
+    s = res.summary
+    verdict = "PASS" if res.passed else "FAIL"
+    print(f"study {s['study']}: claim {verdict} ({s['runtime_s']:.1f} s)")
+    for c in s["claim"]["checks"]:
+        mark = "PASS" if c["passed"] else "FAIL"
+        req = c.get("required_from", c.get("required"))
+        print(f"  [{mark}] {c['metric']} = {_short(c.get('measured'))} {c['op']} {_short(req)}")
+    print(f"wrote {res.out / 'report.html'} and {len(res.files) - 1} other files in {res.out}")
+    return 0 if res.passed else 1
+
+
+def _short(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_short(x) for x in v) + "]"
+    return str(v)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..studies import list_studies, run_study, scenario_text
+
+    if args.list:
+        rows = list_studies()
+        w = max(len(n) for n, _ in rows)
+        for name, title in rows:
+            print(f"{name:<{w}}  {title}")
+        return 0
+    if not args.name:
+        raise ScenarioError("give a study name (ftavc study --list shows them)")
+    if args.print_scenario:
+        sys.stdout.write(scenario_text(args.name))
+        return 0
+    out = args.out or Path("results") / args.name
+    res = run_study(args.name, out, seed=args.seed, quick=args.quick,
+                    progress=not args.no_progress)
+    return print_result(res)

@@ -1,0 +1,154 @@
+"""Numerical kernels of the Beard-Jones design (orthogonal / diagonal transformations only).
+
+* :func:`balance_scaling` - exact (power-of-two) diagonal similarity that balances ``A``
+  (LAPACK ``gebal`` through :func:`scipy.linalg.matrix_balance`), so that models in
+  ``[q, qdot]`` coordinates with ``|A| ~ 1e8..1e12`` are handled at ``|A_s| ~ omega_max``.
+* :func:`observable_split` - orthogonal observability staircase of ``(A, C)`` computed as
+  the controllability staircase of the dual ``(A^T, C^T)`` with SLICOT ``AB01ND``.
+* :func:`invariant_zeros` - invariant zeros of ``(A, B, C, D)`` (SLICOT ``AB08ND`` and the
+  QZ algorithm on the reduced pencil, as python-control does, but on the balanced model).
+* :func:`classify` - stable / marginal / unstable with an explicit tolerance, so that
+  the zeros at ``s = 0`` (``z = 1``) of strain-rate sensing are never called stable.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import slycot
+
+__all__ = ["balance_scaling", "classify", "invariant_zeros", "observable_split"]
+
+
+def balance_scaling(
+    A: np.ndarray, B: np.ndarray | None = None, C: np.ndarray | None = None
+) -> np.ndarray:
+    """Diagonal state scaling ``s`` (powers of 2): ``diag(s)^-1 A diag(s)`` balanced.
+
+    With ``B`` and ``C`` the whole system matrix ``[[A, B], [C, 0]]`` is balanced (SLICOT
+    TB01ID, after normalising the columns of ``B`` and rows of ``C`` so that physical units
+    do not drive the scaling); otherwise ``A`` alone (LAPACK ``gebal``). The similarity is
+    exact in floating point, so nothing is lost by transforming back.
+    """
+    n = A.shape[0]
+    if n == 0:
+        return np.ones(0)
+    if B is not None and C is not None and B.shape[1] and C.shape[0]:
+        bn = np.linalg.norm(B, axis=0)
+        bn[bn == 0] = 1.0
+        cn = np.linalg.norm(C, axis=1)
+        cn[cn == 0] = 1.0
+        out = slycot.tb01id(
+            n, B.shape[1], C.shape[0], 0.0, np.array(A, order="F"),
+            np.array(B / bn[None, :], order="F"), np.array(C / cn[:, None], order="F"),
+            job="A",
+        )
+        s = np.asarray(out[4], float).ravel()[:n]
+    else:
+        _, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
+        s = np.asarray(s, float)
+    if not np.all(np.isfinite(s)) or np.any(s <= 0):  # pragma: no cover - LAPACK guard
+        return np.ones(n)
+    return s
+
+
+def observable_split(
+    A: np.ndarray, C: np.ndarray, tol: float = 0.0
+) -> tuple[int, np.ndarray]:
+    """Orthogonal observability staircase of the pair ``(A, C)``.
+
+    Returns ``(n_obs, Z)`` with ``Z`` orthogonal such that, for ``Zo = Z[:, :n_obs]`` and
+    ``Zu = Z[:, n_obs:]``, ``C Zu = 0`` and ``Zo^T A Zu = 0``: the span of ``Zu`` is the
+    unobservable subspace (A-invariant), ``(Zo^T A Zo, C Zo)`` is observable.
+
+    Computed as the controllable staircase of ``(A^T, C^T)`` (SLICOT AB01ND, rank
+    decisions by orthogonal transformations; ``tol <= 0`` uses SLICOT's default
+    ``n*n*eps*max(|A|, |C|)``).
+    """
+    n = A.shape[0]
+    p = C.shape[0]
+    if n == 0:
+        return 0, np.eye(0)
+    if p == 0 or not np.any(C):
+        return 0, np.eye(n)
+    # a scalar output scaling does not change the unobservable subspace; make |C| = |A|
+    # so that SLICOT's rank tolerance n^2 eps max(|A|, |C|) is not set by sensor units
+    nA = np.linalg.norm(A, 1)
+    nC = np.linalg.norm(C, 1)
+    Cn = C * (nA / nC) if nA > 0 and nC > 0 else C
+    out = slycot.ab01nd(
+        n, p, np.array(A.T, order="F"), np.array(Cn.T, order="F"), jobz="I", tol=tol
+    )
+    ncont = int(out[2])
+    Z = np.asarray(out[5])
+    return ncont, Z
+
+
+def invariant_zeros(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray | None = None
+) -> np.ndarray:
+    """Invariant zeros of the system matrix ``[[A - sI, B], [C, D]]`` (SLICOT AB08ND).
+
+    For a tall system (more outputs than inputs) these are the values ``s`` where the
+    system matrix loses column rank; they include the output-decoupling zeros
+    (unobservable modes of ``(C, A)``).
+    """
+    n, m = B.shape
+    p = C.shape[0]
+    if n == 0 or m == 0:
+        return np.zeros(0, complex)
+    Dm = np.zeros((p, m)) if D is None else np.asarray(D, float)
+    # zeros do not depend on input / output scaling: normalise the columns of [B; D] and
+    # the rows of [C D] so that the rank decisions of AB08ND are not fooled by units
+    cn = np.linalg.norm(np.vstack([B, Dm]), axis=0)
+    cn[cn == 0] = 1.0
+    rn = np.linalg.norm(np.hstack([C, Dm]), axis=1)
+    rn[rn == 0] = 1.0
+    Bn, Cn, Dn = B / cn[None, :], C / rn[:, None], Dm / rn[:, None] / cn[None, :]
+    out = slycot.ab08nd(
+        n, m, p, np.array(A, order="F"), np.array(Bn, order="F"), np.array(Cn, order="F"),
+        np.array(Dn, order="F"), equil="S",
+    )
+    nu = int(out[0])
+    if nu == 0:
+        return np.zeros(0, complex)
+    z = sla.eigvals(out[8][:nu, :nu], out[9][:nu, :nu])
+    z = z[np.isfinite(z)]
+    return np.sort_complex(z.astype(complex))
+
+
+def classify(eigs: np.ndarray, discrete: bool, tol: float) -> list[str]:
+    """Label each eigenvalue ``"stable"``, ``"marginal"`` or ``"unstable"``.
+
+    Continuous: ``Re(s) < -tol`` stable, ``|Re(s)| <= tol`` marginal. Discrete:
+    ``|z| < 1 - tol`` stable, ``||z| - 1| <= tol`` marginal.
+    """
+    out = []
+    for e in np.atleast_1d(eigs):
+        x = abs(e) - 1.0 if discrete else float(np.real(e))
+        out.append("stable" if x < -tol else ("marginal" if x <= tol else "unstable"))
+    return out
+
+
+def stability_margin(eigs: np.ndarray, discrete: bool) -> float:
+    """``max Re`` (continuous) or ``max |z|`` (discrete); ``-inf`` / 0 for no eigenvalues."""
+    e = np.atleast_1d(eigs)
+    if e.size == 0:
+        return 0.0 if discrete else -np.inf
+    return float(np.max(np.abs(e))) if discrete else float(np.max(e.real))
+
+
+def match_count(a: np.ndarray, b: np.ndarray, tol: float) -> int:
+    """Number of entries of ``a`` that can be paired one-to-one with entries of ``b``."""
+    used = np.zeros(len(b), bool)
+    count = 0
+    for x in a:
+        if len(b) == 0:
+            break
+        d = np.abs(np.asarray(b) - x)
+        d[used] = np.inf
+        j = int(np.argmin(d))
+        if d[j] <= tol * max(1.0, abs(x)):
+            used[j] = True
+            count += 1
+    return count

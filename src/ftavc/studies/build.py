@@ -1,0 +1,417 @@
+"""From scenario settings to models, controller libraries, residual generators, faults.
+
+Each builder takes the validated settings of one run (``Scenario.variants[i]["settings"]``)
+and calls the public APIs of the layers below. A layer that is not installed gives a
+:class:`~ftavc.studies.runner.NotAvailableError` naming what is missing.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+from typing import Any
+
+import control
+import numpy as np
+
+from ..exceptions import ScenarioError
+from ..models import (
+    PRESETS,
+    add_antialiasing,
+    butterworth,
+    discretize,
+    frequency_response,
+    input_indices,
+    output_indices,
+    preset,
+)
+from ..models.beam import PiezoBeam
+from ..models.materials import Patch
+from ..modes import FaultMode, all_modes
+
+__all__ = ["need", "beam_of", "design_key", "simulated_plant", "design_models",
+           "controller_library", "residual_generator", "supervisor_of", "fault_events",
+           "closed_loop", "frf_by_mode", "select_io"]
+
+
+def need(module: str, name: str | None = None, what: str = "") -> Any:
+    """Import ``module`` (and attribute ``name``) or raise a clear 'not available' error."""
+    from .runner import NotAvailableError
+
+    try:
+        mod = importlib.import_module(module)
+        return getattr(mod, name) if name else mod
+    except (ImportError, AttributeError) as exc:
+        target = f"{module}.{name}" if name else module
+        raise NotAvailableError(f"not available: {target} ({what or 'needed by this study'}): "
+                                f"{exc}") from None
+
+
+def design_key(*parts: Any) -> str:
+    return json.dumps(parts, sort_keys=True, default=str)
+
+
+# ------------------------------------------------------------------ models
+def beam_of(plant: dict, n_modes: int) -> PiezoBeam:
+    """The Rayleigh-Ritz beam of ``[plant]`` with ``n_modes`` assumed modes."""
+    name = plant["preset"]
+    pairs = plant["pairs"] or list(PRESETS[name]["pairs"])
+    dist = plant["disturbance"] if plant["disturbance"] >= 0 else PRESETS[name]["disturbance"]
+    if plant["pairs"] or plant["disturbance"] >= 0:
+        patches = [Patch(dist, role="disturbance", name="disturbance")]
+        patches += [Patch(c, role="pair", name=f"pair{i + 1}") for i, c in enumerate(pairs)]
+        try:
+            beam = PiezoBeam(patches=tuple(patches), n_modes=n_modes, sensing=plant["sensing"])
+        except ValueError as exc:
+            raise ScenarioError(f"[plant] pairs / disturbance: {exc}") from None
+    else:
+        beam = preset(name, n_modes=n_modes, sensing=plant["sensing"])
+    return beam.with_damping(plant["damping"])
+
+
+def _mismatch(sys: control.StateSpace, beam: PiezoBeam, mode: int, factor: float):
+    """Modal model of ``beam`` with one natural frequency scaled by ``factor``.
+
+    Only the stiffness entry ``-omega_k^2`` of the modal ``A`` changes ("a change in one
+    entry in the system A matrix", Figure 2-11), so mode k's frequency is ``factor``
+    times the nominal one.
+    """
+    ms = beam.modal_statespace()
+    A = np.array(ms.A, float)
+    n = beam.n_modes
+    A[n + mode - 1, mode - 1] *= factor ** 2
+    return control.ss(A, ms.B, ms.C, ms.D, inputs=list(ms.input_labels),
+                      outputs=list(ms.output_labels), states=list(ms.state_labels),
+                      name=f"{ms.name}_mismatch")
+
+
+def select_io(sys: control.StateSpace, inputs: list[str], outputs: list[str] | None = None,
+              name: str | None = None) -> control.StateSpace:
+    """Sub-system with the named inputs (and outputs), keeping labels and ``dt``."""
+    il = list(sys.input_labels)
+    ol = list(sys.output_labels)
+    outputs = ol if outputs is None else outputs
+    ii = [il.index(x) for x in inputs]
+    oo = [ol.index(x) for x in outputs]
+    B = np.asarray(sys.B)[:, ii]
+    C = np.asarray(sys.C)[oo]
+    D = np.asarray(sys.D)[np.ix_(oo, ii)]
+    return control.ss(sys.A, B, C, D, sys.dt, inputs=list(inputs), outputs=list(outputs),
+                      states=list(sys.state_labels), name=name or sys.name)
+
+
+def _identified(s: dict, ctx) -> dict:
+    """Virtual laboratory -> identified discrete model (issue 7), memoised."""
+    idn = s["identification"]
+    key = design_key("identified", idn)
+
+    def make():
+        sysid = need("ftavc.sysid", what="system identification (issue 7)")
+        fn = getattr(sysid, "virtual_lab_model", None)
+        if fn is None:
+            from .runner import NotAvailableError
+
+            raise NotAvailableError("not available: ftavc.sysid.virtual_lab_model (system "
+                                    "identification, issue 7)")
+        kw: dict[str, Any] = {"pairs": tuple(p - 1 for p in idn["pairs"]),
+                              "order": idn["order"], "seed": idn["seed"]}
+        return fn(**kw)
+
+    return ctx.memo(key, make)
+
+
+def simulated_plant(s: dict, ctx) -> tuple[control.StateSpace, dict]:
+    """The plant the run simulates, and facts about it."""
+    plant = s["plant"]
+    info: dict[str, Any] = {"source": plant["source"]}
+    if plant["source"] == "beam":
+        beam = beam_of(plant, plant["n_modes"])
+        sys = beam.statespace()
+        if plant["mismatch_mode"]:
+            sys = _mismatch(sys, beam, plant["mismatch_mode"], plant["mismatch_factor"])
+            f0 = float(beam.natural_frequencies_hz[plant["mismatch_mode"] - 1])
+            info["mismatch"] = {"mode": plant["mismatch_mode"], "nominal_hz": f0,
+                                "plant_hz": f0 * plant["mismatch_factor"]}
+        if plant["antialiasing_hz"]:
+            sys = add_antialiasing(sys, plant["antialiasing_hz"], plant["antialiasing_order"])
+        info["states"] = sys.nstates
+        info["natural_frequencies_hz"] = [round(float(f), 3)
+                                          for f in beam.natural_frequencies_hz[:9]]
+        return sys, info
+    ident = _identified(s, ctx)
+    if plant["source"] == "identified":
+        sys = ident.model
+    else:
+        sys = ident.lab_plant
+    info["states"] = sys.nstates
+    return sys, info
+
+
+def design_models(s: dict, ctx, section: str) -> control.StateSpace:
+    """Design model of ``[controller]`` or ``[fdi]`` (inputs d, u; outputs y)."""
+    plant = s["plant"]
+    sec = s[section]
+    rate = s["controller"]["sample_rate_hz"]
+    if plant["source"] == "beam":
+        n = sec["design_modes"] or plant["n_modes"]
+        sys = beam_of(plant, n).statespace()
+        aa = s["controller"]["antialiasing_hz"]
+        if aa:
+            sys = add_antialiasing(sys, aa, plant["antialiasing_order"])
+        if rate:
+            sys = discretize(sys, 1.0 / rate)
+        return sys
+    return _identified(s, ctx).model
+
+
+def _du(sys: control.StateSpace) -> control.StateSpace:
+    labels = list(sys.input_labels)
+    keep = [labels[i] for i in input_indices(sys, "d") + input_indices(sys, "u")]
+    return select_io(sys, keep)
+
+
+# ------------------------------------------------------------------ controllers
+def controller_library(s: dict, ctx, model: control.StateSpace) -> tuple[dict, dict]:
+    """One controller per fault mode of the monitored actuators: ``{FaultMode: StateSpace}``."""
+    c = s["controller"]
+    monitored = [a - 1 for a in c["monitored"]]
+    key = design_key("ctrl", c, s["plant"], ctx_model_key(model))
+    return ctx.memo(key, lambda: _design_library(c, model, monitored))
+
+
+def ctx_model_key(model: control.StateSpace) -> str:
+    A = np.asarray(model.A)
+    return f"{model.nstates}:{model.dt}:{float(np.sum(A)):.12e}:{float(np.sum(model.B)):.12e}"
+
+
+def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
+    controllers = need("ftavc.controllers", what="controller library (issue 3)")
+    u_labels = [model.input_labels[i] for i in input_indices(model, "u")]
+    y_labels = [model.output_labels[i] for i in output_indices(model, "y")]
+    dt = model.dt if model.isdtime(strict=True) else None
+    lib: dict[FaultMode, control.StateSpace] = {}
+    records: dict[str, Any] = {}
+    Lib = getattr(controllers, "ControllerLibrary", None)
+    if Lib is not None and hasattr(Lib, "design"):
+        try:
+            built = Lib.design(model, monitored=monitored, kind=c["type"],
+                               Ws=c["sensor_weight"], Wm=c["modal_weight"] or None,
+                               R=c["control_weight"], noise=c["noise_weight"])
+            for m in all_modes(monitored):
+                lib[m] = built[m]
+                rec = built.record(m) if hasattr(built, "record") else {}
+                records[m.name] = _short_record(rec)
+            return lib, records
+        except TypeError:
+            lib.clear()
+    if c["type"] == "h2":
+        from .runner import NotAvailableError
+
+        raise NotAvailableError("not available: ftavc.controllers.ControllerLibrary with H2 "
+                                "designs (issue 3)")
+    for m in all_modes(monitored):
+        working = [u_labels[i] for i in m.working(len(u_labels))]
+        sub = select_io(model, working, y_labels)
+        Q = controllers.state_weight(sub, Ws=c["sensor_weight"],
+                                     Wm=c["modal_weight"] or None)
+        res = controllers.output_feedback(sub, Q, c["control_weight"])
+        K = np.zeros((len(u_labels), len(y_labels)))
+        for r, lab in enumerate(working):
+            K[u_labels.index(lab)] = res.gain[r]
+        lib[m] = controllers.static_controller(K, dt, inputs=y_labels, outputs=u_labels,
+                                               name=f"sof_{m.name}")
+        records[m.name] = _short_record(res.record)
+    return lib, records
+
+
+def _short_record(rec: Any) -> dict:
+    if not isinstance(rec, dict):
+        return {}
+    keep = ("iterations", "converged", "rel_gradient", "cost", "stop_reason", "max_real_part",
+            "spectral_radius", "time_s", "h2_norm")
+    return {k: rec[k] for k in keep if k in rec}
+
+
+# ------------------------------------------------------------------ FDI
+def _lowpass_inputs(monitor: control.StateSpace, hz: float, order: int = 4):
+    """``monitor`` fed through a Butterworth low-pass on every input.
+
+    The same filter on the commands and the sensors commutes with the (linear) plant, so
+    the residual directions are kept; the unmodelled high modes are attenuated.
+    """
+    A, B, C, D = butterworth(order, hz)
+    lp = control.ss(A, B, C, D)
+    if monitor.isdtime(strict=True):
+        lp = control.sample_system(lp, monitor.dt, method="zoh")
+    k = monitor.ninputs
+    blk = control.append(*([lp] * k))
+    blk = control.ss(blk.A, blk.B, blk.C, blk.D, monitor.dt if monitor.isdtime(strict=True)
+                     else 0)
+    ser = control.series(blk, control.ss(monitor.A, monitor.B, monitor.C, monitor.D,
+                                          monitor.dt if monitor.isdtime(strict=True) else 0))
+    return control.ss(ser.A, ser.B, ser.C, ser.D, ser.dt, inputs=list(monitor.input_labels),
+                      outputs=list(monitor.output_labels), name=f"{monitor.name}_lp")
+
+
+class _Monitor:
+    """A monitor StateSpace with the fault names the simulator expects."""
+
+    def __init__(self, monitor: control.StateSpace, fault_names: list[str]):
+        self.monitor = monitor
+        self.fault_names = list(fault_names)
+
+
+def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dict):
+    """The residual generator of ``[fdi]`` and its design diagnostics.
+
+    Returns ``(monitor_for_simulator, design_info)``.
+    """
+    f = s["fdi"]
+    monitored = [a - 1 for a in s["controller"]["monitored"]]
+    info: dict[str, Any] = {"method": f["method"]}
+    if f["method"] == "beard_jones":
+        design = need("ftavc.fdi.beard_jones", "design_beard_jones",
+                      "Beard-Jones filter (issue 4)")
+        kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else "ignore",
+                              "q": f["completion_q"], "r": f["completion_r"]}
+        if f["feedthrough_alpha"]:
+            kw["alpha"] = f["feedthrough_alpha"]
+        eig = f["eigenvalues"] or None
+        key = design_key("bj", f, monitored, ctx_model_key(model))
+        bj = ctx.memo(key, lambda: design(_du(model), monitored, eig, **kw))
+        mon = bj.monitor
+        names = list(bj.fault_names)
+        A = np.asarray(bj.design_model.A) if hasattr(bj, "design_model") else None
+        info.update(_bj_info(bj, A))
+    elif f["method"] == "parity":
+        Lib = need("ftavc.fdi.parity", "ObserverLibrary", "parity observer library (issue 5)")
+        kw = {}
+        if f["speed"]:
+            kw["time_constant"] = 1.0 / f["speed"]
+        key = design_key("parity", f, monitored, ctx_model_key(model),
+                         [ctx_model_key(k) for k in controllers.values()])
+        lib = ctx.memo(key, lambda: Lib(_du(model), controllers, monitored, **kw))
+        gens = {m: lib[m] for m in lib.modes()}
+        if f["lowpass_hz"]:
+            gens = {m: _Monitor(_lowpass_inputs(g.monitor, f["lowpass_hz"]),
+                                list(g.fault_names)) for m, g in gens.items()}
+        info["observers"] = len(gens)
+        if hasattr(lib, "summary"):
+            try:
+                info["library"] = lib.summary()
+            except Exception:  # pragma: no cover - diagnostics only
+                pass
+        return gens, info
+    else:
+        raise ScenarioError(f"[fdi] method = {f['method']!r} is not available in an 'ftc' "
+                            "study; use 'beard_jones' or 'parity'")
+    if f["lowpass_hz"]:
+        mon = _lowpass_inputs(mon, f["lowpass_hz"])
+        info["input_lowpass_hz"] = f["lowpass_hz"]
+    return _Monitor(mon, names), info
+
+
+def _bj_info(bj, A) -> dict:
+    out: dict[str, Any] = {}
+    try:
+        F = np.asarray(bj.fault_directions)
+        G = A - np.asarray(bj.gain) @ np.asarray(bj.design_model.C)
+        Dl = np.diag(np.asarray(bj.detection_eigenvalues, float).ravel()[:F.shape[1]])
+        out["invariance_residual"] = float(np.linalg.norm(G @ F - F @ Dl) /
+                                           max(np.linalg.norm(F), 1e-300))
+    except Exception:  # pragma: no cover - diagnostics only
+        pass
+    for k in ("detection_eigenvalues", "fixed_eigenvalues"):
+        v = getattr(bj, k, None)
+        if v is not None:
+            out[k] = [complex(z) if np.iscomplexobj(z) else float(z) for z in np.ravel(v)][:12]
+    mv = getattr(bj, "movable_eigenvalues", None)
+    if mv is not None and np.size(mv):
+        mv = np.asarray(mv)
+        if bj.dt:
+            out["movable_spectral_radius"] = float(np.max(np.abs(mv)))
+        else:
+            out["movable_max_real_part"] = float(np.max(mv.real))
+    out["filter_states"] = int(bj.monitor.nstates)
+    return out
+
+
+# ------------------------------------------------------------------ supervisor, faults
+def supervisor_of(s: dict, threshold: Any):
+    core = need("ftavc.supervisor.core", what="supervisor (issue 6)")
+    v = s["supervisor"]
+    probing = core.Probing(amplitude=v["probe_amplitude"] or None,
+                           frequency_hz=v["probe_frequency_hz"], dwell=v["probe_dwell"])
+    cond = core.Conditioning(dc_block_hz=v["dc_block_hz"] or None,
+                             lowpass_hz=v["lowpass_hz"] or None, rms_time=v["rms_time"])
+    return core.Supervisor(threshold=threshold, hysteresis=v["hysteresis"],
+                           debounce=v["debounce"], clear_debounce=v["clear_debounce"],
+                           policy=v["policy"], probing=probing, conditioning=cond,
+                           actuators=[a - 1 for a in s["controller"]["monitored"]],
+                           fault_names=[f"u{a}" for a in s["controller"]["monitored"]])
+
+
+def fault_events(s: dict) -> list:
+    fl = need("ftavc.simulation.faults", what="fault injection (issue 6)")
+    out = []
+    for e in s["faults"]["events"]:
+        a = e["actuator"] - 1
+        stop = None if math.isinf(e["clear"]) else e["clear"]
+        kind = e["kind"]
+        if kind == "additive":
+            out.append(fl.AdditiveFault(actuator=a, magnitude=e["magnitude"], start=e["onset"],
+                                        stop=stop))
+        elif kind == "disconnect":
+            out.append(fl.Disconnect(actuator=a, start=e["onset"], stop=stop))
+        elif kind == "stuck":
+            out.append(fl.Stuck(actuator=a, value=e["magnitude"], start=e["onset"], stop=stop))
+        else:
+            out.append(fl.GainLoss(actuator=a, gain=e["magnitude"], start=e["onset"],
+                                   stop=stop))
+    return out
+
+
+# ------------------------------------------------------------------ frequency responses
+def closed_loop(plant: control.StateSpace, K: control.StateSpace) -> control.StateSpace:
+    """Closed loop ``d -> y`` of ``plant`` (inputs d, u; outputs y) with ``u = K y``.
+
+    Both in the same time domain; the feed-through ``D_yu`` of identified models is
+    handled (algebraic loop solved exactly).
+    """
+    iu = input_indices(plant, "u")
+    idd = input_indices(plant, "d")
+    A, B, C, D = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C, plant.D))
+    Bu, Bd, Du, Dd = B[:, iu], B[:, idd], D[:, iu], D[:, idd]
+    Ak, Bk, Ck, Dk = (np.asarray(m, float).reshape(s) for m, s in (
+        (K.A, (K.nstates, K.nstates)), (K.B, (K.nstates, K.ninputs)),
+        (K.C, (K.noutputs, K.nstates)), (K.D, (K.noutputs, K.ninputs))))
+    p = C.shape[0]
+    M = np.linalg.inv(np.eye(p) - Du @ Dk)  # y = M (C x + Du Ck xk + Dd d)
+    Cy = M @ np.hstack([C, Du @ Ck])
+    Dy = M @ Dd
+    Ucx = Dk @ Cy + np.hstack([np.zeros((Ck.shape[0], A.shape[0])), Ck])
+    Ucd = Dk @ Dy
+    n, nk = A.shape[0], Ak.shape[0]
+    Acl = np.block([[A, np.zeros((n, nk))], [np.zeros((nk, n)), Ak]])
+    Acl = Acl + np.vstack([Bu @ Ucx, Bk @ Cy])
+    Bcl = np.vstack([Bd + Bu @ Ucd, Bk @ Dy])
+    return control.ss(Acl, Bcl, Cy, Dy, plant.dt)
+
+
+def frf_by_mode(plant: control.StateSpace, library: dict, freqs: np.ndarray,
+                sensor: int = 0) -> dict[str, np.ndarray]:
+    """``d -> y_sensor`` frequency response, open loop and per fault mode."""
+    idd = input_indices(plant, "d")[:1]
+    out = {"open loop": frequency_response(plant, freqs, inputs=idd, outputs=[sensor])[:, 0, 0]}
+    for m, K in library.items():
+        cl = closed_loop(plant, K)
+        out[m.name] = frequency_response(cl, freqs, inputs=[0], outputs=[sensor])[:, 0, 0]
+    return out
+
+
+def is_stable(sys: control.StateSpace) -> bool:
+    ev = np.linalg.eigvals(np.asarray(sys.A, float)) if sys.nstates else np.zeros(0)
+    if sys.isdtime(strict=True):
+        return bool(np.all(np.abs(ev) < 1.0))
+    return bool(np.all(ev.real < 0.0))

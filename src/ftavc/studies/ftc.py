@@ -1,0 +1,207 @@
+"""Study kind ``ftc``: the fault-tolerant loop (plant, controller library, residual
+generator, supervisor) simulated for every variant of the scenario.
+
+Used by ``m1-parity-vs-bj``, ``m2-high-order``, ``m2-truncated``, ``m2-feedthrough``,
+``m3-discrete``, ``m4-h2-ftc`` and the demo. Besides the standard run metrics
+(:mod:`ftavc.studies.events`) it measures, per run, the stability of every library
+controller on the simulated plant, and for the primary run the closed-loop frequency
+responses disturbance -> sensor 1 for every fault mode (Figures 2-2, 3-3, 5-11).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..models import discretize, input_indices
+from ..plotting import figure, frf_db, save
+from . import build
+from .runner import Context, RunData, StudyOutput
+
+__all__ = ["execute"]
+
+
+def _sampled(s: dict) -> bool:
+    return bool(s["controller"]["sample_rate_hz"]) or s["plant"]["source"] != "beam"
+
+
+def _simulate(s: dict, plant, lib, mon, sup, faults, seed: int, noise_rms=None,
+              duration: float | None = None):
+    eng = build.need("ftavc.simulation.engine", "simulate", "closed-loop simulator (issue 6)")
+    fl = build.need("ftavc.simulation.faults", what="fault injection (issue 6)")
+    d = s["disturbance"]
+    dist = None if d["kind"] == "none" or d["rms"] == 0 else fl.Disturbance(
+        rms=d["rms"], band=tuple(d["band_hz"]))
+    noise = None
+    if noise_rms is not None and np.any(np.asarray(noise_rms) > 0):
+        noise = fl.SensorNoise(rms=noise_rms)
+    dt = None if _sampled(s) else s["run"]["dt"]
+    return eng(plant, lib, mon, sup, duration=duration or s["run"]["duration"], dt=dt,
+               faults=faults, disturbance=dist, sensor_noise=noise, seed=seed)
+
+
+def _noise_rms(s: dict, plant, lib, mon, ctx: Context) -> Any:
+    n = s["noise"]
+    rms = np.atleast_1d(np.asarray(n["sensor_rms"], float))
+    if not np.any(rms > 0):
+        return None
+    if not n["relative"]:
+        return rms if rms.size > 1 else float(rms[0])
+    key = build.design_key("noise-ref", s["plant"], s["controller"], s["fdi"], s["disturbance"],
+                           s["identification"], s["run"]["seed"], s["run"]["duration"])
+
+    def ref():
+        res = _simulate(s, plant, lib, mon, None, [], seed=s["run"]["seed"] + 104729)
+        return np.sqrt(np.mean(res.y ** 2, axis=0))
+
+    yrms = ctx.memo(key, ref)
+    return rms * yrms
+
+
+def _thresholds(s: dict, plant, lib, mon, noise_rms, ctx: Context):
+    v = s["supervisor"]
+    if not v["calibrate"]:
+        return v["threshold"], None
+    key = build.design_key("calib", s["plant"], s["controller"], s["fdi"], s["supervisor"],
+                           s["disturbance"], s["noise"], s["identification"], s["run"])
+
+    def calib():
+        sup = build.supervisor_of(s, 1e30)
+        res = _simulate(s, plant, lib, mon, sup, [], seed=s["run"]["seed"] + 7919,
+                        noise_rms=noise_rms)
+        keep = res.t >= s["run"]["settle"]
+        return np.max(np.abs(res.residual[keep]), axis=0)
+
+    peak = ctx.memo(key, calib)
+    thr = np.maximum(v["calibrate"] * peak, 1e-12)
+    return [float(x) for x in thr], [float(x) for x in peak]
+
+
+def _controller_stability(plant, lib) -> dict[str, bool]:
+    out = {}
+    p = plant
+    K0 = next(iter(lib.values()))
+    if K0.isdtime(strict=True) and not plant.isdtime(strict=True):
+        p = discretize(plant, K0.dt)
+    pu = build.select_io(p, [p.input_labels[i] for i in input_indices(p, "d")
+                             + input_indices(p, "u")])
+    for m, K in lib.items():
+        out[m.name] = build.is_stable(build.closed_loop(pu, K))
+    return out
+
+
+def _frf_study(s: dict, plant, lib, out_dir, name: str) -> tuple[dict, list]:
+    K0 = next(iter(lib.values()))
+    p = plant
+    if K0.isdtime(strict=True) and not plant.isdtime(strict=True):
+        p = discretize(plant, K0.dt)
+    pu = build.select_io(p, [p.input_labels[i] for i in input_indices(p, "d")
+                             + input_indices(p, "u")])
+    fmax = 1000.0
+    if pu.isdtime(strict=True):
+        fmax = min(fmax, 0.45 / pu.dt)
+    f = np.linspace(1.0, fmax, 3000)
+    H = build.frf_by_mode(pu, lib, f)
+    lo, hi = s["disturbance"]["band_hz"]
+    band = (f >= max(lo, 1.0)) & (f <= min(hi, fmax))
+    rms = {k: float(np.sqrt(np.mean(np.abs(v[band]) ** 2))) for k, v in H.items()}
+    fig, ax = figure(figsize=(7.5, 4.2))
+    for k, v in H.items():
+        ax.semilogx(f, frf_db(v), lw=1.0 if k != "open loop" else 1.4,
+                    color="0.4" if k == "open loop" else None,
+                    ls="--" if k == "open loop" else "-", label=k)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|d -> y1| (dB re 1 V/V)")
+    ax.set_title(f"{name}: closed loop disturbance -> sensor 1, per fault mode")
+    ax.legend(ncol=3)
+    paths = save(fig, out_dir / "frf_modes", ("png",))
+    single = [k for k in rms if k not in ("none", "open loop") and "+" not in k]
+    multi = [k for k in rms if "+" in k]
+    order_ok = bool(single) and all(rms["none"] < rms[k] for k in single) and all(
+        max(rms[k] for k in single) < rms[m] for m in multi) and all(
+        rms[m] < rms["open loop"] for m in multi)
+    metrics = {"frf_rms_d_y1": rms, "frf_order_ok": order_ok,
+               "attenuation_db": {k: 20 * np.log10(rms["open loop"] / v)
+                                  for k, v in rms.items() if k != "open loop"}}
+    if "u1" in rms and "u2" in rms:
+        metrics["u2_failure_worse_than_u1"] = bool(rms["u2"] > rms["u1"])
+    return metrics, [(p_, "closed-loop frequency responses disturbance -> sensor 1 for every "
+                          "fault mode and open loop (dissertation Figures 2-2 / 3-3 / 5-11)")
+                     for p_ in paths]
+
+
+def execute(sc, ctx: Context) -> StudyOutput:
+    runs: list[RunData] = []
+    study_metrics: dict[str, Any] = {}
+    figures: list = []
+    notes: list[str] = []
+    steps = 5
+    bar = ctx.bar(total=steps * len(sc.variants), desc=sc.name)
+    try:
+        for v in sc.variants:
+            s = v["settings"]
+            bar.set_description(f"{sc.name} [{v['name']}]")
+            ctx.stage("plant")
+            plant, pinfo = build.simulated_plant(s, ctx)
+            bar.update()
+            ctx.stage("controllers")
+            cmodel = build.design_models(s, ctx, "controller")
+            lib, crec = build.controller_library(s, ctx, cmodel)
+            bar.update()
+            ctx.stage("residual generator")
+            fmodel = build.design_models(s, ctx, "fdi")
+            mon, finfo = build.residual_generator(s, ctx, fmodel, lib)
+            bar.update()
+            ctx.stage("calibration")
+            noise_rms = _noise_rms(s, plant, lib, mon, ctx)
+            thr, peak = _thresholds(s, plant, lib, mon, noise_rms, ctx)
+            sup = build.supervisor_of(s, thr)
+            faults = build.fault_events(s)
+            bar.update()
+            ctx.stage("simulation")
+            res = _simulate(s, plant, lib, mon, sup, faults, seed=s["run"]["seed"],
+                            noise_rms=noise_rms)
+            bar.update()
+            n_codes = len(res.mode_names)
+            arrays = {
+                "t": res.t, "mode": np.asarray(res.mode, np.int64),
+                "mode_codes": np.arange(n_codes), "mode_names": list(res.mode_names),
+                "residual": res.residual, "residual_raw": res.residual_raw,
+                "threshold": np.atleast_1d(res.threshold_on),
+                "threshold_off": np.atleast_1d(res.threshold_off),
+                "discrete": np.asarray(res.discrete).astype(bool),
+                "fault_active": np.asarray(res.fault_active, bool),
+                "fault_names": list(res.fault_names), "fault_bits": list(res.actuators),
+                "y": res.y, "u_cmd": res.u_cmd, "u_applied": res.u_applied,
+            }
+            stab = _controller_stability(plant, lib)
+            metrics: dict[str, Any] = {
+                "simulator_bounded": bool(res.bounded),
+                "max_spectral_radius": float(res.max_rho),
+                "controllers_stable_on_plant": all(stab.values()),
+                "thresholds": list(np.atleast_1d(res.threshold_on)),
+            }
+            if peak is not None:
+                metrics["calibration_peak_residual"] = peak
+            if noise_rms is not None:
+                metrics["sensor_noise_rms"] = list(np.atleast_1d(noise_rms))
+            design = {"plant": pinfo, "controllers": crec, "controller_stable": stab,
+                      "fdi": finfo, "monitor_states": _monitor_states(mon)}
+            runs.append(RunData(v["name"], arrays, metrics=metrics, design=design,
+                                description=v["description"], settle=s["run"]["settle"],
+                                bound=s["run"]["bound"],
+                                title=f"{sc.name} [{v['name']}]"))
+            if v is sc.primary and s["controller"]["type"] != "none":
+                m, figs = _frf_study(s, plant, lib, ctx.out, sc.name)
+                study_metrics.update(m)
+                figures += figs
+    finally:
+        bar.close()
+    return StudyOutput(runs=runs, metrics=study_metrics, figures=figures, notes=notes)
+
+
+def _monitor_states(mon) -> int | dict:
+    if isinstance(mon, dict):
+        return {m.name: int(g.monitor.nstates) for m, g in mon.items()}
+    return int(mon.monitor.nstates)

@@ -1,0 +1,429 @@
+"""Residual evaluation and the fault-mode automaton (the dissertation's hybrid automaton).
+
+The chain per monitored fault ``c`` and per sample (eq. 2-16 / 3-21 generalised to every
+subset of monitored actuators)::
+
+    raw residual r_c  (monitor output, fault units or mu_hat)
+      -> DC block with a frozen baseline     b_c += a_dc (r_c - b_c)   (only while clean)
+      -> low-pass (first order)              v_c = LP(r_c - b_c)
+      -> RMS envelope                        c_c = sqrt(EMA(v_c^2))    "continuous residual"
+      -> threshold + hysteresis + debounce   bit_c in {0, 1}           "discrete residual"
+      -> fault mode                          code = sum_c bit_c << actuator_c
+
+Release policies (what clears ``bit_c``):
+
+``"follow"``  ``c_c < threshold_off`` for ``clear_debounce`` seconds (the dissertation's
+              rule, with hysteresis and debounce added). Chatters on disconnect faults.
+``"latch"``   never: a declared fault stays declared (until :meth:`SupervisorState.reset`).
+``"probe"``   a small sinusoidal dither is commanded on every removed actuator; ``bit_c``
+              is released after a clean dwell: the lock-in amplitude of the residual at
+              the dither frequency stays below ``probing.release_threshold`` for
+              ``probing.dwell`` seconds. A disconnected actuator keeps answering the
+              dither, a reconnected one does not (see :class:`Probing`).
+
+The baseline ``b_c`` of the DC block stops tracking while fault ``c`` is declared, so a steady step fault keeps its full residual
+for as long as it lasts and its clearance is seen as the return to the baseline. The
+trade-off is documented in ``docs/simulation.md``.
+
+The per-sample logic is a numba kernel (:func:`scan_kernel`) shared by the block
+simulator and the per-sample runtime.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from ..exceptions import ModelError
+from ..modes import FaultMode, mode_from_code, mode_from_name
+
+__all__ = [
+    "Conditioning",
+    "Probing",
+    "Supervisor",
+    "SupervisorState",
+    "scan_kernel",
+    "thresholds_from_nominal",
+]
+
+POLICIES = ("follow", "latch", "probe")
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """Residual conditioning (raw residual -> continuous residual).
+
+    Parameters
+    ----------
+    dc_block_hz : float or None
+        Corner of the first-order DC block (baseline tracker). Removes the noise-driven
+        random walk of the marginal filter modes at s = 0 / z = 1 (strain-rate sensing).
+        ``None`` disables it.
+    lowpass_hz : float or None
+        First-order low-pass on the DC-blocked residual before the envelope (noise).
+    rms_time : float
+        Time constant [s] of the exponential RMS envelope ``sqrt(EMA(v^2))``.
+    freeze_baseline : bool
+        Stop the baseline tracker while the fault is declared (discrete residual 1), so
+        a steady (step) fault is not eroded by the DC block and its clearance is seen.
+    """
+
+    dc_block_hz: float | None = 0.5
+    lowpass_hz: float | None = 200.0
+    rms_time: float = 0.02
+    freeze_baseline: bool = True
+
+    def coefficients(self, dt: float) -> np.ndarray:
+        """``[use_dc, a_dc, use_lp, a_lp, a_ms, freeze]`` for sample time ``dt``."""
+        if self.rms_time <= 0:
+            raise ModelError(f"rms_time must be positive, got {self.rms_time}")
+        a_dc = 0.0 if self.dc_block_hz is None else 1.0 - np.exp(-2 * np.pi * self.dc_block_hz * dt)
+        a_lp = 0.0 if self.lowpass_hz is None else 1.0 - np.exp(-2 * np.pi * self.lowpass_hz * dt)
+        a_ms = 1.0 - np.exp(-dt / self.rms_time)
+        return np.array(
+            [
+                float(self.dc_block_hz is not None),
+                a_dc,
+                float(self.lowpass_hz is not None),
+                a_lp,
+                a_ms,
+                float(self.freeze_baseline),
+            ]
+        )
+
+
+@dataclass(frozen=True)
+class Probing:
+    """Probing dither on removed actuators (recovery policy ``"probe"``).
+
+    Parameters
+    ----------
+    While a fault is declared, its actuator is removed from the controller and driven
+    by ``amplitude sin(2 pi f t)`` instead; the supervisor demodulates the (DC-blocked,
+    low-passed) residual at ``f`` (lock-in: ``I, Q = EMA(2 v sin), EMA(2 v cos)``,
+    level ``sqrt(I^2 + Q^2)``). An actuator whose applied signal differs from the
+    command (disconnected, stuck, weak) answers the dither in its residual with about
+    ``amplitude`` (times the filter gain at ``f``); a healthy one does not. The fault
+    is released after the lock-in level has stayed below ``release_threshold`` for
+    ``dwell`` seconds, and the residual baseline is then re-anchored (the marginal
+    filter modes' drift accumulated while removed is discarded). The lock-in ignores
+    DC, so the probe judges the actuator's health, not a constant additive offset.
+
+    Parameters
+    ----------
+    amplitude : float or sequence or None
+        Sine amplitude of the dither per monitored fault [V]. ``None``: the supervisor's
+        lower threshold ``threshold_off``.
+    frequency_hz : float
+        Dither frequency (inside the filter's bandwidth, well above the DC block).
+    dwell : float
+        Clean dwell [s].
+    release_threshold : float or sequence or None
+        Lock-in level below which the actuator counts as healthy. ``None``:
+        ``amplitude / 2``.
+    lockin_time : float or None
+        Lock-in time constant [s]; ``None``: ``dwell / 5``.
+    """
+
+    amplitude: float | Sequence[float] | None = None
+    frequency_hz: float = 25.0
+    dwell: float = 0.3
+    release_threshold: float | Sequence[float] | None = None
+    lockin_time: float | None = None
+
+
+@dataclass
+class Supervisor:
+    """Thresholds, hysteresis, debounce and the release policy.
+
+    Parameters
+    ----------
+    threshold : float or sequence
+        Upper (detection) threshold on the continuous residual, per fault.
+    fault_names : sequence of str, optional
+        Names of the monitored faults (``"u1"``...). Taken from the filter if omitted.
+    actuators : sequence of int, optional
+        0-based actuator of each monitored fault. Default: parsed from ``fault_names``.
+    hysteresis : float
+        Lower threshold as a fraction of the upper one (``threshold_off``).
+    threshold_off : float or sequence, optional
+        Explicit lower threshold (overrides ``hysteresis``).
+    debounce : float
+        Seconds the residual must stay above ``threshold`` before the bit is set.
+    clear_debounce : float
+        Seconds below ``threshold_off`` before the bit is cleared (policy ``"follow"``).
+    policy : {"follow", "latch", "probe"}
+    probing : Probing
+    conditioning : Conditioning
+    """
+
+    threshold: float | Sequence[float]
+    fault_names: Sequence[str] | None = None
+    actuators: Sequence[int] | None = None
+    hysteresis: float = 0.5
+    threshold_off: float | Sequence[float] | None = None
+    debounce: float = 0.002
+    clear_debounce: float = 0.05
+    policy: str = "follow"
+    probing: Probing = field(default_factory=Probing)
+    conditioning: Conditioning = field(default_factory=Conditioning)
+
+    def __post_init__(self) -> None:
+        if self.policy not in POLICIES:
+            raise ModelError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        if not 0 < self.hysteresis <= 1:
+            raise ModelError(f"hysteresis must be in (0, 1], got {self.hysteresis}")
+        if self.debounce < 0 or self.clear_debounce < 0:
+            raise ModelError("debounce and clear_debounce must be non-negative")
+
+    # ------------------------------------------------------------------ binding
+    def bind(self, fault_names: Sequence[str] | None, n_faults: int) -> BoundSupervisor:
+        """Resolve names, actuators and per-fault thresholds for ``n_faults`` channels."""
+        names = list(self.fault_names) if self.fault_names is not None else (
+            list(fault_names) if fault_names is not None else [f"u{i + 1}" for i in range(n_faults)]
+        )
+        if len(names) != n_faults:
+            raise ModelError(
+                f"supervisor has {len(names)} fault names {names} but the monitor has "
+                f"{n_faults} outputs"
+            )
+        if self.actuators is not None:
+            acts = [int(a) for a in self.actuators]
+            if len(acts) != n_faults:
+                raise ModelError(f"actuators must have {n_faults} entries, got {acts}")
+        else:
+            acts = []
+            for nm in names:
+                try:
+                    m = mode_from_name(nm)
+                except ModelError:
+                    m = FaultMode()
+                if len(m.failed) != 1:
+                    raise ModelError(
+                        f"fault name {nm!r} is not an actuator like 'u1'; pass actuators=[...]"
+                    )
+                acts.append(m.failed[0])
+        if len(set(acts)) != len(acts):
+            raise ModelError(f"two monitored faults map to the same actuator: {acts}")
+        th_on = _per_fault(self.threshold, n_faults, "threshold")
+        th_off = (
+            th_on * self.hysteresis
+            if self.threshold_off is None
+            else _per_fault(self.threshold_off, n_faults, "threshold_off")
+        )
+        if np.any(th_off > th_on):
+            raise ModelError("threshold_off must not exceed threshold")
+        if self.policy == "probe":
+            amp = (
+                th_off.copy()
+                if self.probing.amplitude is None
+                else _per_fault(self.probing.amplitude, n_faults, "probing.amplitude")
+            )
+            rel = (
+                0.5 * amp
+                if self.probing.release_threshold is None
+                else _per_fault(self.probing.release_threshold, n_faults, "release_threshold")
+            )
+        else:
+            rel = th_off.copy()
+            amp = np.zeros(n_faults)
+        return BoundSupervisor(self, names, acts, th_on, th_off, rel, amp)
+
+
+def _per_fault(value, n: int, name: str) -> np.ndarray:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.size == 1:
+        arr = np.full(n, float(arr[0]))
+    if arr.size != n or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise ModelError(f"{name} must be positive, one value or one per fault ({n}), got {value!r}")
+    return arr
+
+
+@dataclass
+class BoundSupervisor:
+    """A :class:`Supervisor` resolved for a given monitor (names, actuators, thresholds)."""
+
+    spec: Supervisor
+    fault_names: list[str]
+    actuators: list[int]
+    threshold_on: np.ndarray
+    threshold_off: np.ndarray
+    release: np.ndarray
+    dither_amplitude: np.ndarray
+
+    @property
+    def n_faults(self) -> int:
+        return len(self.fault_names)
+
+    def new_state(self, dt: float, mode: FaultMode | None = None) -> SupervisorState:
+        return SupervisorState(self, dt, mode or FaultMode())
+
+
+class SupervisorState:
+    """Mutable state of the automaton plus packed parameters for :func:`scan_kernel`."""
+
+    def __init__(self, bound: BoundSupervisor, dt: float, mode: FaultMode) -> None:
+        self.bound = bound
+        self.dt = float(dt)
+        k = bound.n_faults
+        spec = bound.spec
+        self.fpar = spec.conditioning.coefficients(dt)
+        n_on = max(1, int(round(spec.debounce / dt)))
+        n_off = max(1, int(round(spec.clear_debounce / dt)))
+        n_rel = max(1, int(round(spec.probing.dwell / dt))) if spec.policy == "probe" else n_off
+        self.ipar = np.array([n_on, n_rel, int(spec.policy == "latch"),
+                              int(spec.policy == "probe")], dtype=np.int64)
+        pr = spec.probing
+        a_li = 1.0 - np.exp(-dt / (pr.lockin_time if pr.lockin_time else pr.dwell / 5))
+        self.fpar = np.r_[self.fpar, 2 * np.pi * pr.frequency_hz * dt, a_li]
+        self.th = np.vstack([bound.threshold_on, bound.threshold_off, bound.release,
+                             bound.dither_amplitude])
+        self.act_bits = np.array([1 << a for a in bound.actuators], dtype=np.int64)
+        self.fstate = np.zeros((6, k))
+        self.istate = np.zeros((3, k), dtype=np.int64)
+        self.mode_arr = np.zeros(2, dtype=np.int64)
+        self.reset(mode)
+
+    def reset(self, mode: FaultMode | None = None) -> None:
+        """Clear filters and counters; set the discrete residual to ``mode``."""
+        mode = mode or FaultMode()
+        self.fstate[:] = 0.0
+        self.istate[:] = 0
+        self.mode_arr[1] = 0
+        for c, a in enumerate(self.bound.actuators):
+            self.istate[0, c] = int(a in mode.failed)
+            self.fstate[4, c] = self.bound.dither_amplitude[c] if self.istate[0, c] else 0.0
+        self.mode_arr[0] = sum(int(self.act_bits[c]) for c in range(self.bound.n_faults)
+                               if self.istate[0, c])
+
+    @property
+    def mode(self) -> FaultMode:
+        return mode_from_code(int(self.mode_arr[0]))
+
+    def force_mode(self, mode: FaultMode) -> None:
+        """Set the automaton's mode (external schedule); bits follow the mode."""
+        for c, a in enumerate(self.bound.actuators):
+            self.istate[0, c] = int(a in mode.failed)
+        self.mode_arr[0] = sum(int(self.act_bits[c]) for c in range(self.bound.n_faults)
+                               if self.istate[0, c])
+
+    def scan(self, raw: np.ndarray, out_c: np.ndarray, out_bits: np.ndarray,
+             out_mode: np.ndarray, forced: bool = False) -> int:
+        """Run the automaton over ``raw`` (samples x faults); see :func:`scan_kernel`."""
+        return int(scan_kernel(raw, self.fstate, self.istate, self.mode_arr, self.fpar,
+                               self.ipar, self.th, self.act_bits, forced, out_c, out_bits,
+                               out_mode))
+
+
+@numba.njit(cache=True, nogil=True)
+def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
+                out_c, out_bits, out_mode):  # pragma: no cover - compiled
+    """Process samples until the fault mode changes.
+
+    For each sample ``i`` the continuous residual, the discrete residual (after the
+    update) and the mode *in force at sample i* are written to ``out_*[i]``. Returns
+    the first ``i`` at which the mode code changes (the new mode applies from
+    ``i + 1``), or ``-1``. With ``forced`` the mode never changes (external schedule)
+    but bits and residuals are still evaluated. ``mode_arr = [mode code, sample
+    counter]``; the counter gives the phase of the probing dither.
+
+    State rows: ``fstate = [baseline, low-pass, mean square, envelope, lock-in I,
+    lock-in Q]``, ``istate = [bit, on-counter, release-counter]``. Parameters:
+    ``fpar = [use_dc, a_dc, use_lp, a_lp, a_ms, freeze, omega_dt, a_lockin]``,
+    ``ipar = [n_on, n_release, latch, probe]``, ``th = [on, off, release, dither amp]``.
+    """
+    n, k = raw.shape
+    use_dc = fpar[0] > 0.5
+    a_dc = fpar[1]
+    use_lp = fpar[2] > 0.5
+    a_lp = fpar[3]
+    a_ms = fpar[4]
+    freeze = fpar[5] > 0.5
+    wdt = fpar[6]
+    a_li = fpar[7]
+    n_on = ipar[0]
+    n_rel = ipar[1]
+    latch = ipar[2] == 1
+    probe = ipar[3] == 1
+    mode = mode_arr[0]
+    for i in range(n):
+        code = 0
+        ph = wdt * mode_arr[1]
+        mode_arr[1] += 1
+        sn = np.sin(ph)
+        cs = np.cos(ph)
+        for c in range(k):
+            r = raw[i, c]
+            if not np.isfinite(r):
+                r = 0.0
+            if use_dc:
+                v = r - fstate[0, c]
+                if not (freeze and istate[0, c] == 1):
+                    fstate[0, c] += a_dc * v
+            else:
+                v = r
+            if use_lp:
+                fstate[1, c] += a_lp * (v - fstate[1, c])
+                v = fstate[1, c]
+            fstate[2, c] += a_ms * (v * v - fstate[2, c])
+            cres = np.sqrt(fstate[2, c])
+            fstate[3, c] = cres
+            if istate[0, c] == 0:
+                if cres > th[0, c]:
+                    istate[1, c] += 1
+                    if istate[1, c] >= n_on:
+                        istate[0, c] = 1
+                        istate[1, c] = 0
+                        istate[2, c] = 0
+                        # lock-in starts pessimistic: "still answering the dither"
+                        fstate[4, c] = th[3, c]
+                        fstate[5, c] = 0.0
+                else:
+                    istate[1, c] = 0
+            elif not latch:
+                if probe:
+                    # lock-in amplitude of the residual at the dither frequency
+                    fstate[4, c] += a_li * (2.0 * v * sn - fstate[4, c])
+                    fstate[5, c] += a_li * (2.0 * v * cs - fstate[5, c])
+                    level = np.sqrt(fstate[4, c] ** 2 + fstate[5, c] ** 2)
+                else:
+                    level = cres
+                if level < th[2, c]:
+                    istate[2, c] += 1
+                    if istate[2, c] >= n_rel:
+                        istate[0, c] = 0
+                        istate[2, c] = 0
+                        istate[1, c] = 0
+                        if probe:
+                            # re-anchor: drift accumulated while removed is forgotten
+                            fstate[0, c] = r
+                            fstate[1, c] = 0.0
+                            fstate[2, c] = 0.0
+                            fstate[3, c] = 0.0
+                else:
+                    istate[2, c] = 0
+            out_c[i, c] = cres
+            out_bits[i, c] = istate[0, c]
+            if istate[0, c] == 1:
+                code |= act_bits[c]
+        out_mode[i] = mode
+        if (not forced) and code != mode:
+            mode_arr[0] = code
+            return i
+    return -1
+
+
+def thresholds_from_nominal(residual: np.ndarray, margin: float = 2.0,
+                            skip: int = 0) -> np.ndarray:
+    """Per-fault thresholds: ``margin`` x the peak continuous residual of a nominal run.
+
+    ``residual`` is ``result.residual`` (samples x faults) of a fault-free run (use a
+    different seed from the runs you evaluate); ``skip`` start-up samples are ignored.
+    """
+    r = np.asarray(residual, dtype=float)[skip:]
+    if r.ndim != 2 or r.shape[0] == 0:
+        raise ModelError("residual must be a non-empty (samples x faults) array")
+    return margin * np.max(np.abs(r), axis=0)

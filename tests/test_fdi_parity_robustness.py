@@ -1,0 +1,136 @@
+"""Parity relations under non-ideal conditions (Chapter II, Figures 2-10 and 2-11).
+
+Reading of Figure 2-10 ("noise having an RMS signal to noise ratio of 99.5 percent",
+"very large noise levels"): on each sensor, white Gaussian noise sampled at the FDI rate
+(5 kHz) whose RMS is 0.995 times the RMS of that sensor's noise-free signal in the
+Figure 2-10 scenario (unit step faults on actuator 1 at 1 s and actuator 2 at 2 s,
+3-s run, no disturbance). The noise reaches the FDI filters only (not the controller).
+Thresholds are not hand-picked: they are calibrated on 30 fault-free noisy runs for a
+5 % probability of a false alarm per 3-s run (:func:`ftavc.performance.calibrate_thresholds`).
+
+Model mismatch (Figure 2-11): the natural frequency of one beam mode is changed by 50 %
+in the plant (one entry of the modal A matrix, ``-w^2 -> -(1.5 w)^2``); the filters keep
+the nominal model. Cross-talk ratio = peak |r_2| / peak |r_1| after a unit step fault on
+actuator 1 (no disturbance, so only the fault and the mismatch act).
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+
+from ftavc.controllers import output_feedback, state_weight, static_controller
+from ftavc.fdi import design_parity
+from ftavc.fdi.parity import fault_loop, simulate_lti
+from ftavc.models import preset
+from ftavc.performance import calibrate_thresholds, detection_performance
+
+DT = 2e-4
+
+
+@pytest.fixture(scope="module")
+def setup():
+    beam = preset("m1", n_modes=3)
+    P = beam.statespace()
+    K = static_controller(output_feedback(P, state_weight(P, Ws=1.0), R=1.0).gain)
+    return beam, P, K
+
+
+def _mismatched(beam, mode: int, factor: float = 1.5) -> control.StateSpace:
+    Pm = beam.modal_statespace()
+    A = np.array(Pm.A)
+    n = beam.n_modes
+    A[n + mode, mode] *= factor**2  # one entry: natural frequency x factor
+    return control.ss(A, Pm.B, Pm.C, Pm.D, inputs=Pm.input_labels, outputs=Pm.output_labels)
+
+
+@pytest.mark.parametrize("config", ["default", "second_order"])
+def test_noise_figure_2_10_still_isolates(setup, config):
+    _, P, K = setup
+    kw = {} if config == "default" else {"order": 2, "washout_time_constant": 0.5}
+    g = design_parity(P, [0, 1], **kw)
+    L = control.c2d(fault_loop(P, K, g.monitor), DT)
+    t = np.arange(0, 3.0, DT)
+    N = t.size
+    p = np.zeros((N, 3))
+    p[t >= 1, 0] = 1.0
+    p[t >= 2, 1] = 1.0
+    active = np.zeros((N, 2), bool)
+    active[t >= 1, 0] = True
+    active[t >= 2, 1] = True
+    out = simulate_lti(L, t, np.column_stack([np.zeros(N), p, np.zeros((N, 3))]))
+    y, r_clean = out[:, :3], out[:, 6:]
+    rms = 0.995 * np.sqrt(np.mean(y**2, axis=0))
+
+    def noise_response(seeds):
+        n = np.stack([np.random.default_rng(s).standard_normal((N, 3)) * rms for s in seeds])
+        U = np.concatenate([np.zeros((len(seeds), N, 4)), n], axis=2)
+        return simulate_lti(L, t, U)[:, :, 6:]  # linear: add to the clean residual
+
+    cal = calibrate_thresholds(noise_response(range(1000, 1030)), DT,
+                               false_alarm_probability=0.05, n_bootstrap=0,
+                               fault_names=g.fault_names)
+    rn = noise_response(range(20))
+    # the noise is "very large": a few times the fault's effect on the residual
+    assert np.std(rn[:, : int(1 / DT)], axis=(0, 1)).max() > 0.05
+    runs = [(t, r_clean + rn[i], active) for i in range(20)]
+    perf = detection_performance(runs, cal, isolation_window=0.5)
+    assert perf.n_events.tolist() == [20, 20]
+    assert perf.probability_of_detection.tolist() == [1.0, 1.0]
+    assert perf.isolation_rate.tolist() == [1.0, 1.0]
+    assert perf.false_alarms.sum() == 0
+    # delays: the first-order rise through thresholds of ~0.3..1.0 fault units
+    assert np.all(perf.median_delay < 0.1) and np.all(perf.p95_delay < 0.2)
+
+
+def test_washout_bounds_the_noise_random_walk(setup):
+    """Marginal design: residual noise grows like sqrt(t) (integrated noise); washout: bounded."""
+    _, P, _ = setup
+    dt = 1e-3
+    t = np.arange(0, 40.0, dt)
+    n = np.stack([np.random.default_rng(s).standard_normal((t.size, 3)) * 3e-3
+                  for s in range(8)])
+    stds = {}
+    for policy in ("washout", "marginal"):
+        g = design_parity(P, [0, 1], dc_zeros=policy)
+        W = control.c2d(g.generator, dt)
+        r = simulate_lti(W, t, n)
+        stds[policy] = [np.std(r[:, int(a / dt):int(b / dt)]) for a, b in ((4, 6), (36, 40))]
+    w0, w1 = stds["washout"]
+    m0, m1 = stds["marginal"]
+    assert w1 / w0 < 1.3
+    assert m1 / m0 > 2.0  # ~sqrt(38/5) = 2.8 for a random walk
+
+
+def _crosstalk(plant_true, K, monitor) -> float:
+    t = np.arange(0, 3.0, DT)
+    p = np.zeros((t.size, 3))
+    p[t >= 1, 0] = 1.0
+    r = simulate_lti(fault_loop(plant_true, K, monitor), t,
+                     np.column_stack([np.zeros(t.size), p, np.zeros((t.size, 3))]))[:, 6:]
+    return float(np.max(np.abs(r[:, 1])) / np.max(np.abs(r[:, 0])))
+
+
+def test_mismatch_figure_2_11_parity_vs_beard_jones(setup):
+    fdi = pytest.importorskip("ftavc.fdi.beard_jones")
+    beam, P, K = setup
+    par = design_parity(P, [0, 1])
+    bj = fdi.design_beard_jones(P, faults=[0, 1])
+    # nominal plant: both isolate exactly
+    assert _crosstalk(P, K, par.monitor) < 1e-6
+    assert _crosstalk(P, K, bj.monitor) < 1e-6
+    ratios = {}
+    for mode in range(3):
+        Pt = _mismatched(beam, mode)
+        ratios[mode] = (_crosstalk(Pt, K, par.monitor), _crosstalk(Pt, K, bj.monitor))
+    # Fundamental mode 50 % stiffer (the a-priori case): the dissertation's finding is
+    # reproduced -- the parity u2 residual responds markedly more (measured ~0.31 vs ~0.08).
+    rp, rb = ratios[0]
+    assert 0.2 < rp < 0.45 and rb < 0.15
+    assert rp > 2.5 * rb
+    # DEVIATION from the dissertation: for modes 2 and 3 it is the other way round
+    # (measured parity ~0.07 / 0.20, Beard-Jones ~0.65 / 0.43); see docs/parity.md.
+    for mode in (1, 2):
+        rp, rb = ratios[mode]
+        assert rp < rb

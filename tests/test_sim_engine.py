@@ -1,0 +1,193 @@
+"""Block engine: exactness against independent simulations, fault injection, seeds."""
+
+import control
+import numpy as np
+import pytest
+import scipy.signal as sig
+from test_sim_helpers import beam, plain_bj, velocity_library
+
+from ftavc.exceptions import ModelError, ScenarioError
+from ftavc.models import discretize, input_indices
+from ftavc.modes import FaultMode
+from ftavc.simulation import (
+    AdditiveFault,
+    Disconnect,
+    Disturbance,
+    GainLoss,
+    PlantChange,
+    SensorBias,
+    SensorDropout,
+    SensorNoise,
+    Simulator,
+    Stuck,
+    band_limited_noise,
+    simulate,
+)
+from ftavc.supervisor import Supervisor
+
+DT = 2e-4
+G = 0.5
+
+
+def closed_loop_reference(P, g, d, t):
+    """Independent: python-control feedback + scipy lsim with ZOH input."""
+    iu = input_indices(P, "u")
+    idd = input_indices(P, "d")
+    K = g * np.eye(len(iu))
+    A, B, C = (np.asarray(m) for m in (P.A, P.B, P.C))
+    Acl = A - B[:, iu] @ K @ C
+    cl = sig.StateSpace(Acl, B[:, idd], C, np.zeros((C.shape[0], len(idd))))
+    _, y, _ = sig.lsim(cl, d, t, interp=False)
+    return y, -(K @ y.T).T
+
+
+def test_continuous_loop_is_exact_against_lsim_and_residual_against_filtering():
+    P = beam(3)
+    F = plain_bj(P)
+    r = simulate(P, velocity_library(3, G), F, duration=0.4, dt=DT,
+                 disturbance=Disturbance(rms=1.0), seed=3)
+    d = band_limited_noise(r.t.size, DT, (5.0, 500.0), 1.0,
+                           np.random.SeedSequence(3).spawn(2)[0], 4, 1)
+    y, u = closed_loop_reference(P, G, d, r.t)
+    assert np.max(np.abs(r.y - y)) < 1e-9 * np.max(np.abs(y))
+    assert np.max(np.abs(r.u_cmd - u)) < 1e-9 * np.max(np.abs(u))
+    # residual = monitor driven by the recorded (u_cmd, y): continuous, inputs ZOH-held
+    Fs = sig.StateSpace(*(np.asarray(m) for m in (F.A, F.B, F.C, F.D)))
+    _, res, _ = sig.lsim(Fs, np.hstack([r.u_cmd, r.y]), r.t, interp=False)
+    # u_cmd, y are piecewise linear-ish inside a step in the true loop, so compare loosely
+    # on a fault-free run the plain BJ residual is driven by d only and is O(1e-2)
+    assert np.max(np.abs(res - r.residual_raw)) < 0.05 * np.max(np.abs(r.residual_raw)) + 1e-12
+
+
+@pytest.mark.parametrize("block", [1, 7, 64])
+def test_block_length_does_not_change_results_even_with_switches(block):
+    P = beam(3)
+    F = plain_bj(P)
+    sup = Supervisor(threshold=0.3, fault_names=["u1", "u2"], policy="probe")
+    faults = [Disconnect(actuator=0, start=0.1, stop=0.5), AdditiveFault(actuator=1, start=0.3)]
+    kw = dict(duration=0.8, dt=DT, faults=faults, disturbance=Disturbance(rms=2.0), seed=1)
+    ref = simulate(P, velocity_library(3, 2.0), F, sup, block=32, **kw)
+    r = simulate(P, velocity_library(3, 2.0), F, sup, block=block, **kw)
+    assert ref.n_switches >= 2
+    assert np.array_equal(r.mode, ref.mode)
+    assert np.allclose(r.y, ref.y, rtol=0, atol=1e-10 * np.max(np.abs(ref.y)))
+    assert np.allclose(r.residual, ref.residual, rtol=0, atol=1e-9)
+
+
+def test_sampled_data_loop_with_delay_matches_a_hand_written_recursion():
+    P = beam(3)
+    dt = 1e-3
+    Pd = discretize(P, dt)
+    F = plain_bj(Pd, lam=0.8)  # discrete first-order filter, eigenvalue 0.8
+    lib = velocity_library(3, 0.01, dt=dt)
+    r = simulate(P, lib, F, duration=0.3, faults=[AdditiveFault(actuator=1, start=0.1)],
+                 delay=True, x0=np.r_[np.zeros(3), 1e-4 * np.ones(3)])
+    A, B, C = (np.asarray(m) for m in (Pd.A, Pd.B, Pd.C))
+    Bu = B[:, 1:]
+    x = np.r_[np.zeros(3), 1e-4 * np.ones(3)]
+    xf = np.zeros(F.nstates)
+    uprev = np.zeros(3)
+    Af, Bf, Cf, Df = (np.asarray(m) for m in (F.A, F.B, F.C, F.D))
+    for k in range(r.t.size):
+        y = C @ x
+        uc = -0.01 * y
+        p = np.array([0, 1.0 if r.t[k] >= 0.1 - 1e-12 else 0, 0])
+        ua = uprev + p
+        res = Cf @ xf + Df @ np.r_[uprev, y]  # the filter sees the command at the DAC
+        assert np.allclose(r.y[k], y, atol=1e-12) and np.allclose(r.u_applied[k], ua, atol=1e-12)
+        assert np.allclose(r.u_cmd[k], uprev, atol=1e-12)
+        assert np.allclose(r.residual_raw[k], res, atol=1e-9)
+        x = A @ x + Bu @ ua
+        xf = Af @ xf + Bf @ np.r_[uprev, y]
+        uprev = uc
+
+
+def test_fault_kinds_act_on_the_applied_signals():
+    P = beam(3)
+    faults = [Disconnect(actuator=0, start=0.05, stop=0.1), Stuck(actuator=1, value=0.3, start=0.05),
+              GainLoss(actuator=2, gain=0.25, start=0.02), SensorBias(sensor=1, bias=0.2, start=0.1),
+              SensorDropout(sensor=2, start=0.12, stop=0.14)]
+    r = simulate(P, velocity_library(3, G), None, duration=0.2, dt=DT, faults=faults,
+                 disturbance=Disturbance(rms=1.0), seed=0)
+    k = r.t >= 0.05 - 1e-12
+    on0 = k & (r.t < 0.1 - 1e-12)
+    assert np.all(r.u_applied[on0, 0] == 0) and np.any(r.u_cmd[on0, 0] != 0)
+    assert np.allclose(r.u_applied[~on0 & (r.t > 0.1), 0], r.u_cmd[~on0 & (r.t > 0.1), 0])
+    assert np.allclose(r.u_applied[k, 1], 0.3)
+    kg = r.t >= 0.02 - 1e-12
+    assert np.allclose(r.u_applied[kg, 2], 0.25 * r.u_cmd[kg, 2])
+    drop = (r.t >= 0.12 - 1e-12) & (r.t < 0.14 - 1e-12)
+    assert np.all(r.y[drop, 2] == 0) and np.any(r.y[~drop, 2] != 0)
+    # bias is measured (and fed back): y1 - bias continues the unbiased loop
+    assert np.allclose(r.fault_input[k, 1], 0.3 - r.u_cmd[k, 1])
+
+
+def test_plant_change_switches_the_model():
+    b = __import__("ftavc.models", fromlist=["preset"]).preset("m1", n_modes=3)
+    P = b.statespace()
+    P2 = b.with_point_mass(0.05, 0.7).statespace()
+    r = simulate(P, velocity_library(3, G), None, duration=0.3, dt=DT,
+                 faults=[PlantChange(plant=P2, start=0.1, name="mass")], x0=np.r_[np.zeros(3),
+                                                                               np.ones(3) * 1e-3])
+    r0 = simulate(P, velocity_library(3, G), None, duration=0.3, dt=DT,
+                  x0=np.r_[np.zeros(3), np.ones(3) * 1e-3])
+    k = int(round(0.1 / DT))
+    assert np.allclose(r.y[:k + 1], r0.y[:k + 1], rtol=0, atol=1e-12)
+    assert np.max(np.abs(r.y[k + 50:] - r0.y[k + 50:])) > 1e-3 * np.max(np.abs(r0.y))
+    assert r.meta["plants"] == ["nominal", "mass"]
+
+
+def test_same_seed_is_bit_identical_and_seeds_differ():
+    P = beam(3)
+    F = plain_bj(P)
+    sup = Supervisor(threshold=0.3, fault_names=["u1", "u2"])
+    kw = dict(duration=0.5, dt=DT, faults=[AdditiveFault(actuator=0, start=0.2)],
+              disturbance=Disturbance(rms=1.0), sensor_noise=SensorNoise(0.01))
+    a = simulate(P, velocity_library(3, G), F, sup, seed=7, **kw)
+    kw2 = {k: v for k, v in kw.items() if k != "dt"}
+    b = Simulator(P, velocity_library(3, G), F, sup, dt=DT).run(seed=7, **kw2)
+    c = simulate(P, velocity_library(3, G), F, sup, seed=8, **kw)
+    for name in ("y", "u_cmd", "u_applied", "residual_raw", "residual", "discrete", "mode"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert not np.array_equal(a.y, c.y)
+
+
+def test_nan_dropout_never_reaches_an_actuator():
+    P = beam(3)
+    F = plain_bj(P)
+    sup = Supervisor(threshold=0.3, fault_names=["u1", "u2"])
+    r = simulate(P, velocity_library(3, G), F, sup, duration=0.3, dt=DT,
+                 faults=[SensorDropout(sensor=0, value="nan", start=0.1, stop=0.2)],
+                 disturbance=Disturbance(rms=1.0), seed=0)
+    drop = (r.t >= 0.1 - 1e-12) & (r.t < 0.2 - 1e-12)
+    assert np.all(np.isnan(r.y[drop, 0])) and r.nonfinite_samples == drop.sum()
+    assert np.all(np.isfinite(r.u_cmd)) and np.all(np.isfinite(r.u_applied))
+    assert np.all(np.isfinite(r.residual))
+
+
+def test_scheduled_switches_override_the_supervisor():
+    P = beam(3)
+    F = plain_bj(P)
+    sup = Supervisor(threshold=0.3, fault_names=["u1", "u2"])
+    r = simulate(P, velocity_library(3, G), F, sup, duration=0.3, dt=DT,
+                 faults=[AdditiveFault(actuator=0, start=0.05)],
+                 mode_schedule=[(0.2, FaultMode((1,)))], seed=0)
+    assert r.mode_sequence() == ["none", "u2"]
+    assert r.switch_times[0] == pytest.approx(0.2)
+    assert r.discrete[-1, 0] == 1  # the supervisor still observes
+
+
+def test_errors_name_the_problem():
+    P = beam(3)
+    with pytest.raises(ModelError, match="dt"):
+        Simulator(P, velocity_library(3, G), None)
+    with pytest.raises(ScenarioError, match="actuator"):
+        simulate(P, velocity_library(3, G), None, duration=0.1, dt=DT,
+                 faults=[Disconnect(actuator=5)])
+    with pytest.raises(ScenarioError, match="no controller"):
+        simulate(P, {FaultMode(): velocity_library(3, G)[FaultMode()]}, plain_bj(P),
+                 Supervisor(threshold=0.01, fault_names=["u1", "u2"]), duration=0.3, dt=DT,
+                 faults=[AdditiveFault(actuator=0, start=0.05)])
+    bad = control.ss(-np.eye(2), np.ones((2, 1)), np.ones((1, 2)), 0, inputs=["z"])
+    with pytest.raises(ModelError, match="monitor input"):
+        simulate(P, velocity_library(3, G), bad, duration=0.1, dt=DT)

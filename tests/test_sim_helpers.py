@@ -1,0 +1,60 @@
+"""Shared builders for the simulation/supervisor tests (no tests here).
+
+``plain_bj`` is an independent first-order Beard-Jones filter (fault directions = the
+actuator columns b_i, ``L = (A B - B Lam)(C B)^-1``), used to test the engine without
+relying on ``ftavc.fdi``; ``velocity_library`` is a static velocity-feedback library
+(collocated, so every mode's continuous loop is stable).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import control
+import numpy as np
+
+from ftavc.models import input_indices, preset
+from ftavc.modes import all_modes
+
+
+def plain_bj(sys: control.StateSpace, lam: float = -200.0, monitored=(0, 1)) -> control.StateSpace:
+    A, B, C = (np.asarray(m) for m in (sys.A, sys.B, sys.C))
+    iu = input_indices(sys, "u")
+    Bu = B[:, iu]
+    m = len(iu)
+    CB = C @ Bu
+    Lam = lam * np.eye(m)
+    L = (A @ Bu - Bu @ Lam) @ np.linalg.inv(CB)
+    # unit DC gain in fault units: continuous -Lam (CB)^-1, discrete (I - Lam)(CB)^-1
+    S = (np.eye(m) - Lam) if sys.dt else -Lam
+    M = (S @ np.linalg.inv(CB))[list(monitored)]
+    k = len(monitored)
+    ins = [f"u{i + 1}" for i in range(m)] + [f"y{i + 1}" for i in range(C.shape[0])]
+    return control.ss(A - L @ C, np.hstack([Bu, L]), -M @ C,
+                      np.hstack([np.zeros((k, m)), M]), sys.dt if sys.dt else 0,
+                      inputs=ins, outputs=[f"f{i + 1}" for i in range(k)])
+
+
+def velocity_library(m: int, gain: float, monitored=(0, 1), dt=None) -> dict:
+    out = {}
+    for mode in all_modes(monitored):
+        K = gain * np.eye(m)
+        for a in mode.failed:
+            K[a, :] = 0
+        args = (np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), -K)
+        out[mode] = control.ss(*args, dt) if dt else control.ss(*args)
+    return out
+
+
+@lru_cache(maxsize=None)
+def beam(n_modes: int) -> control.StateSpace:
+    return preset("m1", n_modes=n_modes).statespace()
+
+
+def real_sof_library(P, monitored=(0, 1)):
+    """The issue-3 SOF library if it is available, else ``None``."""
+    try:
+        from ftavc.controllers import ControllerLibrary  # noqa: F401
+    except ImportError:
+        return None
+    return None

@@ -1,0 +1,126 @@
+"""Supervisor kernel: conditioning, thresholds, hysteresis, debounce, policies."""
+
+import numpy as np
+import pytest
+
+from ftavc.exceptions import ModelError
+from ftavc.modes import FaultMode
+from ftavc.supervisor import Conditioning, Probing, Supervisor, thresholds_from_nominal
+
+DT = 1e-3
+
+
+def run(sup, raw, names=("u1", "u2")):
+    st = sup.bind(list(names), raw.shape[1]).new_state(DT)
+    n = raw.shape[0]
+    c = np.zeros((n, raw.shape[1]))
+    b = np.zeros((n, raw.shape[1]), np.int8)
+    m = np.zeros(n, np.int64)
+    pos, switches = 0, []
+    while pos < n:
+        i = st.scan(raw[pos:], c[pos:], b[pos:], m[pos:])
+        if i < 0:
+            break
+        switches.append((pos + i + 1, st.mode))
+        pos += i + 1
+    return c, b, m, switches
+
+
+NOCOND = Conditioning(dc_block_hz=None, lowpass_hz=None, rms_time=1e-9)
+
+
+def test_debounce_delays_detection_by_exactly_n_samples():
+    raw = np.zeros((200, 2))
+    raw[50:, 0] = 2.0
+    sup = Supervisor(threshold=1.0, debounce=0.010, conditioning=NOCOND)
+    c, b, m, sw = run(sup, raw)
+    assert np.allclose(c[:, 0], np.abs(raw[:, 0]))  # no conditioning -> |r|
+    assert np.flatnonzero(b[:, 0])[0] == 59  # 10 samples above threshold: 50..59
+    assert sw == [(60, FaultMode((0,)))]
+    assert m[59] == 0 and m[60] == 1
+
+
+def test_short_spike_is_rejected_by_debounce():
+    raw = np.zeros((100, 2))
+    raw[20:25, 1] = 5.0
+    _, b, _, sw = run(Supervisor(threshold=1.0, debounce=0.010, conditioning=NOCOND), raw)
+    assert not b.any() and sw == []
+
+
+def test_hysteresis_and_clear_debounce():
+    raw = np.zeros((400, 2))
+    raw[10:100, 0] = 2.0
+    raw[100:200, 0] = 0.7  # between threshold_off (0.5) and threshold (1): stays set
+    raw[200:400, 0] = 0.1
+    sup = Supervisor(threshold=1.0, hysteresis=0.5, debounce=0.001, clear_debounce=0.02,
+                     conditioning=NOCOND)
+    _, b, _, sw = run(sup, raw)
+    assert b[150, 0] == 1
+    assert np.flatnonzero(b[:, 0] == 0)[np.flatnonzero(b[:, 0] == 0) > 100][0] == 219
+    assert [s[1].name for s in sw] == ["u1", "none"]
+
+
+def test_latch_never_clears_and_mode_is_union_of_bits():
+    raw = np.zeros((300, 2))
+    raw[10:50, 0] = 3.0
+    raw[100:150, 1] = 3.0
+    sup = Supervisor(threshold=1.0, policy="latch", conditioning=NOCOND)
+    _, b, m, sw = run(sup, raw)
+    assert [s[1].name for s in sw] == ["u1", "u1+u2"]
+    assert m[-1] == 3 and b[-1].tolist() == [1, 1]
+
+
+def test_probe_release_needs_the_clean_dwell():
+    raw = np.zeros((1000, 2))
+    raw[10:100, 0] = 3.0
+    raw[100:300, 0] = 0.8  # answers the dither: above release threshold 0.5
+    raw[300:420, 0] = 0.1  # clean for 120 ms < dwell 200 ms... then a blip
+    raw[420:425, 0] = 0.9
+    raw[425:, 0] = 0.1
+    sup = Supervisor(threshold=1.0, policy="probe", conditioning=NOCOND,
+                     probing=Probing(dwell=0.2, release_threshold=0.5))
+    _, b, _, sw = run(sup, raw)
+    assert [s[1].name for s in sw] == ["u1", "none"]
+    assert sw[1][0] == 425 + 200  # released exactly one dwell after the last blip
+
+
+def test_dc_block_removes_random_walk_but_frozen_baseline_keeps_a_step():
+    rng = np.random.default_rng(0)
+    n = 60_000
+    walk = np.cumsum(rng.standard_normal(n)) * 0.01  # ~2.4 after 60 s
+    raw = np.c_[walk, walk]
+    cond = Conditioning(dc_block_hz=0.5, lowpass_hz=None, rms_time=0.02)
+    c, b, _, _ = run(Supervisor(threshold=1e9, conditioning=cond), raw)
+    assert np.max(np.abs(walk)) > 1.0
+    # high-passed walk = Ornstein-Uhlenbeck, std sqrt(0.01^2/DT / (2 w_c)) = 0.126
+    sd = np.sqrt(0.01**2 / DT / (4 * np.pi * 0.5))
+    assert c[1000:, 0].max() < 4 * sd < 0.5 * np.max(np.abs(walk))
+    # a 1.0 step, declared, is held by the frozen baseline for 20 s; clears after removal
+    step = np.zeros((30_000, 2))
+    step[5_000:25_000, 0] = 1.0
+    c, b, _, sw = run(Supervisor(threshold=0.5, conditioning=cond), step)
+    assert c[24_000, 0] == pytest.approx(1.0, rel=0.03)  # eroded only until declared
+    assert [s[1].name for s in sw] == ["u1", "none"]
+    assert 25_000 < sw[1][0] < 25_200
+    # without freezing the DC block erodes it: e^{-2 pi 0.5 t}
+    cond2 = Conditioning(dc_block_hz=0.5, lowpass_hz=None, rms_time=0.02, freeze_baseline=False)
+    c, _, _, _ = run(Supervisor(threshold=0.5, conditioning=cond2), step)
+    # envelope of v = e^{-w_c t}: EMA of v^2 (rate 2 w_c) lags by 1/sqrt(1 - 2 w_c tau)
+    expect = np.exp(-2 * np.pi * 0.5 * 1.0) / np.sqrt(1 - 2 * np.pi * 0.02)
+    assert c[5_000 + 1000, 0] == pytest.approx(expect, rel=0.02)
+
+
+def test_bad_parameters_raise():
+    with pytest.raises(ModelError):
+        Supervisor(threshold=1.0, policy="sometimes")
+    with pytest.raises(ModelError):
+        Supervisor(threshold=[1.0, 2.0, 3.0]).bind(["u1", "u2"], 2)
+    with pytest.raises(ModelError, match="actuator"):
+        Supervisor(threshold=1.0).bind(["f1", "f2"], 2)
+    assert Supervisor(threshold=1.0, actuators=[2, 0]).bind(["f1", "f2"], 2).actuators == [2, 0]
+
+
+def test_thresholds_from_nominal():
+    r = np.array([[0.1, 0.2], [0.3, -0.1], [5.0, 5.0]])
+    assert np.allclose(thresholds_from_nominal(r[:2], margin=2.0), [0.6, 0.4])
+    assert np.allclose(thresholds_from_nominal(r, margin=1.0, skip=2), [5.0, 5.0])
