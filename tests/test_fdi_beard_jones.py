@@ -15,6 +15,7 @@ import pytest
 import slycot
 
 from ftavc.exceptions import DetectabilityError, ModelError
+from ftavc.modes import FaultMode
 from ftavc.fdi import (
     BeardJonesFilter,
     DetectabilityReport,
@@ -23,6 +24,7 @@ from ftavc.fdi import (
 )
 from ftavc.models import (
     add_antialiasing,
+    add_noise_inputs,
     discretize,
     input_indices,
     modal_reduction,
@@ -241,17 +243,29 @@ def test_antialiased_models(plants):
     rep = analyze_detectability(sys, [0, 1])
     assert rep.detection_orders == [5, 5] and rep.rank_CF == 2
     assert any("detection order 5" in m for m in rep.messages)
+    # experimental higher-order detection space span{f, A f, .., A^4 f}: the invariance
+    # holds, and whatever the eigenvalue sensitivity does is reported, never hidden
     bj = design_beard_jones(sys, [0, 1], higher_order=True)
     assert bj.detection_eigenvalues.size == 10
     assert bj.info["invariance_residual"] < 1e-9
-    y = _simulate_fault(sys, bj, 1, 0.4)
-    assert abs(y[1, -1] - 1.0) < 0.02 and abs(y[0, -1]) < 0.01
-    # discrete, 3 modes: C Gamma != 0, an ordinary first-order design
-    sysd = discretize(add_antialiasing(preset("m1", n_modes=3).statespace(), 600.0, 4), DT)
-    bjd = design_beard_jones(sysd, [0, 1])
-    assert bjd.analysis.detection_orders == [1, 1]
+    n_bad = int(np.sum(np.linalg.eigvals(bj.filter.A).real > -bj.analysis.marginal_tol))
+    assert n_bad <= bj.fixed_classification.count("marginal") + bj.fixed_classification.count(
+        "unstable") or "warning_eigenvalues" in bj.info
+    assert "stable" not in bj.fixed_classification
+    # discrete at 5 kHz: C Gamma != 0 but tiny against the gain it calls for; the design
+    # refuses with the reason instead of returning a filter built on rank-decision noise
+    from ftavc.exceptions import DesignError
+
+    sysd = discretize(sys, DT)
+    assert analyze_detectability(sysd, [0, 1]).detection_orders == [1, 1]
+    with pytest.raises(DesignError, match="close to rank deficient"):
+        design_beard_jones(sysd, [0, 1])
+    # at 1 kHz the same filtered model gives an ordinary first-order design
+    sys1k = discretize(sys, 1e-3)
+    bjd = design_beard_jones(sys1k, [0, 1])
     assert bjd.info["invariance_residual"] < 1e-9
-    y = _simulate_fault(sysd, bjd, 0, 0.25)
+    assert bjd.fixed_classification == ["marginal", "marginal"]
+    y = _simulate_fault(sys1k, bjd, 0, 0.3)
     assert abs(y[0, -1] - 1.0) < 0.02 and abs(y[1, -1]) < 0.01
 
 
@@ -267,7 +281,8 @@ def test_explicit_vectors_are_first_class(plants):
     assert c.fault_names == ["dA1", "v2"]
     # a direction that is not an input column (e.g. a column of Delta A)
     rng = np.random.default_rng(0)
-    v = rng.standard_normal(sys.nstates)
+    v = np.zeros(sys.nstates)  # a force-like direction [0; w], as Delta K q enters
+    v[sys.nstates // 2:] = rng.standard_normal(sys.nstates // 2) * np.abs(F[:, 0]).max()
     d = design_beard_jones(sys, [v, F[:, 1]], eigenvalues=[-30.0, -40.0])
     A, C = np.asarray(sys.A), np.asarray(sys.C)
     Fv = np.column_stack([v, F[:, 1]])
@@ -313,10 +328,13 @@ def test_weights_are_exposed(plants):
     b = design_beard_jones(sys, [0, 1], r=1e-3)
     assert b.info["invariance_residual"] < 1e-9
     assert b.info["max_movable"] < a.info["max_movable"]  # cheaper "control": faster
-    Q = np.eye(sys.nstates)
-    c = design_beard_jones(sys, [0, 1], Q=Q, R=np.eye(3))
-    np.testing.assert_allclose(c.Q, Q)
+    # weights given explicitly (model coordinates / sensor space) = the scalar defaults
+    c = design_beard_jones(sys, [0, 1], Q=2.0 * a.Q, R=a.R)
+    q2 = design_beard_jones(sys, [0, 1], q=2.0)
+    np.testing.assert_allclose(c.Q, 2.0 * a.Q)
+    np.testing.assert_allclose(c.gain, q2.gain, rtol=1e-8, atol=1e-8 * np.abs(q2.gain).max())
     assert c.info["invariance_residual"] < 1e-9
+    assert not np.allclose(c.gain, a.gain)
 
 
 def test_errors(plants):
@@ -370,3 +388,30 @@ def test_analysis_report_numbers(plants):
     )
     assert rep.invariant_zeros.size == 2 and np.all(np.abs(rep.invariant_zeros) < 1e-6)
     assert rep.unobservable_modes.size == 0
+
+
+def test_noise_inputs_are_not_filter_inputs_and_faultmode_accepted(plants):
+    noisy = add_noise_inputs(plants["m1-3-ct"], 0.01)
+    bj = design_beard_jones(noisy, FaultMode((0, 2)))
+    assert bj.fault_names == ["u1", "u3"]
+    assert list(bj.monitor.input_labels) == ["d", "u1", "u2", "u3", "y1", "y2", "y3"]
+    ref = design_beard_jones(plants["m1-3-ct"], [0, 2])
+    np.testing.assert_allclose(bj.gain, ref.gain, rtol=1e-12)
+    # a known command on u2 (not monitored) must not leak into the fault components
+    sys = plants["m1-3-ct"]
+    A, B, C = (np.asarray(m) for m in (sys.A, sys.B, sys.C))
+    col = input_indices(sys, "u")[1]
+    mon = bj.monitor
+    labels = list(mon.input_labels)
+    iu2 = labels.index("u2")
+    iy = [labels.index(lab) for lab in sys.output_labels]
+    Am, Bm, Cm, Dm = (np.asarray(m) for m in (mon.A, mon.B, mon.C, mon.D))
+    n = A.shape[0]
+    comb = control.ss(
+        np.block([[A, np.zeros((n, Am.shape[0]))], [Bm[:, iy] @ C, Am]]),
+        np.vstack([B[:, [col]], Bm[:, [iu2]]]), np.hstack([Dm[:, iy] @ C, Cm]), Dm[:, [iu2]],
+    )
+    t = np.linspace(0, 0.5, 2001)
+    u = np.sin(2 * np.pi * 20 * t)[None, :]
+    y = control.forced_response(comb, T=t, U=u).outputs
+    assert np.max(np.abs(y)) < 1e-8

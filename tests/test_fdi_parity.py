@@ -301,3 +301,90 @@ def test_observer_library_with_controller_library(plant):
         _, r = run(plant, clib[m], lib[m].monitor, t, p=p)
         np.testing.assert_allclose(r[:, 0], z_step(t - 0.5) * (t >= 0.5), atol=1e-6)
         assert np.max(np.abs(r[:, 1])) < 1e-6
+
+
+# ----------------------------------------------------------------------- parity space
+def test_parity_space_structured_isolation(plant):
+    from ftavc.fdi.parity import design_parity_space
+
+    sysd = discretize(plant, DT)
+    g = design_parity_space(sysd, [0, 1], window=6, decouple=["u3"])
+    assert g.monitor.input_labels == ["u1", "u2", "u3", "d", "y1", "y2", "y3"]
+    assert g.null_dimension == [5, 5]  # p(s+1) - n - 2 s (D = 0: rank T_f = s)
+    np.testing.assert_allclose(g.isolation, [[1, 0, 0], [0, 1, 0]], atol=1e-6)
+    # left null space property, independently: v O = 0
+    Phi, C = np.asarray(sysd.A), np.asarray(sysd.C)
+    O = np.vstack([C @ np.linalg.matrix_power(Phi, i) for i in range(7)])
+    for v in g.vectors:
+        assert np.linalg.norm(v @ O) < 1e-9 * np.linalg.norm(O) * np.linalg.norm(v)
+    Kd = control.ss([], [], [], -0.2 * np.eye(3), DT)
+    t = np.arange(0, 0.05, DT)
+    p = np.zeros((t.size, 3))
+    k0 = 50
+    p[k0:, 1] = 1.0
+    p[k0 + 20:, 2] = 0.5  # decoupled u3 fault
+    d = np.sin(2 * np.pi * 30 * t)
+    L = fault_loop(sysd, Kd, g.monitor)
+    r = simulate_lti(L, t, np.column_stack([d, p, np.zeros((t.size, 3))]))[:, 6:]
+    want = np.zeros(t.size)
+    want[k0:k0 + 8] = g.step_response[1, :8]
+    np.testing.assert_allclose(r[:, 1], want, atol=1e-6)
+    assert np.max(np.abs(r[:, 0])) < 1e-6
+    # the DC zero at z = 1: a step fault is only a transient of s samples
+    assert abs(g.step_response[1, -1]) < 1e-6
+    with pytest.raises(DesignError, match="longer window"):
+        design_parity_space(sysd, [0, 1], window=1)
+    with pytest.raises(ModelError, match="discrete"):
+        design_parity_space(plant, [0, 1])
+
+
+def test_twenty_mode_plant():
+    """The 20-mode beam (|CB| ~ 5e4, |A| ~ 1e8): same exactness, same DC zeros."""
+    P20 = preset("m1", n_modes=20).statespace()
+    g = design_parity(P20, [0, 1])
+    assert g.is_stable and g.info["property_error"] < 1e-8
+    assert np.sum(np.abs(g.zeros) < 1e-6 * np.max(np.abs(g.zeros))) == 3
+    assert np.max(g.zeros[np.abs(g.zeros) > 1].real) < 0  # collocated: minimum phase
+    t = np.arange(0, 0.6, DT)
+    p = np.zeros((t.size, 3))
+    p[t >= 0.1, 0] = 1.0
+    _, r = run(P20, velocity_feedback(k=0.01), g.monitor, t,
+               d=np.sin(2 * np.pi * 40 * t), p=p)
+    np.testing.assert_allclose(r[:, 0], z_step(t - 0.1) * (t >= 0.1), atol=1e-6)
+    assert np.max(np.abs(r[:, 1])) < 1e-6
+
+
+def test_generator_simulate_on_recorded_signals(plant):
+    """ParityGenerator.simulate on recorded (label -> samples) data == the exact loop."""
+    g = design_parity(plant, [0, 1], controller=velocity_feedback())
+    t = np.arange(0, 1.0, DT)
+    p = np.zeros((t.size, 3))
+    p[t >= 0.3, 1] = 1.0
+    L = control.c2d(fault_loop(plant, velocity_feedback(), g.monitor), DT)
+    out = simulate_lti(L, t, np.column_stack([np.zeros(t.size), p, np.zeros((t.size, 3))]))
+    y = out[:, :3]
+    # y sampled from a continuous loop is not piecewise constant: ZOH error O(dt)
+    r = g.simulate(t, {"d": np.zeros(t.size), "y1": y[:, 0], "y2": y[:, 1], "y3": y[:, 2]})
+    np.testing.assert_allclose(r, out[:, 6:], atol=0.02)
+    with pytest.raises(ModelError, match="missing"):
+        g.simulate(t, {"y1": y[:, 0]})
+
+
+def test_noise_inputs_are_ignored(plant):
+    from ftavc.models import add_noise_inputs
+
+    g = design_parity(add_noise_inputs(plant, 1e-3), [0, 1])
+    assert g.monitor.input_labels == ["u1", "u2", "u3", "d", "y1", "y2", "y3"]
+    assert g.decoupled == ["u3"]
+
+
+def test_discrete_closed_loop_and_shared_library(plant):
+    sysd = discretize(plant, DT)
+    Kd = control.ss([], [], [], -0.05 * np.eye(3), DT)
+    g = design_parity(sysd, [0, 1], controller=Kd)
+    assert g.dt == DT and g.is_stable and g.info["property_error"] < 1e-8
+    modes = all_modes([0, 1])
+    lib = ObserverLibrary(plant, {m: velocity_feedback(m) for m in modes}, closed_loop=False)
+    assert lib.faults == (0, 1)
+    assert all(lib[m] is lib[modes[0]] for m in modes)  # one open-loop generator
+    assert lib[modes[0]].monitor.input_labels[:3] == ["u1", "u2", "u3"]

@@ -80,6 +80,16 @@ def test_noise_figure_2_10_still_isolates(setup, config):
     assert perf.probability_of_detection.tolist() == [1.0, 1.0]
     assert perf.isolation_rate.tolist() == [1.0, 1.0]
     assert perf.false_alarms.sum() == 0
+    peak = r_clean.max(axis=0)
+    if config == "second_order":
+        # robust: both thresholds well below the noise-free residual peak
+        assert np.all(cal.thresholds < 0.7 * peak)
+    else:
+        # first-order target: u1 has margin, but the u2 threshold for a 5 % false-alarm
+        # probability lies ABOVE the noise-free peak (~1.0 vs 0.85): u2 is detected only
+        # with the help of the noise -- not robust (reported in docs/parity.md)
+        assert cal.thresholds[0] < 0.9 * peak[0]
+        assert cal.thresholds[1] > peak[1]
     # delays: the first-order rise through thresholds of ~0.3..1.0 fault units
     assert np.all(perf.median_delay < 0.1) and np.all(perf.p95_delay < 0.2)
 

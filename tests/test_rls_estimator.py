@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from test_rls_helpers import beams, cached_record, closed_loop_record
+from scipy.linalg import expm
 
 from ftavc.exceptions import DesignError, ModelError
 from ftavc.fdi import ContinuousRLS, DiscreteRLS
 from ftavc.fdi.rls import ModalRegressionModel, _filter_matrix, weighted_gramian
 from ftavc.models import preset
+from test_rls_helpers import beams, cached_record, closed_loop_record
 
 HOLD = {"d": "zoh"}  # the disturbance drive is piecewise constant in the record
 
@@ -22,12 +23,13 @@ def test_weighted_gramian_against_quadrature():
     h1, h2 = rng.standard_normal((2, A.shape[0]))
     h, alpha = 1e-3, 3.0
     W = weighted_gramian(A, np.outer(h1, h2), h, alpha)
-    taus = np.linspace(0, h, 4001)
-    from scipy.linalg import expm
-
-    vals = [np.exp(-alpha * (h - s)) * (h1 @ expm(A * s) @ x0) * (h2 @ expm(A * s) @ x0)
-            for s in taus]
-    ref = np.trapezoid(vals, taus)
+    steps = 4000
+    E = expm(A * h / steps)
+    x, vals = x0.copy(), []
+    for i in range(steps + 1):
+        vals.append(np.exp(-alpha * (h - i * h / steps)) * (h1 @ x) * (h2 @ x))
+        x = E @ x
+    ref = np.trapezoid(vals, dx=h / steps)
     assert x0 @ W @ x0 == pytest.approx(ref, rel=1e-6)
 
 
@@ -45,7 +47,8 @@ def test_regression_identity_holds_for_true_parameters():
     assert np.all(ratio < 2e-3), ratio
     # and a wrong parameter leaves a large error
     e_bad = z - np.einsum("tni,ni->tn", phi, th * np.array([1.0, 1.02]))
-    assert np.all(np.sqrt(np.mean(e_bad[k:] ** 2, axis=0)) > 5 * np.sqrt(np.mean(e[k:] ** 2, axis=0)))
+    rms = np.sqrt(np.mean(e[k:] ** 2, axis=0))
+    assert np.all(np.sqrt(np.mean(e_bad[k:] ** 2, axis=0)) > 5 * rms)
 
 
 def test_information_form_solves_eq_6_8():

@@ -9,7 +9,7 @@ on the disturbance drive and the sensor noise), with the plant switched at
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import scipy.linalg as sla
@@ -26,7 +26,7 @@ def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray
     return E[:n, :n], E[:n, n:]
 
 
-@lru_cache(maxsize=None)
+@cache
 def beams() -> tuple:
     b = preset("m1", n_modes=3)
     bm = b.with_point_mass(0.1 * b.beam.mass, b.beam.length / 2)
@@ -72,7 +72,7 @@ def closed_loop_record(
     return {"t": t, "dt": dt, "y": Y, "inputs": np.column_stack([d, U]), "noise_rms": level}
 
 
-@lru_cache(maxsize=None)
+@cache
 def cached_record(kind: str, duration: float = 4.0, seed: int = 0) -> dict:
     b, bm = beams()
     if kind == "nominal":

@@ -4,7 +4,6 @@ import control
 import numpy as np
 import pytest
 import scipy.signal as sig
-from test_sim_helpers import beam, plain_bj, velocity_library
 
 from ftavc.exceptions import ModelError, ScenarioError
 from ftavc.models import discretize, input_indices
@@ -24,6 +23,7 @@ from ftavc.simulation import (
     simulate,
 )
 from ftavc.supervisor import Supervisor
+from test_sim_helpers import beam, plain_bj, velocity_library
 
 DT = 2e-4
 G = 0.5
@@ -104,8 +104,10 @@ def test_sampled_data_loop_with_delay_matches_a_hand_written_recursion():
 
 def test_fault_kinds_act_on_the_applied_signals():
     P = beam(3)
-    faults = [Disconnect(actuator=0, start=0.05, stop=0.1), Stuck(actuator=1, value=0.3, start=0.05),
-              GainLoss(actuator=2, gain=0.25, start=0.02), SensorBias(sensor=1, bias=0.2, start=0.1),
+    faults = [Disconnect(actuator=0, start=0.05, stop=0.1),
+              Stuck(actuator=1, value=0.3, start=0.05),
+              GainLoss(actuator=2, gain=0.25, start=0.02),
+              SensorBias(sensor=1, bias=0.2, start=0.1),
               SensorDropout(sensor=2, start=0.12, stop=0.14)]
     r = simulate(P, velocity_library(3, G), None, duration=0.2, dt=DT, faults=faults,
                  disturbance=Disturbance(rms=1.0), seed=0)
@@ -191,3 +193,58 @@ def test_errors_name_the_problem():
     bad = control.ss(-np.eye(2), np.ones((2, 1)), np.ones((1, 2)), 0, inputs=["z"])
     with pytest.raises(ModelError, match="monitor input"):
         simulate(P, velocity_library(3, G), bad, duration=0.1, dt=DT)
+
+
+def _dynamic_library(m, gain, wc=200.0, monitored=(0, 1)):
+    """Low-passed velocity feedback per mode: x' = -wc x + wc y, u = -gain x (rows zeroed)."""
+    from ftavc.modes import all_modes
+
+    out = {}
+    for mode in all_modes(monitored):
+        K = gain * np.eye(m)
+        for a in mode.failed:
+            K[a, :] = 0
+        out[mode] = control.ss(-wc * np.eye(m), wc * np.eye(m), -K, np.zeros((m, m)))
+    return out
+
+
+@pytest.mark.parametrize("rule", ["reset", "keep", "bumpless"])
+def test_controller_initialisation_rules_on_a_switch(rule):
+    P = beam(3)
+    lib = _dynamic_library(3, 0.5)
+    sched = [(0.1, FaultMode((0,)))]
+    r = simulate(P, lib, None, duration=0.2, dt=DT, disturbance=Disturbance(rms=1.0), seed=0,
+                 mode_schedule=sched, controller_init=rule)
+    k = int(round(0.1 / DT))
+    before, after = r.u_cmd[k - 1, 1:], r.u_cmd[k, 1:]
+    if rule == "reset":
+        assert np.allclose(after, 0.0, atol=1e-12)  # zero state, static part is 0
+    elif rule == "bumpless":
+        # new state reproduces the last command of the still-working actuators
+        assert np.allclose(after, before, rtol=0.05, atol=1e-6 * np.abs(before).max())
+    else:  # keep: same state and same C rows for u2, u3 -> as if nothing had switched
+        r0 = simulate(P, lib, None, duration=0.2, dt=DT, disturbance=Disturbance(rms=1.0),
+                      seed=0)
+        assert np.allclose(after, r0.u_cmd[k, 1:], rtol=1e-9, atol=0)
+    assert np.all(r.u_cmd[k:, 0] == 0)
+
+
+def test_mode_dependent_monitor_library():
+    P = beam(3)
+    F = plain_bj(P)
+    F2 = plain_bj(P, lam=-50.0)
+    lib = velocity_library(3, G)
+    from ftavc.modes import all_modes
+
+    same = {m: F for m in all_modes((0, 1))}
+    kw = dict(duration=0.3, dt=DT, disturbance=Disturbance(rms=1.0), seed=2,
+              mode_schedule=[(0.1, FaultMode((0,)))])
+    a = simulate(P, lib, F, **kw)
+    b = simulate(P, lib, same, **kw)
+    assert np.allclose(a.residual_raw, b.residual_raw, rtol=0, atol=1e-12)
+    other = dict(same)
+    other[FaultMode((0,))] = F2
+    c = simulate(P, lib, other, **kw)
+    k = int(round(0.1 / DT))
+    assert np.allclose(c.residual_raw[:k], a.residual_raw[:k], rtol=0, atol=1e-12)
+    assert not np.allclose(c.residual_raw[k + 10:], a.residual_raw[k + 10:])

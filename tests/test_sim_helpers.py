@@ -8,7 +8,7 @@ relying on ``ftavc.fdi``; ``velocity_library`` is a static velocity-feedback lib
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import control
 import numpy as np
@@ -46,7 +46,7 @@ def velocity_library(m: int, gain: float, monitored=(0, 1), dt=None) -> dict:
     return out
 
 
-@lru_cache(maxsize=None)
+@cache
 def beam(n_modes: int) -> control.StateSpace:
     return preset("m1", n_modes=n_modes).statespace()
 

@@ -70,18 +70,23 @@ def test_latch_never_clears_and_mode_is_union_of_bits():
     assert m[-1] == 3 and b[-1].tolist() == [1, 1]
 
 
-def test_probe_release_needs_the_clean_dwell():
-    raw = np.zeros((1000, 2))
-    raw[10:100, 0] = 3.0
-    raw[100:300, 0] = 0.8  # answers the dither: above release threshold 0.5
-    raw[300:420, 0] = 0.1  # clean for 120 ms < dwell 200 ms... then a blip
-    raw[420:425, 0] = 0.9
-    raw[425:, 0] = 0.1
-    sup = Supervisor(threshold=1.0, policy="probe", conditioning=NOCOND,
-                     probing=Probing(dwell=0.2, release_threshold=0.5))
-    _, b, _, sw = run(sup, raw)
+def test_probe_release_uses_the_dither_lock_in_and_the_clean_dwell():
+    n = 3000
+    t = np.arange(n) * DT
+    dither = 0.4 * np.sin(2 * np.pi * 25.0 * t)
+    raw = np.zeros((n, 2))
+    raw[10:100, 0] = 3.0  # detection
+    raw[100:1000, 0] = 2.0 - dither[100:1000]  # removed + disconnected: answers the dither
+    raw[1000:, 0] = 2.0  # reconnected: a constant (drifted) offset, no dither response
+    sup = Supervisor(threshold=1.0, policy="probe", conditioning=Conditioning(lowpass_hz=None),
+                     probing=Probing(amplitude=0.4, dwell=0.2, frequency_hz=25.0))
+    c, b, _, sw = run(sup, raw)
     assert [s[1].name for s in sw] == ["u1", "none"]
-    assert sw[1][0] == 425 + 200  # released exactly one dwell after the last blip
+    # released one dwell (+ lock-in settling) after the dither response stopped, not before
+    assert 1000 + 200 <= sw[1][0] < 1000 + 320
+    assert np.all(b[100:1000, 0] == 1)
+    # the offset left over at release is forgotten (baseline re-anchored): no re-detection
+    assert b[-1, 0] == 0 and c[-1, 0] < 0.05
 
 
 def test_dc_block_removes_random_walk_but_frozen_baseline_keeps_a_step():

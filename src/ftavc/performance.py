@@ -289,6 +289,7 @@ def calibrate_thresholds(
     seed: int = 0,
     fault_names: Sequence[str] | None = None,
     seeds: Iterable[int] | int | None = None,
+    pot_quantile: float = 0.99,
 ) -> ThresholdCalibration:
     """Per-residual thresholds meeting a false-alarm target, from fault-free runs.
 
@@ -307,9 +308,14 @@ def calibrate_thresholds(
     window : float
         Block length (s) of the block maxima. It should be long against the residual's
         correlation time, so that one block holds at most one alarm cluster.
-    method : {"gev", "empirical"}
+    method : {"gev", "empirical", "pot"}
         ``"gev"``: GEV quantile (L-moments) of the block maxima; ``"empirical"``: their
-        empirical quantile (raises when the data do not resolve the target).
+        empirical quantile (raises when the data do not resolve the target); ``"pot"``:
+        peaks over threshold -- the episodes of ``|r_j| > u0`` (``u0`` the
+        ``pot_quantile`` of ``|r_j|``) are the alarm onsets at ``u0``; their peak excesses
+        are fitted with a generalised Pareto law (L-moments) and the level whose onset
+        rate ``lambda_u0 P(peak > c)`` meets the target is returned (the GEV threshold
+        stays in ``info["gev_thresholds"]`` as a cross-check).
     split : {"equal"}
         The target is shared equally by the ``k`` residuals (Bonferroni).
     settle : float
@@ -324,8 +330,8 @@ def calibrate_thresholds(
     """
     if (false_alarm_rate_per_hour is None) == (false_alarm_probability is None):
         raise ModelError("give exactly one of false_alarm_rate_per_hour, false_alarm_probability")
-    if method not in ("gev", "empirical"):
-        raise ModelError(f"method must be 'gev' or 'empirical', got {method!r}")
+    if method not in ("gev", "empirical", "pot"):
+        raise ModelError(f"method must be 'gev', 'empirical' or 'pot', got {method!r}")
     if split != "equal":
         raise ModelError(f"split must be 'equal', got {split!r}")
     arrays, dt = _nominal_arrays(nominal_residuals, dt, seeds)
@@ -397,8 +403,35 @@ def calibrate_thresholds(
             thr[j] = float(gev_isf(p_j[j], *par))
         else:
             thr[j] = float(np.quantile(allmax[:, j], 1 - p_j[j]))
+    pot_info: dict[str, Any] = {}
+    if method == "pot":
+        thr_gev = thr.copy()
+        hours_run = [a.shape[0] * dt / HOUR for a in arrays]
+        lam_j = target_rate / k
+        pot_par = []
+        for j in range(k):
+            u0 = float(np.quantile(np.concatenate([np.abs(a[:, j]) for a in arrays]),
+                                   pot_quantile))
+            peaks = [_episode_peaks(np.abs(a[:, j]), u0) for a in arrays]
+            thr[j], par = _pot_level(peaks, hours_run, u0, lam_j)
+            pot_par.append(par)
+        pot_info = {"pot": pot_par, "gev_thresholds": thr_gev}
     # bootstrap over runs
     ci = np.full((k, 2), np.nan)
+    if n_bootstrap > 0 and len(maxima) >= 3 and method == "pot":
+        rng = np.random.default_rng(seed)
+        boot = np.full((n_bootstrap, k), np.nan)
+        for j in range(k):
+            u0 = pot_info["pot"][j]["u0"]
+            peaks = [_episode_peaks(np.abs(a[:, j]), u0) for a in arrays]
+            for b in range(n_bootstrap):
+                pick = rng.integers(0, len(arrays), len(arrays))
+                try:
+                    boot[b, j] = _pot_level([peaks[i] for i in pick],
+                                            [hours_run[i] for i in pick], u0, lam_j)[0]
+                except ModelError:
+                    pass
+        ci = np.nanpercentile(boot, [2.5, 97.5], axis=0).T
     if n_bootstrap > 0 and len(maxima) >= 3 and method == "gev":
         rng = np.random.default_rng(seed)
         boot = np.empty((n_bootstrap, k))
@@ -426,9 +459,45 @@ def calibrate_thresholds(
         n_windows=int(n_win), hours=float(hours), gev=gev, empirical_quantile=emp,
         resolved=bool(resolved), observed_alarms=obs, observed_rate_per_hour=obs_rate,
         rate_upper_95_per_hour=upper, threshold_ci=ci, statement=stmt,
-        info={"dt": dt, "settle": settle, "split": split, "cluster_size": cluster,
+        info={"dt": dt, "settle": settle, "split": split, "cluster_size": cluster, **pot_info,
               "window_probability_per_residual": p_j},
     )
+
+
+def _episode_peaks(x: np.ndarray, u0: float) -> np.ndarray:
+    """Peak of each contiguous excursion of ``x`` above ``u0``."""
+    idx = np.flatnonzero(x > u0)
+    if idx.size == 0:
+        return np.zeros(0)
+    starts = np.flatnonzero(np.diff(np.r_[-2, idx]) > 1)
+    return np.maximum.reduceat(x[idx], starts)
+
+
+def _pot_level(peaks: Sequence[np.ndarray], hours: Sequence[float], u0: float,
+               rate: float) -> tuple[float, dict[str, float]]:
+    """Level with episode-onset rate ``rate`` per hour from a GPD fit of the peak excesses."""
+    y = np.concatenate(list(peaks)) - u0 if peaks else np.zeros(0)
+    H = float(np.sum(hours))
+    if y.size < 10 or np.ptp(y) == 0:
+        raise ModelError(f"peaks over threshold needs >= 10 excursions above {u0:.4g}, got "
+                         f"{y.size}; lower pot_quantile or give more data")
+    ys = np.sort(y)
+    n = ys.size
+    l1 = ys.mean()
+    l2 = 2 * np.sum(np.arange(n) / (n - 1) * ys) / n - l1
+    kk = l1 / l2 - 2.0  # Hosking's shape (scipy genpareto c = -kk)
+    alpha = l1 * (1 + kk)
+    lam0 = n / H
+    if rate >= lam0:
+        level = u0  # the target is met below u0 already: do not go lower than u0
+    elif abs(kk) < 1e-9:
+        level = u0 + alpha * math.log(lam0 / rate)
+    else:
+        level = u0 + alpha / kk * (1 - (rate / lam0) ** kk)
+        if kk > 0:
+            level = min(level, u0 + alpha / kk)  # bounded tail: its end point
+    return float(level), {"u0": u0, "episodes": int(n), "rate_u0_per_hour": lam0,
+                          "shape_c": -kk, "scale": alpha}
 
 
 def _nominal_arrays(data: Any, dt: float | None, seeds) -> tuple[list[np.ndarray], float]:

@@ -35,24 +35,109 @@ from .supervisor.core import Supervisor, scan_kernel
 __all__ = ["FaultTolerantRuntime"]
 
 
-@numba.njit(cache=True, nogil=True)
-def _fused_step(M, x, y, d, q, out):  # pragma: no cover - compiled
-    nx = x.size
-    ny = y.size
-    nd = d.size
-    nq = q.size
-    rows = M.shape[0]
-    for i in range(rows):
-        s = 0.0
+# Packed buffers (few arguments -> low call overhead):
+#   Ib (int64): [nx, my, nd, mu, kz, rows, hold, k, n_guarded, n_out_guard, _,
+#                guarded(my), bits(kz), mode_rec(1), istate(3 kz), mode_arr(2), ipar(4),
+#                act_bits(kz)]
+#   Fb (float): [x(nx), yg(my), ylast(my), d(nd), qamp(mu), out(rows), r(kz), c(kz),
+#                fstate(9 kz), fpar(8), th(4 kz), wdt]
+_IH = 11
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _fused_product(M, x, yg, dv, qamp, s, out):  # pragma: no cover - compiled
+    """``out = M [x; y; d; qamp s]`` (reassociation allowed: SIMD; NaN semantics kept)."""
+    nx, ny, nd, nq = x.size, yg.size, dv.size, qamp.size
+    for i in range(M.shape[0]):
+        acc = 0.0
         for j in range(nx):
-            s += M[i, j] * x[j]
+            acc += M[i, j] * x[j]
         for j in range(ny):
-            s += M[i, nx + j] * y[j]
+            acc += M[i, nx + j] * yg[j]
         for j in range(nd):
-            s += M[i, nx + ny + j] * d[j]
+            acc += M[i, nx + ny + j] * dv[j]
         for j in range(nq):
-            s += M[i, nx + ny + nd + j] * q[j]
-        out[i] = s
+            acc += M[i, nx + ny + nd + j] * qamp[j] * s
+        out[i] = acc
+
+
+@numba.njit(cache=True, nogil=True)
+def _rt_step(M, Fb, Ib, y, d):  # pragma: no cover - compiled
+    """Guard -> fused controller/filter product -> supervisor -> state update."""
+    nx, ny, nd, nq, kz, rows = Ib[0], Ib[1], Ib[2], Ib[3], Ib[4], Ib[5]
+    hold = Ib[6] == 1
+    o = 0
+    x = Fb[o:o + nx]
+    o += nx
+    yg = Fb[o:o + ny]
+    o += ny
+    ylast = Fb[o:o + ny]
+    o += ny
+    dv = Fb[o:o + nd]
+    o += nd
+    qamp = Fb[o:o + nq]
+    o += nq
+    out = Fb[o:o + rows]
+    o += rows
+    r = Fb[o:o + kz].reshape((1, kz))
+    o += kz
+    c = Fb[o:o + kz].reshape((1, kz))
+    o += kz
+    fstate = Fb[o:o + 9 * kz].reshape((9, kz))
+    o += 9 * kz
+    fpar = Fb[o:o + 8]
+    o += 8
+    th = Fb[o:o + 4 * kz].reshape((4, kz))
+    o += 4 * kz
+    wdt = Fb[o]
+    p = _IH
+    guarded = Ib[p:p + ny]
+    p += ny
+    b = Ib[p:p + kz].reshape((1, kz))
+    p += kz
+    m = Ib[p:p + 1]
+    p += 1
+    istate = Ib[p:p + 3 * kz].reshape((3, kz))
+    p += 3 * kz
+    mode_arr = Ib[p:p + 2]
+    p += 2
+    ipar = Ib[p:p + 4]
+    p += 4
+    act_bits = Ib[p:p + kz]
+    for i in range(ny):
+        v = y[i]
+        if np.isfinite(v):
+            yg[i] = v
+            ylast[i] = v
+            guarded[i] = 0
+        else:
+            yg[i] = ylast[i] if hold else 0.0
+            guarded[i] = 1
+            Ib[8] += 1
+    for i in range(nd):
+        v = d[i]
+        if np.isfinite(v):
+            dv[i] = v
+        else:
+            dv[i] = 0.0
+            Ib[8] += 1
+    s = np.sin(wdt * Ib[7])
+    _fused_product(M, x, yg, dv, qamp, s, out)
+    for i in range(kz):
+        r[0, i] = out[nq + i]
+    sw = scan_kernel(r, fstate, istate, mode_arr, fpar, ipar, th, act_bits, False, c, b, m)
+    for i in range(nx):
+        x[i] = out[nq + kz + i]
+    bad = False
+    for i in range(nq):
+        if not np.isfinite(out[i]):
+            bad = True
+    if bad:
+        for i in range(nq):
+            out[i] = 0.0
+        Ib[9] += 1
+    Ib[7] += 1
+    return sw
 
 
 class FaultTolerantRuntime:
@@ -85,7 +170,9 @@ class FaultTolerantRuntime:
         if not isinstance(F, control.StateSpace):
             raise ModelError("monitor must be a StateSpace or have .monitor")
         if F.nstates and not is_discrete(F):
-            raise ModelError("the runtime needs a discrete monitor (design it on discretize(sys, dt))")
+            raise ModelError(
+                "the runtime needs a discrete monitor (design it on discretize(sys, dt))"
+            )
         fdt = float(F.dt) if is_discrete(F) and F.dt is not True else None
         if dt is None:
             dt = fdt
@@ -117,10 +204,6 @@ class FaultTolerantRuntime:
                 raise ModelError(f"monitored actuator {a} exceeds the {self.mu} actuators")
             self._amp[a] = self.bound.dither_amplitude[c]
         self.sup = self.bound.new_state(self.dt, initial_mode)
-        self._r = np.zeros((1, self.kz))
-        self._c = np.zeros((1, self.kz))
-        self._b = np.zeros((1, self.kz), dtype=np.int8)
-        self._m = np.zeros(1, dtype=np.int64)
         self.reset(initial_mode)
 
     # ------------------------------------------------------------------ setup
@@ -184,23 +267,60 @@ class FaultTolerantRuntime:
     def reset(self, mode: FaultMode | None = None) -> None:
         """Zero all states, counters and the supervisor; start in ``mode``."""
         mode = mode or FaultMode()
-        self.sup.reset(mode)
         self._mode = mode
-        M, nk, nf = self._fused(mode)
-        self._M, self._nk = M, nk
-        self.x = np.zeros(nk + nf)
-        self._out = np.zeros(M.shape[0])
-        self._ylast = np.zeros(self.my)
-        self._d0 = np.zeros(self.nd)
-        self._q = np.zeros(self.mu)
-        self.k = 0
-        self.nonfinite_count = 0
-        self.output_guard_count = 0
-        self.last_guarded = np.zeros(self.my, dtype=bool)
-        self.residual_raw = np.zeros(self.kz)
-        self.residual = np.zeros(self.kz)
-        self.discrete = np.zeros(self.kz, dtype=np.int8)
         self.n_switches = 0
+        self._pack(mode, x=None, keep_counters=False)
+        self.sup.reset(mode)
+
+    def _pack(self, mode: FaultMode, x, keep_counters: bool) -> None:
+        """(Re)build the packed buffers for ``mode``, carrying supervisor state over."""
+        M, nk, nf = self._fused(mode)
+        nx, my, nd, mu, kz, rows = nk + nf, self.my, self.nd, self.mu, self.kz, M.shape[0]
+        old = getattr(self, "_Fb", None)
+        sup = self.sup
+        Fb = np.zeros(nx + 2 * my + nd + mu + rows + 2 * kz + 9 * kz + 8 + 4 * kz + 1)
+        Ib = np.zeros(_IH + my + kz + 1 + 3 * kz + 2 + 4 + kz, dtype=np.int64)
+        Ib[:7] = [nx, my, nd, mu, kz, rows, int(self.nan_policy == "hold")]
+        o = 0
+        views = {}
+        for name, size in (("x", nx), ("yg", my), ("ylast", my), ("d", nd), ("qamp", mu),
+                           ("out", rows), ("r", kz), ("c", kz), ("fstate", 9 * kz),
+                           ("fpar", 8), ("th", 4 * kz), ("wdt", 1)):
+            views[name] = Fb[o:o + size]
+            o += size
+        p = _IH
+        for name, size in (("guarded", my), ("bits", kz), ("m", 1), ("istate", 3 * kz),
+                           ("mode_arr", 2), ("ipar", 4), ("act_bits", kz)):
+            views[name] = Ib[p:p + size]
+            p += size
+        views["fstate"][:] = sup.fstate.ravel()
+        views["fpar"][:] = sup.fpar
+        views["th"][:] = sup.th.ravel()
+        views["wdt"][0] = 2 * np.pi * self._freq * self.dt
+        views["istate"][:] = sup.istate.ravel()
+        views["mode_arr"][:] = sup.mode_arr
+        views["ipar"][:] = sup.ipar
+        views["act_bits"][:] = sup.act_bits
+        views["qamp"][:] = self._mode_amp(mode)
+        if old is not None and keep_counters:
+            views["ylast"][:] = self._ylast
+            views["c"][:] = self._c.ravel()
+            views["bits"][:] = self._b.ravel()
+            Ib[7:10] = self._Ib[7:10]
+        if x is not None:
+            views["x"][:] = x
+        sup.fstate = views["fstate"].reshape(9, kz)
+        sup.istate = views["istate"].reshape(3, kz)
+        sup.mode_arr = views["mode_arr"]
+        self._M, self._nk, self._Fb, self._Ib = M, nk, Fb, Ib
+        self.x = views["x"]
+        self._ylast = views["ylast"]
+        self._r = views["r"].reshape(1, kz)
+        self._c = views["c"].reshape(1, kz)
+        self._b = views["bits"].reshape(1, kz)
+        self._guarded = views["guarded"]
+        self._out = views["out"]
+        self._dbuf = np.zeros(nd)
 
     # ------------------------------------------------------------------ step
     @property
@@ -209,60 +329,68 @@ class FaultTolerantRuntime:
 
     def step(self, y, d=None) -> np.ndarray:
         """One control sample: sensors ``y`` (and known disturbance ``d``) -> commands."""
-        y = np.asarray(y, dtype=float).reshape(-1)
-        if y.size != self.my:
-            raise ModelError(f"y must have {self.my} entries, got {y.size}")
-        bad = ~np.isfinite(y)
-        if bad.any():
-            y = y.copy()
-            y[bad] = self._ylast[bad] if self.nan_policy == "hold" else 0.0
-            self.nonfinite_count += int(bad.sum())
-        self.last_guarded = bad
-        self._ylast = y
-        if self.nd:
-            dv = self._d0 if d is None else np.asarray(d, dtype=float).reshape(-1)
+        y = np.asarray(y, dtype=float)
+        if y.shape != (self.my,):
+            y = y.reshape(-1)
+            if y.size != self.my:
+                raise ModelError(f"y must have {self.my} entries, got {y.size}")
+        dv = self._dbuf
+        if d is not None and self.nd:
+            dv = np.asarray(d, dtype=float).reshape(-1)
             if dv.size != self.nd:
                 raise ModelError(f"d must have {self.nd} entries, got {dv.size}")
-            if not np.all(np.isfinite(dv)):
-                dv = np.where(np.isfinite(dv), dv, 0.0)
-                self.nonfinite_count += 1
-        else:
-            dv = self._d0
-        if self._probe and self._mode.failed:
-            s = np.sin(2 * np.pi * self._freq * self.k * self.dt)
-            self._q[:] = 0.0
-            for a in self._mode.failed:
-                if a < self.mu:
-                    self._q[a] = self._amp[a] * s
-        elif self._q.any():
-            self._q[:] = 0.0
-        out = self._out
-        _fused_step(self._M, self.x, y, dv, self._q, out)
-        mu, kz = self.mu, self.kz
-        u = out[:mu].copy()
-        self._r[0] = out[mu:mu + kz]
-        sw = scan_kernel(self._r, self.sup.fstate, self.sup.istate, self.sup.mode_arr,
-                         self.sup.fpar, self.sup.ipar, self.sup.th, self.sup.act_bits, False,
-                         self._c, self._b, self._m)
-        self.x[:] = out[mu + kz:]
-        self.residual_raw = self._r[0].copy()
-        self.residual = self._c[0].copy()
-        self.discrete = self._b[0].copy()
+        sw = _rt_step(self._M, self._Fb, self._Ib, y, dv)
+        u = self._out[:self.mu].copy()
         if sw >= 0:
             self._switch(self.sup.mode)
-        self.k += 1
-        if not np.all(np.isfinite(u)):
-            u[:] = 0.0
-            self.output_guard_count += 1
         return u
 
+    @property
+    def k(self) -> int:
+        """Samples processed since the last reset."""
+        return int(self._Ib[7])
+
+    @property
+    def last_guarded(self) -> np.ndarray:
+        """Which sensor samples of the last step were replaced by the guard."""
+        return self._guarded.astype(bool)
+
+    @property
+    def nonfinite_count(self) -> int:
+        """Sensor/disturbance samples replaced by the guard so far."""
+        return int(self._Ib[8])
+
+    @property
+    def output_guard_count(self) -> int:
+        """Steps whose command was non-finite and replaced by zeros."""
+        return int(self._Ib[9])
+
+    @property
+    def residual_raw(self) -> np.ndarray:
+        return self._r[0].copy()
+
+    @property
+    def residual(self) -> np.ndarray:
+        """Continuous residual of the last step."""
+        return self._c[0].copy()
+
+    @property
+    def discrete(self) -> np.ndarray:
+        return self._b[0].copy()
+
+    def _mode_amp(self, mode: FaultMode) -> np.ndarray:
+        amp = np.zeros(self.mu)
+        if self._probe:
+            for a in mode.failed:
+                if a < self.mu:
+                    amp[a] = self._amp[a]
+        return amp
+
     def _switch(self, new: FaultMode) -> None:
-        M, nk, nf = self._fused(new)
+        _, nk, _ = self._fused(new)
         xk = self.x[:self._nk]
         xf = self.x[self._nk:]
         xk2 = xk if (self.controller_init == "keep" and nk == self._nk) else np.zeros(nk)
-        self.x = np.concatenate([xk2, xf])
-        self._M, self._nk = M, nk
-        self._out = np.zeros(M.shape[0])
         self._mode = new
         self.n_switches += 1
+        self._pack(new, x=np.concatenate([xk2, xf]), keep_counters=True)

@@ -38,11 +38,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 def print_result(res) -> int:
     s = res.summary
     verdict = "PASS" if res.passed else "FAIL"
-    print(f"study {s['study']}: claim {verdict} ({s['runtime_s']:.1f} s)")
+    dev = s["claim"].get("failed_known_deviations", [])
+    extra = f"; {len(dev)} failed check(s) are known deviations from the dissertation" if dev \
+        else ""
+    print(f"study {s['study']}: claim {verdict} ({s['runtime_s']:.1f} s{extra})")
     for c in s["claim"]["checks"]:
         mark = "PASS" if c["passed"] else "FAIL"
         req = c.get("required_from", c.get("required"))
-        print(f"  [{mark}] {c['metric']} = {_short(c.get('measured'))} {c['op']} {_short(req)}")
+        note = "  (known deviation)" if c.get("deviation") and not c["passed"] else ""
+        print(f"  [{mark}] {c['metric']} = {_short(c.get('measured'))} {c['op']} "
+              f"{_short(req)}{note}")
     print(f"wrote {res.out / 'report.html'} and {len(res.files) - 1} other files in {res.out}")
     return 0 if res.passed else 1
 

@@ -209,6 +209,41 @@ class _Problem:
         X = np.linalg.solve(ev.Re, ev.G)
         return -0.5 * np.linalg.solve(ev.M, X.T).T
 
+    def hessian(self, ev: _Eval) -> np.ndarray:
+        """Exact Hessian of ``J`` in ``vec(K)`` (row-major), from the differentiated
+        Lyapunov equations (two extra solves per entry of ``K``, same Schur factor)."""
+        assert ev.pair is not None and ev.P is not None and ev.L is not None
+        A, B, C, R = self.A, self.B, self.C, self.R
+        K, P, L, M, Re = ev.K, ev.P, ev.L, ev.M, ev.Re
+        m, p = K.shape
+        Ac = self.closed(K)
+        RKC = R @ K @ C
+        cols = []
+        for idx in range(m * p):
+            i, j = divmod(idx, p)
+            dAc = -np.outer(B[:, i], C[j, :])
+            dQ = np.outer(C[j, :], RKC[i, :])
+            dQ = dQ + dQ.T
+            Delta = np.zeros((m, p))
+            Delta[i, j] = 1.0
+            if self.discrete:
+                X = dAc @ L @ Ac.T
+                dL = ev.pair.covariance(X + X.T)
+                Y = dAc.T @ P @ Ac
+                dP = ev.pair.cost_matrix(Y + Y.T + dQ)
+                dG = (B.T @ dP @ B @ K @ M + Re @ (Delta @ M + K @ C @ dL @ C.T)
+                      - B.T @ dP @ A @ L @ C.T - B.T @ P @ A @ dL @ C.T)
+            else:
+                X = dAc @ L
+                dL = ev.pair.covariance(X + X.T)
+                Y = dAc.T @ P
+                dP = ev.pair.cost_matrix(Y + Y.T + dQ)
+                dG = (R @ (Delta @ M + K @ C @ dL @ C.T) - B.T @ dP @ L @ C.T
+                      - B.T @ P @ dL @ C.T)
+            cols.append(2.0 * dG.ravel())
+        H = np.column_stack(cols)
+        return (H + H.T) / 2
+
     def residuals(self, ev: _Eval) -> dict[str, float]:
         Ac = self.closed(ev.K)
         CK = ev.K @ self.C
@@ -344,6 +379,63 @@ def _stabilise(prob: _Problem, E: np.ndarray | None) -> np.ndarray:
     )
 
 
+# --------------------------------------------------------------------------- steps
+def _newton_direction(prob: _Problem, ev: _Eval) -> np.ndarray | None:
+    """Newton direction from the exact Hessian, if it is positive definite."""
+    H = prob.hessian(ev)
+    g = ev.G.ravel()
+    try:
+        c = sla.cho_factor(H, check_finite=False)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    d = -sla.cho_solve(c, g, check_finite=False)
+    if not np.all(np.isfinite(d)) or float(g @ d) >= 0:
+        return None
+    return d.reshape(ev.K.shape)
+
+
+def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand: bool,
+                 newton: bool) -> tuple[_Eval | None, float]:
+    """Backtracking Armijo search on the cost, unstable trials rejected.
+
+    Returns the accepted iterate (cost never above the current one) and the step.
+    For a Newton step whose decrease is below the cost's rounding level, the full
+    step is accepted when the cost does not rise and the gradient falls.
+    """
+    slope = float(np.sum(ev.G * d))
+    if slope >= 0:
+        return None, 0.0
+    alpha = 1.0
+    first: _Eval | None = None
+    while alpha >= 1e-12:
+        trial = prob.evaluate(ev.K + alpha * d, grad=False)
+        if alpha == 1.0:
+            first = trial
+        if trial is not None and trial.J <= ev.J + c1 * alpha * slope:
+            break
+        alpha *= 0.5 if trial is not None else 0.25
+        if newton and alpha < 1e-3:
+            trial = None
+            break
+    else:
+        trial = None
+    if trial is None:
+        if newton and first is not None and first.J <= ev.J:
+            prob.gradient(first)
+            if first.rel < ev.rel:
+                return first, 1.0
+        return None, 0.0
+    if expand and alpha == 1.0:  # longer steps while the cost keeps falling
+        a2 = 2.0
+        while a2 <= 16.0:
+            nxt = prob.evaluate(ev.K + a2 * d, grad=False)
+            if nxt is None or nxt.J >= trial.J:
+                break
+            trial, alpha = nxt, a2
+            a2 *= 2.0
+    return trial, alpha
+
+
 # --------------------------------------------------------------------------- main
 def output_feedback(
     sys: control.StateSpace,
@@ -406,7 +498,8 @@ def output_feedback(
     """
     t0 = time.perf_counter()
     opts = {"tol": 1e-7, "max_iter": 2000, "max_time": None, "step": "line_search",
-            "relax": 1.0, "c1": 1e-4}
+            "relax": 1.0, "c1": 1e-4,
+            "newton": True, "newton_switch": 1.0}
     unknown = set(options) - set(opts)
     if unknown:
         raise ModelError(f"unknown output_feedback option(s): {sorted(unknown)}")
@@ -452,7 +545,7 @@ def output_feedback(
             "through the closed loop; use a positive definite X0"
         )
     record["initial_cost"] = ev.J
-    costs, rels, alphas = [ev.J], [ev.rel], []
+    costs, rels, alphas, kinds = [ev.J], [ev.rel], [], []
     stop = "max_iter reached"
     it = 0
     c1 = float(opts["c1"])
@@ -474,34 +567,25 @@ def output_feedback(
                 break
             ev = new
             alphas.append(float(opts["relax"]))
+            kinds.append("fixed")
         else:
-            slope = float(np.sum(ev.G * d))
-            if slope >= 0:
-                stop = "direction is not a descent direction (rounding level)"
-                it -= 1
-                break
-            alpha, acc = 1.0, None
-            while alpha >= 1e-12:
-                trial = prob.evaluate(ev.K + alpha * d, grad=False)
-                if trial is not None and trial.J <= ev.J + c1 * alpha * slope:
-                    acc = trial
-                    break
-                alpha *= 0.5 if trial is not None else 0.25
+            acc, alpha, kind = None, 0.0, "anderson-moore"
+            if opts["newton"] and ev.rel <= opts["newton_switch"]:
+                dn = _newton_direction(prob, ev)
+                if dn is not None:
+                    acc, alpha = _line_search(prob, ev, dn, c1, expand=False, newton=True)
+                    kind = "newton"
+            if acc is None:
+                kind = "anderson-moore"
+                acc, alpha = _line_search(prob, ev, d, c1, expand=True, newton=False)
             if acc is None:
                 stop = "line search found no decrease (cost at rounding level)"
                 it -= 1
                 break
-            if alpha == 1.0:  # expansion: longer steps while the cost keeps falling
-                a2 = 2.0
-                while a2 <= 16.0:
-                    trial = prob.evaluate(ev.K + a2 * d, grad=False)
-                    if trial is None or trial.J >= acc.J:
-                        break
-                    acc, alpha = trial, a2
-                    a2 *= 2.0
             prob.gradient(acc)
             ev = acc
             alphas.append(alpha)
+            kinds.append(kind)
         costs.append(ev.J)
         rels.append(ev.rel)
     else:
@@ -514,6 +598,7 @@ def output_feedback(
         "rel_gradient": float(ev.rel),
         "rel_gradient_history": [float(r) for r in rels],
         "step_lengths": alphas,
+        "step_kinds": kinds,
         "converged": bool(ev.rel <= opts["tol"]),
         "stop_reason": stop,
         "closed_loop_poles": poles,

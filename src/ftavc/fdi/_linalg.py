@@ -71,6 +71,8 @@ def observable_split(
         return 0, np.eye(0)
     if p == 0 or not np.any(C):
         return 0, np.eye(n)
+    if p == 1:
+        return _observable_split_single(A, C, tol)
     # a scalar output scaling does not change the unobservable subspace; make |C| = |A|
     # so that SLICOT's rank tolerance n^2 eps max(|A|, |C|) is not set by sensor units
     nA = np.linalg.norm(A, 1)
@@ -82,6 +84,29 @@ def observable_split(
     ncont = int(out[2])
     Z = np.asarray(out[5])
     return ncont, Z
+
+
+def _observable_split_single(A: np.ndarray, c: np.ndarray, tol: float) -> tuple[int, np.ndarray]:
+    """Single-output staircase: Householder ``H c^T = |c| e1``, then the Hessenberg form of
+    ``H A^T H`` (LAPACK ``gehrd`` keeps ``e1``); the first negligible subdiagonal entry
+    ends the observable (Krylov) part. Same rank test as SLICOT (``n^2 eps |A|``)."""
+    n = A.shape[0]
+    v = np.array(c, float).ravel()
+    nv = np.linalg.norm(v)
+    alpha = -np.copysign(nv, v[0]) if v[0] != 0 else -nv
+    u = v.copy()
+    u[0] -= alpha
+    nu = np.linalg.norm(u)
+    H = np.eye(n) if nu == 0 else np.eye(n) - 2.0 * np.outer(u, u) / nu**2
+    At = H @ A.T @ H
+    Hs, Q1 = sla.hessenberg(At, calc_q=True)
+    Z = H @ Q1
+    nA = max(np.linalg.norm(A, 1), np.finfo(float).tiny)
+    tl = tol if tol > 0 else n * n * np.finfo(float).eps * nA
+    sub = np.abs(np.diag(Hs, -1))
+    small = np.flatnonzero(sub <= tl)
+    nobs = int(small[0]) + 1 if small.size else n
+    return nobs, Z
 
 
 def invariant_zeros(

@@ -463,6 +463,8 @@ def _parse_faults(
         )
 
     items: list[Any]
+    if hasattr(faults, "failed") and not isinstance(faults, (str, np.ndarray)):
+        faults = list(faults.failed)  # a FaultMode: its failed actuators
     if isinstance(faults, np.ndarray) and faults.ndim == 2 and faults.dtype.kind in "fc":
         items = [faults[:, j] for j in range(faults.shape[1])]
         if faults.shape[0] != n:
@@ -478,7 +480,9 @@ def _parse_faults(
         try:
             items = list(faults)
         except TypeError as exc:
-            raise ModelError(f"faults must be a list of fault specifications, got {faults!r}") from exc
+            raise ModelError(
+                f"faults must be a list of fault specifications, got {faults!r}"
+            ) from exc
     if not items:
         raise ModelError("faults: at least one fault direction is needed")
 
@@ -648,18 +652,27 @@ def _detection_order(As: np.ndarray, Cs: np.ndarray, f: np.ndarray, tol: float) 
     return 0
 
 
-def _origin_zero_count(As: np.ndarray, Fs: np.ndarray, Cs: np.ndarray, discrete: bool) -> int:
-    """``k - rank G_F(origin)``: zeros of (A, F, C) at ``s = 0`` (``z = 1``), if A has none."""
-    n, k = Fs.shape
+def _dc_gain(
+    As: np.ndarray, Fs: np.ndarray, Cs: np.ndarray, discrete: bool
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(G_F(origin), X)`` with ``X = (-A)^-1 F`` (``(I - A)^-1 F``), or None if singular."""
+    n = As.shape[0]
     M = (np.eye(n) - As) if discrete else -As
     try:
-        cond = np.linalg.cond(M)
-        if not np.isfinite(cond) or cond > 1e13:
-            return 0
         X = np.linalg.solve(M, Fs)
     except np.linalg.LinAlgError:
-        return 0
-    G0 = Cs @ X
+        return None
+    if not np.all(np.isfinite(X)):
+        return None
+    res = np.linalg.norm(M @ X - Fs) / max(np.linalg.norm(M) * np.linalg.norm(X), 1e-300)
+    if res > 1e-8:
+        return None
+    return Cs @ X, X
+
+
+def _origin_zero_count(G0: np.ndarray, X: np.ndarray, Cs: np.ndarray) -> int:
+    """``k - rank G_F(origin)``: zeros of (A, F, C) at ``s = 0`` (``z = 1``)."""
+    k = G0.shape[1]
     scale = np.linalg.norm(Cs, 2) * np.linalg.norm(X, 2)
     if scale == 0:
         return 0
@@ -670,8 +683,8 @@ def _origin_zero_count(As: np.ndarray, Fs: np.ndarray, Cs: np.ndarray, discrete:
 def _default_marginal_tol(As: np.ndarray, discrete: bool) -> float:
     if discrete:
         return 1e-8
-    rho = float(np.max(np.abs(np.linalg.eigvals(As)))) if As.size else 1.0
-    return float(np.sqrt(np.finfo(float).eps) * max(1.0, rho))
+    # sqrt(eps) times the size of the balanced A (its 1-norm bounds the spectral radius)
+    return float(np.sqrt(np.finfo(float).eps) * max(1.0, np.linalg.norm(As, 1)))
 
 
 def _analyze_model(
@@ -717,17 +730,22 @@ def _analyze_model(
         messages.append(f"{k} faults but only {p} outputs: at most {p} can be separated")
     zeros = invariant_zeros(As, Fs, Cs)
     zeros_i = [invariant_zeros(As, Fs[:, [i]], Cs) for i in range(k)]
-    n_obs, Z = observable_split(As, Cs)
-    if n_obs < n:
-        Zu = Z[:, n_obs:]
-        unobs = np.sort_complex(np.linalg.eigvals(Zu.T @ As @ Zu).astype(complex))
-    else:
-        unobs = np.zeros(0, complex)
+    # unobservable modes of (C, A) are invariant zeros of (A, F, C) (output-decoupling
+    # zeros): test each zero by PBH instead of a full staircase
+    unobs_l = []
+    nAs = max(np.linalg.norm(As), np.finfo(float).tiny)
+    Cn = Cs * (nAs / max(np.linalg.norm(Cs), np.finfo(float).tiny))
+    for z in zeros:
+        smin = np.linalg.svd(np.vstack([As - z * np.eye(n), Cn]), compute_uv=False)[-1]
+        if smin <= 1e-9 * nAs:
+            unobs_l.append(z)
+    unobs = np.sort_complex(np.asarray(unobs_l, complex))
     # structural zeros at the origin (s = 0 / z = 1): k - rank G_F(origin). Strain-rate
     # sensing gives G_F(0) = 0, i.e. one zero per fault; make sure none is lost to the
     # rank decisions of the zero computation and that none is ever called stable.
     origin = 1.0 if discrete else 0.0
-    n_origin = _origin_zero_count(As, Fs, Cs, discrete)
+    dc = _dc_gain(As, Fs, Cs, discrete)
+    n_origin = 0 if dc is None else _origin_zero_count(dc[0], dc[1], Cs)
     near = np.abs(zeros - origin) <= max(mtol, 1e-6 * max(1.0, float(np.max(np.abs(zeros)))
                                                     if zeros.size else 1.0))
     if near.sum() < n_origin:
@@ -741,7 +759,7 @@ def _analyze_model(
     fixed_cls = classify(zeros, discrete, mtol)
     fixed_cls = ["marginal" if (nr and c == "stable") else c for nr, c in zip(near, fixed_cls)]
     for i in range(k):
-        n_o = _origin_zero_count(As, Fs[:, [i]], Cs, discrete)
+        n_o = 0 if dc is None else _origin_zero_count(dc[0][:, [i]], dc[1][:, [i]], Cs)
         have = int(np.sum(np.abs(zeros_i[i] - origin) <= max(mtol, 1e-6)))
         if have < n_o:
             zeros_i[i] = np.sort_complex(
@@ -781,7 +799,9 @@ def _analyze_model(
         marginal_tol=mtol, messages=messages,
     )
     rep.n_origin_zeros = n_origin
-    work = {"s": s, "As": As, "Cs": Cs, "Fs": Fs, "orders": orders, "cf_ratio": cf_ratio}
+    work = {
+        "s": s, "As": As, "Cs": Cs, "Fs": Fs, "orders": orders, "cf_ratio": cf_ratio, "dc": dc,
+    }
     return rep, work
 
 
@@ -1070,7 +1090,9 @@ def design_beard_jones(
             )
     n_unst = rep.fixed_classification.count("unstable")
     if n_unst and not allow_unstable_fixed:
-        bad = [z for z, c in zip(rep.fixed_eigenvalues, rep.fixed_classification) if c == "unstable"]
+        bad = [
+            z for z, c in zip(rep.fixed_eigenvalues, rep.fixed_classification) if c == "unstable"
+        ]
         raise DetectabilityError(
             f"{n_unst} fixed eigenvalue(s) of A - L'C are unstable "
             f"({', '.join(_fmt_c(z) for z in bad)}): invariant zeros of (A, F, C) that no gain "
@@ -1126,18 +1148,30 @@ def design_beard_jones(
     L_s = targets @ CFp  # eq. 3-17 / 4-10
     Af = As - L_s @ Cs
     U2 = U[:, k:]
-    Qw, _ = np.linalg.qr(Wt, mode="complete")
     nw = Wt.shape[1]
-    Qc = Qw[:, nw:]
+    # zero directions at the origin (strain-rate sensing): x0 = (-A)^-1 F u0 (continuous) or
+    # (I - A)^-1 F u0 (discrete) with G_F(origin) u0 = 0. span{W, x0} is A_f-invariant and
+    # lies in ker C_f, so it is split off exactly, before any rank decision.
+    Xz = np.zeros((n, 0))
+    dc = work.get("dc")
+    if rep.n_origin_zeros and dc is not None and all(o == 1 for o in orders):
+        G0, X0 = dc
+        _, sv0, V0t = np.linalg.svd(G0)
+        Xz = X0 @ V0t[k - rep.n_origin_zeros:].T
+    Qw, _ = np.linalg.qr(np.hstack([Wt, Xz]), mode="complete")
+    nz0 = Xz.shape[1]
+    Qz = Qw[:, nw:nw + nz0]
+    Qc = Qw[:, nw + nz0:]
+    nw_split = nw + nz0
     A22 = Qc.T @ Af @ Qc
     C2r = U2.T @ Cs
     C22 = C2r @ Qc
-    n_obs, Z = observable_split(A22, C22) if C2r.shape[0] else (0, np.eye(n - nw))
+    n_obs, Z = observable_split(A22, C22) if C2r.shape[0] else (0, np.eye(n - nw_split))
     # The unobservable part of (A_f, C_f) beyond span(W) must hold the invariant zeros of
     # (A, F, C). On large reduced/identified models a zero that is only approximately at
     # s = 0 can pass SLICOT's default rank test as (weakly) observable; then raise the
     # rank tolerance step by step until the staircase finds the predicted zeros.
-    expected_obs = n - nw - rep.fixed_eigenvalues.size
+    expected_obs = n - nw - rep.fixed_eigenvalues.size  # fixed_eigenvalues include the nz0
     stair_tol = 0.0
     if C2r.shape[0] and n_obs > expected_obs >= 0:
         scale = max(np.linalg.norm(A22, 1), 1e-300)
@@ -1168,7 +1202,8 @@ def design_beard_jones(
     if n_obs > 0:
         Ao0 = Wo.T @ Af @ Wo
         Co0 = U2.T @ Cs @ Wo
-        Con = Co0 * (np.linalg.norm(Ao0, 2) / max(np.linalg.norm(Co0, 2), 1e-300))
+        nAo = np.linalg.norm(Ao0)
+        Con = Co0 * (nAo / max(np.linalg.norm(Co0), 1e-300))
         ev0 = np.linalg.eigvals(Ao0)
         cls0 = classify(ev0, discrete, 10 * rep.marginal_tol)
         weak = []
@@ -1177,7 +1212,7 @@ def design_beard_jones(
                 continue
             pbh = np.linalg.svd(
                 np.vstack([Ao0 - lam * np.eye(n_obs), Con]), compute_uv=False
-            )[-1] / max(np.linalg.norm(Ao0, 2), 1e-300)
+            )[-1] / max(nAo, 1e-300)
             if pbh < 1e-7:
                 weak.append(lam)
         if weak and len(weak) < n_obs:
@@ -1196,7 +1231,9 @@ def design_beard_jones(
                     Wo = Wo @ Uo
                     n_obs -= sdim
                     n_weak = sdim
-    fixed_actual = np.sort_complex(np.linalg.eigvals(Wu.T @ Af @ Wu).astype(complex))
+    fixed_actual = np.sort_complex(np.concatenate([
+        np.linalg.eigvals(Qz.T @ Af @ Qz), np.linalg.eigvals(Wu.T @ Af @ Wu)
+    ]).astype(complex))
     # weights
     if Q is None:
         Qs = float(q) * np.eye(n)
@@ -1275,8 +1312,21 @@ def design_beard_jones(
         for j in np.argsort(np.abs(fixed_actual - origin))[:n_origin]:
             if fixed_cls[j] == "stable":
                 fixed_cls[j] = "marginal"
+    # the same eigenvalues seen in the full matrix G (they can differ from the block
+    # eigenvalues when G is far from normal): classify each fixed one by the worse of the two
+    rank_cls = {"stable": 0, "marginal": 1, "unstable": 2}
+    used = np.zeros(eig_all.size, bool)
+    for j, z in enumerate(fixed_actual):
+        d = np.abs(eig_all - z)
+        d[used] = np.inf
+        jj = int(np.argmin(d))
+        used[jj] = True
+        c_full = classify(eig_all[jj:jj + 1], discrete, mtol)[0]
+        if rank_cls[c_full] > rank_cls[fixed_cls[j]]:
+            fixed_cls[j] = c_full
     expected = np.concatenate([delta.astype(complex), fixed_actual, movable])
     consistency = match_count(expected, eig_all, 1e-4)
+    n_bad_full = int(np.sum(np.array(classify(eig_all, discrete, mtol)) != "stable"))
     max_mov = stability_margin(movable, discrete)
     if any(c != "stable" for c in mov_cls):
         raise DesignError(
@@ -1337,6 +1387,7 @@ def design_beard_jones(
         "riccati_residual": riccati_res,
         "staircase_tol": stair_tol,
         "weak_modes_deflated": int(n_weak),
+        "origin_zero_directions_split": int(nz0),
         "gain_norm": float(np.linalg.norm(Lp, 2)),
         "cond_CF": float(sv[0] / sv[-1]),
         "steady_gain_per_fault": [float(v) for v in steady],
@@ -1346,6 +1397,17 @@ def design_beard_jones(
         "disturbance": lay.disturbance,
         "default_eigenvalues": eigenvalues is None,
     }
+    norm_scale = np.linalg.norm(As) + np.linalg.norm(Lp_s) * np.linalg.norm(Cs)
+    info["invariance_residual_normalized"] = float(
+        np.linalg.norm(Gs @ Wt - Wt @ M) / (norm_scale * np.linalg.norm(Wt))
+    )
+    info["n_not_stable_eigenvalues"] = n_bad_full
+    if n_bad_full > fixed_cls.count("marginal") + fixed_cls.count("unstable"):
+        info["warning_eigenvalues"] = (
+            f"{n_bad_full} eigenvalue(s) of the full A - L'C are not strictly stable, "
+            f"more than the {fixed_cls.count('marginal')} marginal fixed ones: G is far from "
+            "normal (bookkeeping " + info["eigenvalue_bookkeeping"] + ")"
+        )
     if n_zero_match != fixed_actual.size or fixed_actual.size != rep.fixed_eigenvalues.size:
         info["warning"] = (
             f"{fixed_actual.size} unobservable eigenvalue(s) in the design, "

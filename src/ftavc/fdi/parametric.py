@@ -56,6 +56,7 @@ __all__ = [
     "design_parametric_beard_jones",
     "isolation_analysis",
     "run_added_mass_scenario",
+    "run_parametric_scenario",
     "stiffness_case",
 ]
 
@@ -277,6 +278,13 @@ class ParametricDetection:
 
     def mode_names(self) -> list[str]:
         return [self.names[int(c)] for c in self.mode]
+
+    def alarm_time(self, after: float = 0.0) -> float:
+        """First time at or after ``after`` with a bit of the discrete residual set (the
+        estimates left the active case: *detection*; the switch, which needs a library
+        case that matches, may come later). NaN if none."""
+        k = np.flatnonzero(self.discrete_residual.any(axis=1) & (self.t >= after))
+        return float(self.t[k[0]]) if k.size else float("nan")
 
 
 @dataclass
@@ -557,7 +565,9 @@ def isolation_analysis(
 
 
 # --------------------------------------------------------------------------- scenario
-def _passthrough_monitor(extra: control.StateSpace | None, labels: Sequence[str]) -> control.StateSpace:
+def _passthrough_monitor(
+    extra: control.StateSpace | None, labels: Sequence[str]
+) -> control.StateSpace:
     """Monitor = ``extra`` (BJ) outputs followed by the known inputs ``labels`` (recorded)."""
     if extra is None:
         ins = list(labels)
@@ -603,10 +613,20 @@ def _simulate(sim, duration, faults, disturbance, noise, seed, schedule, n_bj) -
 
 
 def run_added_mass_scenario(
-    beam: PiezoBeam,
+    beam: PiezoBeam, *, fraction: float = 0.1, position: float | None = None, **kwargs: Any
+) -> dict[str, Any]:
+    """Figures 6-4 / 6-6: a point mass (``fraction`` of the beam's mass at ``position``,
+    default midspan) added at ``fault_time`` (default 2 s); see
+    :func:`run_parametric_scenario` for the other arguments and the result."""
+    lib = SystemLibrary.added_mass(beam, fraction, position)
+    return run_parametric_scenario(lib, fault="added_mass", **kwargs)
+
+
+def run_parametric_scenario(
+    library: SystemLibrary,
     *,
-    fraction: float = 0.1,
-    position: float | None = None,
+    fault: str = "added_mass",
+    bj_case: str | None = None,
     fault_time: float = 2.0,
     duration: float = 4.0,
     dt: float = 5e-4,
@@ -625,22 +645,37 @@ def run_added_mass_scenario(
     conditioning: Any = None,
     controllers: Mapping[str, control.StateSpace] | None = None,
 ) -> dict[str, Any]:
-    """Figures 6-4 / 6-6: mass added at ``fault_time``, RLS and Beard-Jones detection,
-    supervisor switch to the added-mass controller.
+    """The plant becomes case ``fault`` of ``library`` at ``fault_time``; RLS and
+    Beard-Jones detection; supervisor switch to the matching controller.
+
+    The RLS automaton (:class:`RLSDetector`) may switch to any case of the library (the
+    one the estimates match); the Beard-Jones filter (one direction, from
+    ``Delta A`` of case ``bj_case``, default ``fault``) has no system library
+    (Figure 6-5) and switches to ``bj_case`` when its residual crosses the threshold --
+    whatever changed the plant.
 
     Steps: (1) a noise-free nominal run sets the sensor-noise RMS to ``noise_fraction``
     of each sensor's RMS; (2) a fault-free run with ``calibration_seed`` sets the BJ
-    threshold (``bj_margin`` x its peak continuous residual, after 0.5 s); (3) the
-    plant changes at ``fault_time`` with the controller left nominal; both detectors
-    run causally on the recorded signals; (4) for each detector the loop is
-    re-simulated with the switch scheduled one sample after its detection, and the
-    detector is re-run on the new record to confirm the single switch.
+    threshold (``bj_margin`` x its peak continuous residual, after 0.5 s; the issue-6
+    :class:`~ftavc.supervisor.Supervisor` does the conditioning, threshold and debounce,
+    with policy ``"latch"``); (3) the plant changes at ``fault_time`` with the controller
+    left nominal; both detectors run causally on the recorded signals; (4) for each
+    detector the loop is re-simulated with the switch scheduled one sample after its
+    detection, and the detector is re-run on the new record to confirm it.
 
-    Returns a dict with ``library``, ``controllers``, ``bj`` (ParametricBeardJones),
-    per method ``"rls"`` / ``"bj"``: ``detection_time``, ``delay``, ``n_switches``,
-    ``switch_times``, ``final_mode``, ``run`` (re-simulated record) and, for RLS,
-    ``estimates`` (RLSResult on the re-simulated record) and ``detection``
-    (ParametricDetection); plus ``timings``.
+    Excitation: band-limited noise ``disturbance_band`` of ``disturbance_rms`` V on the
+    disturbance patch (a known drive, an input of both estimators), sensor noise
+    ``noise_fraction`` of each sensor's RMS, step ``dt``.
+
+    Returns a dict with ``library``, ``controllers``, ``bj_filter`` (ParametricBeardJones),
+    ``bj_threshold``, ``noise_rms``, ``base_run`` (the record without switching), and
+    per method ``"rls"`` / ``"bj"``: ``detection_time`` (the decision that triggers the
+    switch), ``delay`` (``detection_time - fault_time``), ``target`` (the case switched
+    to), ``n_switches``, ``switch_times``, ``final_mode``, ``prefix_identical``,
+    ``redetect_time``, ``run`` (re-simulated record) and, for RLS, ``estimates``
+    (RLSResult on the re-simulated record), ``detection`` (ParametricDetection) and
+    ``alarm_time`` / ``alarm_delay`` (first bit of the discrete residual, before a
+    library case is matched); plus ``timings``.
     """
     import time
 
@@ -649,28 +684,35 @@ def run_added_mass_scenario(
     from ..supervisor.core import Conditioning, Supervisor
 
     t_start = time.perf_counter()
-    lib = SystemLibrary.added_mass(beam, fraction, position)
+    lib = library
+    if fault not in lib or lib.code(fault) == 0:
+        raise ModelError(f"fault must name a non-nominal case of the library {lib.names}")
     if controllers is None:
         controllers, _ = design_controller_library(lib)
     missing = [n for n in lib.names if n not in controllers]
     if missing:
         raise ModelError(f"controller library has no entry for {missing}")
     sys0 = lib.statespace("nominal")
-    sys1 = lib.statespace("added_mass")
-    pbj = design_parametric_beard_jones(sys0, sys1, **dict(bj_options or {}))
+    sys1 = lib.statespace(fault)
+    bj_case = fault if bj_case is None else bj_case
+    if bj_case not in lib or lib.code(bj_case) == 0:
+        raise ModelError(f"bj_case must name a non-nominal case of the library {lib.names}")
+    bj_kw = {"names": [bj_case], **dict(bj_options or {})}
+    pbj = design_parametric_beard_jones(sys0, lib.statespace(bj_case), **bj_kw)
     known = [lab for lab in sys0.input_labels if lab.startswith("d")]
     mon = _passthrough_monitor(pbj.monitor, known)
     nbj = pbj.monitor.noutputs
     sim = Simulator(sys0, controllers, mon, None, dt=dt)
     dist = Disturbance(rms=disturbance_rms, band=tuple(disturbance_band))
-    fault = [PlantChange(plant=sys1, name="added_mass", start=fault_time)]
+    events = [PlantChange(plant=sys1, name=fault, start=fault_time)]
     nominal_only = [(0.0, "nominal")]
     timings: dict[str, float] = {}
     # (1) noise level
     t0 = time.perf_counter()
     clean = _simulate(sim, duration, (), dist, None, seed, nominal_only, nbj)
     rms = np.sqrt(np.mean(clean.y**2, axis=0))
-    noise = SensorNoise(rms=tuple(float(v) for v in noise_fraction * rms)) if noise_fraction > 0 else None
+    noise = (SensorNoise(rms=tuple(float(v) for v in noise_fraction * rms))
+             if noise_fraction > 0 else None)
     # (2) BJ threshold from a fault-free run (other seed)
     cal = _simulate(sim, duration, (), dist, noise, calibration_seed, nominal_only, nbj)
     cond = Conditioning() if conditioning is None else conditioning
@@ -720,34 +762,35 @@ def run_added_mass_scenario(
 
     # (3) fault, controller left nominal
     t0 = time.perf_counter()
-    base = _simulate(sim, duration, fault, dist, noise, seed, nominal_only, nbj)
+    base = _simulate(sim, duration, events, dist, noise, seed, nominal_only, nbj)
     timings["simulation_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     det0, _ = rls_detect(base)
     timings["rls_s"] = time.perf_counter() - t0
     k_bj, c_base = bj_detect(base)
     out: dict[str, Any] = {
-        "library": lib, "controllers": controllers, "bj": pbj, "bj_threshold": bj_threshold,
+        "library": lib, "controllers": controllers, "bj_filter": pbj,
+        "bj_threshold": bj_threshold,
         "noise_rms": rms * noise_fraction, "base_run": base, "bj_envelope_base": c_base,
         "rls_detection_base": det0,
     }
     # (4) re-simulate with the switch scheduled
     for method in ("rls", "bj"):
         if method == "rls":
-            sw = [k for k in det0.switch_samples]
-            k_det = sw[0] if sw else -1
+            k_det = det0.switch_samples[0] if det0.switch_samples else -1
+            target = lib.names[int(det0.mode[min(k_det + 1, det0.mode.size - 1)])]
         else:
-            k_det = k_bj
-        rec: dict[str, Any] = {"detection_sample": k_det}
+            k_det, target = k_bj, bj_case
+        rec: dict[str, Any] = {"detection_sample": k_det, "target": target}
         if k_det < 0:
             rec.update(detection_time=float("nan"), delay=float("nan"), n_switches=0,
-                       final_mode="nominal", run=base)
+                       final_mode="nominal", run=base, target=None)
             out[method] = rec
             continue
         t_det = float(base.t[k_det])
         t_sw = float(base.t[min(k_det + 1, base.t.size - 1)])
-        run = _simulate(sim, duration, fault, dist, noise, seed,
-                        [(0.0, "nominal"), (t_sw, "added_mass")], nbj)
+        run = _simulate(sim, duration, events, dist, noise, seed,
+                        [(0.0, "nominal"), (t_sw, target)], nbj)
         k_sw = k_det + 1
         rec["prefix_identical"] = bool(np.array_equal(run.y[:k_sw], base.y[:k_sw]))
         names = run.mode_names
@@ -762,6 +805,8 @@ def run_added_mass_scenario(
             rec["estimates"] = est
             rec["redetect_time"] = det.detection_time()
             rec["automaton_switches"] = det.n_switches
+            rec["alarm_time"] = det.alarm_time()
+            rec["alarm_delay"] = rec["alarm_time"] - fault_time
         else:
             k2, c2 = bj_detect(run)
             rec["redetect_time"] = float(run.t[k2]) if k2 >= 0 else float("nan")

@@ -81,9 +81,17 @@ from .._validation import as_vector, check_positive, check_statespace, is_discre
 from ..exceptions import DesignError, ModelError
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode, mode_from_name
-from ._linalg import invariant_zeros
+from ._linalg import balance_scaling, invariant_zeros
 
-__all__ = ["ObserverLibrary", "ParityGenerator", "closed_loop", "design_parity", "fault_loop"]
+__all__ = [
+    "ObserverLibrary",
+    "ParityGenerator",
+    "ParitySpaceGenerator",
+    "closed_loop",
+    "design_parity",
+    "design_parity_space",
+    "fault_loop",
+]
 
 DC_ZERO_POLICIES = ("washout", "marginal", "error")
 
@@ -315,17 +323,23 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace) -> co
 
 
 def _column_relative_degree(A, b, C, d, tol) -> int:
-    if np.linalg.norm(d) > tol * max(1.0, np.linalg.norm(d)):
+    """0 when ``d != 0``, else the first ``k`` with ``C A^(k-1) b != 0`` (scale-free test)."""
+    nb = np.linalg.norm(b)
+    if np.linalg.norm(d) > 0 and (nb == 0 or np.linalg.norm(d) > tol * np.linalg.norm(
+            C) * nb):
         return 0
-    v = b.copy()
-    n = A.shape[0]
-    scale = np.linalg.norm(C) * max(np.linalg.norm(b), 1e-300)
-    An = max(np.linalg.norm(A), 1e-300)
-    for k in range(1, n + 1):
-        cv = C @ v
-        if np.linalg.norm(cv) > 1e-10 * scale * An ** (k - 1):
+    if nb == 0:
+        return -1
+    v = b / nb
+    cn = max(np.linalg.norm(C), 1e-300)
+    for k in range(1, A.shape[0] + 1):
+        if np.linalg.norm(C @ v) > 1e-9 * cn:
             return k
         v = A @ v
+        nv = np.linalg.norm(v)
+        if nv == 0:
+            return -1
+        v = v / nv
     return -1
 
 
@@ -489,8 +503,10 @@ def design_parity(
     # monitor input order: u's, then d's/others, then y's (CONVENTIONS.md)
     known = [lab for lab in in_labels if lab in known and lab in u_labels] + [
         lab for lab in in_labels if lab in known and lab not in u_labels]
-    unknown_exo = [lab for lab in in_labels
-                   if lab not in known and lab not in label_of_actuator.values()]
+    # sensor-noise inputs ('n1..', add_noise_inputs) are neither known nor decoupled
+    noise_labels = {sys.input_labels[i] for i in input_indices(sys, "n")}
+    unknown_exo = [lab for lab in in_labels if lab not in known and lab not in noise_labels
+                   and lab not in label_of_actuator.values()]
     # unmonitored actuators (candidates for decoupling)
     unmonitored = [label_of_actuator[u_labels[j]] for j in range(n_act) if j not in faults_t]
     ny = sys.noutputs
@@ -536,8 +552,10 @@ def design_parity(
 
     # ---- relative degrees and the target orders
     rho = []
+    bal = balance_scaling(A)  # structure tests in balanced coordinates (exact similarity)
+    Ab, Bb_s, Cb_s = A * (1 / bal)[:, None] * bal[None, :], Bs / bal[:, None], C * bal[None, :]
     for j in range(q):
-        r = _column_relative_degree(A, Bs[:, j], C, Ds[:, j], 1e-12)
+        r = _column_relative_degree(Ab, Bb_s[:, j], Cb_s, Ds[:, j], 1e-12)
         if r < 0:
             name = (fault_names + dec_names)[j]
             raise DesignError(f"S(q) column of {name!r} is identically zero: the input does "
@@ -571,6 +589,16 @@ def design_parity(
             roots.append([rz] * rho[j])
             leads.append((1 - rz) ** (-rho[j]))
     Bt = np.column_stack([_poly_of_matrix(A, roots[j], leads[j], Bs[:, j]) for j in range(q)])
+    # conditioning of the inversion: p_i(A) b_i amplifies by ~ (|A| tau)^rho_i
+    amp = max(float(np.linalg.norm(_poly_of_matrix(Ab, roots[j], leads[j], Bb_s[:, j]))
+                    / max(np.linalg.norm(Bb_s[:, j]), 1e-300)) for j in range(q))
+    if amp > 1e8:
+        raise DesignError(
+            f"inverting S(q) is numerically ill-conditioned: relative degrees {rho} give an "
+            f"amplification p_i(A) b_i of {amp:.2g} (> 1e8) and its zeros cannot be trusted. "
+            "For a filter common to all sensors (anti-aliasing F(s) I) design on the "
+            "unfiltered model: W(q) then gives r = F(q) Z(q) p on the filtered error"
+        )
     Mk = []
     for j in range(q):
         if rho[j] == 0:
@@ -642,16 +670,12 @@ def design_parity(
     Wk = W[list(range(k)), :]
     tw = None
     marginal = np.zeros(0, complex)
-    if dc.size:
-        if dc_zeros == "washout":
-            tw = 20.0 * float(tau.max()) if washout_time_constant is None else float(
-                washout_time_constant)
-            check_positive(tw, "washout_time_constant")
-            Wk = _washout(Wk, dt, 1.0 / tw, boundary_tol)
-        else:
-            marginal = np.sort_complex(np.asarray(dc, complex))
-    e_labels = [f"e{i + 1}" for i in range(ny)]
-    Wk = _ss(Wk.A, Wk.B, Wk.C, Wk.D, dt, e_labels, [f"f{f + 1}" for f in faults_t], "W")
+    if dc.size and dc_zeros == "washout":
+        tw = 20.0 * float(tau.max()) if washout_time_constant is None else float(
+            washout_time_constant)
+        check_positive(tw, "washout_time_constant")
+    elif dc.size:
+        marginal = np.sort_complex(np.asarray(dc, complex))
     # ---- targets
     zt = [_first_order(1.0 / tau[j], dt, int(ords[j])) for j in range(k)]
     if tw is not None:
@@ -662,6 +686,23 @@ def design_parity(
             list(sys.output_labels), "S")
     Sdec = _ss(A, Bs[:, k:], C, Ds[:, k:], dt, dec_names, list(sys.output_labels), "S_dec") \
         if q > k else None
+    e_labels = [f"e{i + 1}" for i in range(ny)]
+    f_labels = [f"f{f + 1}" for f in faults_t]
+    if tw is not None:
+        # two realisations, equal in exact arithmetic (with / without an exact power-of-two
+        # balancing of A_W): keep the one that satisfies W S = Z' better
+        best = None
+        for balance in (False, True):
+            cand = _washout(Wk, dt, 1.0 / tw, boundary_tol, balance)
+            chk = _check_property(cand, S, Sdec, target, dt)
+            score = chk["property_error"] + chk["decoupling_error"]
+            if best is None or score < best[0]:
+                best = (score, cand, chk)
+        assert best is not None
+        Wk, prop = best[1], best[2]
+    else:
+        prop = _check_property(Wk, S, Sdec, target, dt)
+    Wk = _ss(Wk.A, Wk.B, Wk.C, Wk.D, dt, e_labels, f_labels, "W")
     monitor = _assemble_monitor(model, Wk, dt, known, list(sys.output_labels), faults_t)
     info: dict[str, Any] = {
         "relative_degree": rho,
@@ -674,7 +715,7 @@ def design_parity(
         "projection": projection,
         "known_inputs": known,
     }
-    info.update(_check_property(Wk, S, Sdec, target, dt))
+    info.update(prop)
     return ParityGenerator(
         monitor=monitor, generator=Wk, model=model, fault_transfer=S,
         decoupled_transfer=Sdec, target=target, faults=faults_t, fault_names=fault_names,
@@ -697,7 +738,9 @@ def _highpass(eps: float, dt: float | None) -> control.StateSpace:
     return control.ss([[r]], [[1.0]], [[r - 1.0]], [[1.0]], dt)
 
 
-def _washout(W: control.StateSpace, dt: float | None, eps: float, tol: float) -> control.StateSpace:
+def _washout(
+    W: control.StateSpace, dt: float | None, eps: float, tol: float, balance: bool = True
+) -> control.StateSpace:
     """Exact ``HP(q) W(q)`` with the DC poles of ``W`` cancelled (leaky integrators).
 
     ``A_W`` is block-diagonalised (ordered real Schur form + Sylvester equation) into the
@@ -705,6 +748,9 @@ def _washout(W: control.StateSpace, dt: float | None, eps: float, tol: float) ->
     semisimple, ``W = C1 B1 / s + R(s)`` and ``HP W = C1 B1 / (s + eps) + HP R``.
     """
     A, B, C, D = (np.asarray(m, float) for m in (W.A, W.B, W.C, W.D))
+    # exact power-of-two similarity: |A| ~ 1e8 -> ~omega_max
+    sc = balance_scaling(A) if balance else np.ones(A.shape[0])
+    A, B, C = A * (1 / sc)[:, None] * sc[None, :], B / sc[:, None], C * sc[None, :]
     n = A.shape[0]
     c = 0.0 if dt is None else 1.0
     T, U, sdim = sla.schur(A, output="real", sort=lambda x: abs(x - c) <= tol)
@@ -978,10 +1024,203 @@ def fault_loop(
     A = np.block([[Acl, np.zeros((nc, nm))], [Bm @ Cv, Am]])
     B = np.vstack([B1, Bm @ Dv])
     Cy = np.hstack([Ccl, np.zeros((ny + m, nm))])
-    Cy[:ny] = np.hstack([Ccl[:ny], np.zeros((ny, nm))])
     C = np.vstack([Cy, np.hstack([Dm @ Cv, Cm])])
     Dy = np.hstack([Dcl, np.zeros((ny + m, ny))])  # y outputs are the clean sensors
     D = np.vstack([Dy, Dm @ Dv])
     inputs = other + [f"p{j + 1}" for j in range(m)] + [f"n{j + 1}" for j in range(ny)]
     outputs = list(cl.output_labels) + list(monitor.output_labels)
     return _ss(A, B, C, D, dt, inputs, outputs, "fault_loop")
+
+
+# --------------------------------------------------------------------------- parity space
+@dataclass
+class ParitySpaceGenerator:
+    """Chow-Willsky parity-space residuals over a window of ``window + 1`` samples.
+
+    ``r_i[k] = v_i (Y_k - T_u U_k)`` with ``Y_k = [y_{k-s}; ..; y_k]``, ``v_i`` in the
+    left null space of ``[O, T_others]`` (``O`` the observability matrix of the window,
+    ``T_others`` the Toeplitz matrices of the other faults and the decoupled inputs) and
+    of maximal sensitivity to fault ``i``.
+
+    Attributes
+    ----------
+    monitor : control.StateSpace
+        FIR system (``window * (n_known + p)`` delay states; inputs as for
+        :class:`ParityGenerator`), outputs ``f1..fk``: each residual scaled so that the
+        peak of its response to a unit step of its own fault is 1.
+    vectors : list of ndarray
+        Parity vectors ``v_i`` (length ``p (s + 1)``), unit norm before scaling.
+    isolation : ndarray ``(k, k + n_dec)``
+        Peak ``|r_i|`` for a unit step on fault ``j`` (then on each decoupled input): the
+        explicit isolation property (identity, up to rounding, on the fault block; zero
+        on the decoupled block).
+    step_response : ndarray ``(k, s + 2)``
+        Own-fault step response of each residual from the onset sample; the last entry
+        is the steady value (``v T_f 1``: zero when ``S`` has a zero at ``z = 1``).
+    null_dimension : list of int
+        Dimension of the admissible parity space of each residual.
+    """
+
+    monitor: control.StateSpace
+    vectors: list[np.ndarray]
+    isolation: np.ndarray
+    step_response: np.ndarray
+    null_dimension: list[int]
+    window: int
+    faults: tuple[int, ...]
+    fault_names: list[str]
+    decoupled: list[str]
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def dt(self) -> float:
+        return float(self.monitor.dt)
+
+
+def _toeplitz(C: np.ndarray, Phi: np.ndarray, B: np.ndarray, D: np.ndarray, s: int) -> np.ndarray:
+    p, m = C.shape[0], B.shape[1]
+    mk = [D] + [C @ np.linalg.matrix_power(Phi, i) @ B for i in range(s)]
+    T = np.zeros((p * (s + 1), m * (s + 1)))
+    for i in range(s + 1):
+        for j in range(i + 1):
+            T[i * p:(i + 1) * p, j * m:(j + 1) * m] = mk[i - j]
+    return T
+
+
+def design_parity_space(
+    sys: control.StateSpace,
+    faults: Sequence[int] | None = None,
+    *,
+    window: int = 6,
+    known_inputs: Sequence[str] | None = None,
+    decouple: Sequence[str] | None = None,
+    rtol: float = 1e-9,
+) -> ParitySpaceGenerator:
+    """Discrete parity-space residual generator (Chow & Willsky, 1984), structured for isolation.
+
+    Parameters
+    ----------
+    sys : StateSpace
+        Discrete plant (``discretize``); actuator faults enter through the exact ZOH
+        ``Gamma`` columns.
+    faults : sequence of int
+        Monitored actuators (0-based); all by default.
+    window : int
+        ``s``: the relation spans ``s + 1`` samples. Residual ``i`` must be blind to the
+        state, the other faults and the decoupled inputs, so the admissible space has
+        dimension ``p (s + 1) - rank [O, T_others]``; it must be > 0.
+    known_inputs : sequence of str
+        Default: every ``u`` and ``d`` input. Other non-fault inputs are decoupled.
+    decouple : sequence of str
+        Extra inputs to decouple (e.g. ``["u3"]``: an unmonitored actuator's fault).
+
+    Raises
+    ------
+    DesignError
+        Continuous model, or a fault that no parity vector of this window isolates
+        (``v T_f_i = 0`` on the admissible space; try a longer window).
+    """
+    check_statespace(sys)
+    if not is_discrete(sys):
+        raise ModelError("design_parity_space needs a discrete model (use discretize)")
+    if int(window) < 1:
+        raise ModelError(f"window must be >= 1, got {window}")
+    s = int(window)
+    dt = float(sys.dt)
+    iu = input_indices(sys, "u")
+    u_labels = [sys.input_labels[i] for i in iu]
+    faults_t = tuple(range(len(iu))) if faults is None else tuple(int(f) for f in faults)
+    if not faults_t or any(f < 0 or f >= len(iu) for f in faults_t) or len(set(faults_t)) != len(
+            faults_t):
+        raise ModelError(f"faults must be distinct actuator indices in 0..{len(iu) - 1}")
+    labels = list(sys.input_labels)
+    if known_inputs is None:
+        known = [lab for lab in labels if lab in u_labels or lab.startswith("d")]
+    else:
+        known = [str(x) for x in known_inputs]
+        bad = [x for x in known if x not in labels]
+        if bad:
+            raise ModelError(f"known_inputs {bad} are not inputs of sys")
+    known = [lab for lab in labels if lab in known and lab in u_labels] + [
+        lab for lab in labels if lab in known and lab not in u_labels]
+    fault_lab = [u_labels[f] for f in faults_t]
+    dec = [lab for lab in labels if lab not in known and lab not in u_labels]
+    for lab in decouple or ():
+        if lab not in labels:
+            raise ModelError(f"decouple label {lab!r} is not an input of sys")
+        if lab in fault_lab:
+            raise ModelError(f"decouple label {lab!r} is a monitored fault")
+        if lab not in dec:
+            dec.append(lab)
+    Phi, G, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
+    p = C.shape[0]
+    O = np.vstack([C @ np.linalg.matrix_power(Phi, i) for i in range(s + 1)])
+    col = {lab: labels.index(lab) for lab in labels}
+    Tf = {lab: _toeplitz(C, Phi, G[:, [col[lab]]], D[:, [col[lab]]], s) for lab in
+          fault_lab + dec}
+    kidx = [col[lab] for lab in known]
+    Tu = _toeplitz(C, Phi, G[:, kidx], D[:, kidx], s)
+    vecs, dims = [], []
+    for lab in fault_lab:
+        others = [Tf[x] for x in fault_lab + dec if x != lab]
+        N = np.hstack([O] + others)
+        cn = np.linalg.norm(N, axis=0)
+        N = N[:, cn > 0] / cn[cn > 0]  # column scaling: same left null space, sane ranks
+        Uq, sv, _ = np.linalg.svd(N)
+        rank = int(np.sum(sv > rtol * sv[0]))
+        V0 = Uq[:, rank:].T  # rows: orthonormal basis of the left null space
+        dims.append(V0.shape[0])
+        if V0.shape[0] == 0:
+            raise DesignError(
+                f"no parity relation of window {s} is blind to the state and to "
+                f"{[x for x in fault_lab + dec if x != lab]}: rank [O, T_others] = {rank} = "
+                f"{p * (s + 1)} rows; use a longer window"
+            )
+        Mi = V0 @ Tf[lab]
+        u1, s1, _ = np.linalg.svd(Mi)
+        if s1.size == 0 or s1[0] <= rtol * max(1.0, np.linalg.norm(Tf[lab])):
+            raise DesignError(
+                f"fault {lab!r} is not isolable with window {s}: every admissible parity "
+                "vector is blind to it; use a longer window"
+            )
+        vecs.append(u1[:, 0] @ V0)
+
+    def step_resp(v: np.ndarray, T: np.ndarray) -> np.ndarray:
+        # r after m+1 samples of a unit step (m = 0..s), then the steady value
+        out = [float(v @ T @ np.r_[np.zeros(s - m), np.ones(m + 1)]) for m in range(s + 1)]
+        return np.array(out)
+
+    k = len(fault_lab)
+    scale = []
+    steps = np.zeros((k, s + 2))
+    for i, lab in enumerate(fault_lab):
+        sr = step_resp(vecs[i], Tf[lab])
+        j = int(np.argmax(np.abs(sr)))
+        scale.append(1.0 / sr[j])
+        steps[i, : s + 1] = sr / sr[j]
+        steps[i, s + 1] = steps[i, s]  # steady: the full window is inside the fault
+    iso = np.zeros((k, k + len(dec)))
+    for i in range(k):
+        for j, lab in enumerate(fault_lab + dec):
+            iso[i, j] = np.max(np.abs(step_resp(vecs[i] * scale[i], Tf[lab])))
+    # FIR realisation: state = [w_{k-s}; ..; w_{k-1}], w = [u_known; y]
+    q = len(known) + p
+    H = np.zeros((k, q * (s + 1)))
+    for i in range(k):
+        v = vecs[i] * scale[i]
+        vu = v @ Tu
+        for j in range(s + 1):
+            H[i, j * q: j * q + len(known)] = -vu[j * len(known):(j + 1) * len(known)]
+            H[i, j * q + len(known):(j + 1) * q] = v[j * p:(j + 1) * p]
+    ns = s * q
+    A = np.zeros((ns, ns))
+    A[: ns - q, q:] = np.eye(ns - q)
+    B = np.zeros((ns, q))
+    B[ns - q:] = np.eye(q)
+    mon = _ss(A, B, H[:, :ns], H[:, ns:], dt, known + list(sys.output_labels),
+              [f"f{f + 1}" for f in faults_t], "parity_space_monitor")
+    return ParitySpaceGenerator(
+        monitor=mon, vectors=vecs, isolation=iso, step_response=steps, null_dimension=dims,
+        window=s, faults=faults_t, fault_names=fault_lab, decoupled=dec,
+        info={"observability_rank": int(np.linalg.matrix_rank(O)), "known_inputs": known},
+    )

@@ -362,7 +362,7 @@ class _ModalEstimator:
         *,
         estimate_gain: bool = False,
         filter_bandwidth: float | Sequence[float] | None = None,
-        filter_damping: float = 1.0,
+        filter_damping: float = 0.5,
         filter_order: int = 4,
         filter_zeros: int = 1,
         theta0: np.ndarray | None = None,
@@ -400,7 +400,10 @@ class _ModalEstimator:
             )
         self.filter_order, self.filter_zeros = r, j
         nom = model.nominal_theta(self.estimate_gain)
-        self.theta_ref = np.where(np.abs(nom) > 0, np.abs(nom), 1.0)
+        # parameter scales: a_n in units of omega_n (its regressor then weighs like the
+        # stiffness term's), omega_n^2 in units of itself, the gain in units of 1
+        ref = [wn, wn**2] + ([np.ones(N)] if self.estimate_gain else [])
+        self.theta_ref = np.column_stack(ref)
         if theta0 is None:
             theta0 = nom
         theta0 = np.asarray(theta0, float)
@@ -448,7 +451,9 @@ class _ModalEstimator:
             if u.ndim == 1:
                 u = u[:, None]
         if u.shape != (T, len(names)):
-            raise ModelError(f"inputs must have shape ({T}, {len(names)}) for {names}, got {u.shape}")
+            raise ModelError(
+                f"inputs must have shape ({T}, {len(names)}) for {names}, got {u.shape}"
+            )
         if not np.all(np.isfinite(u)):
             raise ModelError("inputs has non-finite samples")
         return u
@@ -498,18 +503,23 @@ class _ModalEstimator:
         aug = np.zeros((T, N, r2 + 4))
         aug[:, :, r2:] = X
         gens = []
+        Exx = np.zeros((N * r2, N * r2))
+        drive = np.zeros((T, N * r2))
         for n in range(N):
             A = _filter_matrix(self.filter_bandwidth[n], self.filter_damping, self.filter_order)
             gens.append(A)
             E = sla.expm(A * dt)
-            Exx, Exu = E[:r2, :r2], E[:r2, r2:]
-            drive = X[:, n, :] @ Exu.T  # (T, 2r)
-            xi = np.zeros(r2)
-            out = aug[:, n, :r2]
-            # xi_{k+1} = Exx xi_k + Exu X_k  (exact for the interpolated samples)
-            for k in range(T - 1):
-                xi = Exx @ xi + drive[k]
-                out[k + 1] = xi
+            sl = slice(n * r2, (n + 1) * r2)
+            Exx[sl, sl] = E[:r2, :r2]
+            drive[:, sl] = X[:, n, :] @ E[:r2, r2:].T
+        # xi_{k+1} = Exx xi_k + Exu X_k (exact for the interpolated samples), all modes
+        ExxT = np.ascontiguousarray(Exx.T)
+        xi_all = np.zeros((T, N * r2))
+        xi = np.zeros(N * r2)
+        for k in range(T - 1):
+            xi = xi @ ExxT + drive[k]
+            xi_all[k + 1] = xi
+        aug[:, :, :r2] = xi_all.reshape(T, N, r2)
         return aug, gens
 
     def _prior(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -518,11 +528,6 @@ class _ModalEstimator:
         R0 = np.broadcast_to(np.eye(p) / self.prior_rel**2, (N, p, p)).copy()
         th0 = self.theta0 / self.theta_ref
         return R0, th0
-
-
-def _sym(v: np.ndarray, p: int) -> tuple[np.ndarray, list[tuple[int, int]]]:
-    pairs = [(i, j) for i in range(p) for j in range(i, p)]
-    return v, pairs
 
 
 class ContinuousRLS(_ModalEstimator):
@@ -540,12 +545,21 @@ class ContinuousRLS(_ModalEstimator):
         ``lambda_n`` of the state-variable filters (rad/s); default the nominal
         ``omega_n``.
     filter_damping : float
-        ``zeta_f`` of the state-variable filters (1 = critically damped).
+        ``zeta_f`` of the state-variable filters (default 0.5: a band-pass
+        ``kappa s / Lambda_n(s)`` with ``Lambda_n = (s^2 + 2 zeta_f lambda_n s +
+        lambda_n^2)^2`` around each mode, which keeps the other modes' leakage out of
+        the regression; see docs/parametric.md).
+    filter_order, filter_zeros : int
+        Order ``r`` of ``Lambda_n`` and power ``j`` of ``s`` in the numerator of the
+        state-variable filter ``kappa s^j / Lambda_n(s)`` (default 4 and 1; ``r >= 2 + j``;
+        ``(2, 0)`` is the classic ``1/(s + lambda)^2``-type filter).
     theta0 : (N, p) array, optional
         Initial estimate (default: nominal parameters).
     prior_rel : float
-        Prior standard deviation relative to the nominal parameters, in units of the
-        normalised regression (``R0 = I / prior_rel^2``).
+        Prior standard deviation of the normalised parameters ``a_n / omega_n``,
+        ``omega_n^2 / omega_n,nom^2`` (and ``g_n``): ``R0 = I / prior_rel^2`` in the
+        normalised regression, where one second of data carries information of order
+        one.
     scale : "auto" or float(s)
         Per-mode normalisation of the modal signals; "auto" uses the RMS over the
         first ``scale_window`` seconds.
@@ -581,15 +595,21 @@ class ContinuousRLS(_ModalEstimator):
         for n in range(N):
             H = self._readouts(n)
             Hz, Hp = H[0], H[1:] * self.theta_ref[n][:, None]  # normalised parameters
-            pairs = [(Hp[i], Hp[j]) for i in range(p) for j in range(i, p)]
-            pairs += [(Hp[i], Hz) for i in range(p)]
-            pairs.append((Hz, Hz))
             x = aug[:-1, n, :]
+            na = x.shape[1]
+            # all W_ij = int e^{-alpha(h-tau)} e^{A^T tau} h_i h_j^T e^{A tau} at once:
+            # the Gramian of (I_q (x) A) with the stacked readouts (one expm per mode)
+            Hs = np.vstack([Hp, Hz[None]])  # rows: phi_1..phi_p, z
+            q = Hs.shape[0]
+            Wall = weighted_gramian(np.kron(np.eye(q), gens[n]),
+                                    np.outer(Hs.ravel(), Hs.ravel()), dt, self.alpha)
+            pairs = [(i, j) for i in range(p) for j in range(i, p)]
+            pairs += [(i, p) for i in range(p)]
+            pairs.append((p, p))
             vals = np.empty((T - 1, len(pairs)))
-            for q, (h1, h2) in enumerate(pairs):
-                W = weighted_gramian(gens[n], np.outer(h1, h2), dt, self.alpha)
-                W = 0.5 * (W + W.T)
-                vals[:, q] = np.sum((x @ W) * x, axis=1)
+            for col, (i, j) in enumerate(pairs):
+                w = Wall[i * na:(i + 1) * na, j * na:(j + 1) * na]
+                vals[:, col] = np.sum((x @ (0.5 * (w + w.T))) * x, axis=1)
             r = 0
             for i in range(p):
                 for j in range(i, p):

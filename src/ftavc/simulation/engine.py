@@ -32,6 +32,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import control
+import numba
 import numpy as np
 import scipy.linalg as sla
 
@@ -125,7 +126,7 @@ class _Config:
             np.ascontiguousarray(O.reshape(N * nz, n).T),
             np.ascontiguousarray(T.reshape(N * nz, N * nw).T),
             np.ascontiguousarray(Psi.reshape(n, N * nw).T),
-            np.ascontiguousarray(PhiN.T),
+            np.ascontiguousarray(PhiN),
         )
         return self.lifted
 
@@ -174,13 +175,15 @@ class Simulator:
         dt: float | None = None,
         delay: bool = False,
         controller_init: str = "reset",
-        block: int = 32,
-        chunk_blocks: int = 64,
+        block: int = 16,
+        chunk_blocks: int = 256,
     ) -> None:
         if not isinstance(plant, control.StateSpace):
             raise ModelError(f"plant must be a StateSpace, got {type(plant).__name__}")
         if controller_init not in ("reset", "keep", "bumpless"):
-            raise ModelError(f"controller_init must be reset/keep/bumpless, got {controller_init!r}")
+            raise ModelError(
+                f"controller_init must be reset/keep/bumpless, got {controller_init!r}"
+            )
         self.plant = plant
         self.controllers = controllers
         self.controller_init = controller_init
@@ -387,7 +390,9 @@ class Simulator:
         Nw[ua, wp] = np.eye(mu)
         IM = np.eye(ns) - Ms
         if np.linalg.cond(IM) > 1e12:
-            raise ModelError("the loop has an ill-posed algebraic loop (I - D_plant D_ctrl singular)")
+            raise ModelError(
+                "the loop has an ill-posed algebraic loop (I - D_plant D_ctrl singular)"
+            )
         Sx = np.linalg.solve(IM, Nx)
         Sw = np.linalg.solve(IM, Nw)
         # dynamics x' = Ax x + As s + Aw w
@@ -432,12 +437,15 @@ class Simulator:
         H = Zx + Zs @ Sx
         J = Zw + Zs @ Sw
         B, J = B[:, cols], J[:, cols]
+        # u_app is not an engine output: it is g * u_cmd + p, filled in after the run
+        H, J = H[:kz + my + mu], J[:kz + my + mu]
         if self.sampled:
             Phi, Gam = A, B
         else:
             Phi, Gam = _zoh(A, B, self.dt)
         phys = np.r_[np.arange(ox[0], ox[2]), np.arange(ox[3], ox[4])]
-        rho = float(np.max(np.abs(np.linalg.eigvals(Phi[np.ix_(phys, phys)])))) if phys.size else 0.0
+        rho = (float(np.max(np.abs(np.linalg.eigvals(Phi[np.ix_(phys, phys)]))))
+               if phys.size else 0.0)
         return _Config(np.ascontiguousarray(Phi), np.ascontiguousarray(Gam),
                        np.ascontiguousarray(H), np.ascontiguousarray(J),
                        (npl, nk, nf, ndl), rho < 1.0, rho)
@@ -533,47 +541,54 @@ class Simulator:
         # exogenous signal streams (independent, seeded)
         ss = np.random.SeedSequence(seed)
         s_dist, s_noise = ss.spawn(2)
-        groups = []
-        W_parts = []
-        if disturbance is not None and nd:
-            groups.append(np.arange(0, nd))
-            W_parts.append(band_limited_noise(n, dt, disturbance.band, disturbance.rms, s_dist,
-                                              disturbance.order, nd))
-        elif disturbance is not None:
+        # (column group in the full input vector, generator) -- only the columns that
+        # are non-zero somewhere in the run become engine inputs
+        if disturbance is not None and not nd:
             raise ScenarioError("a disturbance was given but the plant has no input 'd'")
-        if sensor_noise is not None:
-            rms = np.broadcast_to(np.asarray(sensor_noise.rms, dtype=float), (my,))
-            groups.append(nd + np.arange(my))
-            W_parts.append(np.random.default_rng(s_noise).standard_normal((n, my)) * rms)
-        if np.any(p != 0):
-            groups.append(nd + my + np.arange(mu))
-            W_parts.append(p)
-        if np.any(bias != 0):
-            groups.append(nd + my + mu + np.arange(my))
-            W_parts.append(bias)
         probe = self.bound is not None and self.supervisor.policy == "probe"
         dither_amp = np.zeros(mu)
         if probe:
             for c, a in enumerate(self.bound.actuators):
                 dither_amp[a] = self.bound.dither_amplitude[c]
-            groups.append(nd + 2 * my + mu + np.arange(mu))
-            W_parts.append(np.sin(2 * np.pi * self.supervisor.probing.frequency_hz * t)[:, None]
-                           * dither_amp)
-        cols = tuple(int(c) for c in np.concatenate(groups)) if groups else ()
-        W = np.ascontiguousarray(np.hstack(W_parts)) if W_parts else np.zeros((n, 0))
-        if not cols:  # keep one (zero) input so the matrices are never empty
-            cols = (0,) if nd else (nd,)
-            W = np.zeros((n, 1))
+        spec = []
+        if disturbance is not None:
+            spec += [(i, ("d", i)) for i in range(nd)]
+        if sensor_noise is not None:
+            rms = np.broadcast_to(np.asarray(sensor_noise.rms, dtype=float), (my,))
+            spec += [(nd + i, ("n", i)) for i in range(my) if rms[i] != 0]
+        spec += [(nd + my + i, ("p", i)) for i in range(mu) if np.any(p[:, i] != 0)]
+        spec += [(nd + my + mu + i, ("b", i)) for i in range(my) if np.any(bias[:, i] != 0)]
+        spec += [(nd + 2 * my + mu + i, ("q", i)) for i in range(mu) if dither_amp[i] != 0]
+        cols = tuple(c for c, _ in spec) or (0,)
+        W = np.zeros((n, max(1, len(spec))))
+        dist = (band_limited_noise(n, dt, disturbance.band, disturbance.rms, s_dist,
+                                   disturbance.order, nd) if disturbance is not None else None)
+        noise = (np.random.default_rng(s_noise).standard_normal((n, my))
+                 if sensor_noise is not None else None)
+        sq = np.sin(2 * np.pi * self.supervisor.probing.frequency_hz * t) if probe else None
+        for j, (_, (kind, i)) in enumerate(spec):
+            if kind == "d":
+                W[:, j] = dist[:, i]
+            elif kind == "n":
+                W[:, j] = noise[:, i] * rms[i]
+            elif kind == "p":
+                W[:, j] = p[:, i]
+            elif kind == "b":
+                W[:, j] = bias[:, i]
+            else:
+                W[:, j] = sq * dither_amp[i]
         nw = W.shape[1]
         # ---- boundaries (scheduled configuration changes)
-        cfgrow = np.hstack([gains, smask, plant_id[:, None].astype(float)])
-        change = np.flatnonzero(np.any(cfgrow[1:] != cfgrow[:-1], axis=1)) + 1
+        change = set()
+        for ev in faults:
+            if isinstance(ev, Disconnect | Stuck | GainLoss | SensorDropout | PlantChange):
+                change.update(k for k in ev.window(n, dt) if 0 < k < n)
         sched = []
         if mode_schedule is not None:
             for ts, m in sorted(mode_schedule, key=lambda e: e[0]):
                 ks = min(n, int(np.ceil(ts / dt - 1e-9)))
                 sched.append((ks, m))
-        bounds = sorted(set(change.tolist()) | {k for k, _ in sched} | {n})
+        bounds = sorted(change | {k for k, _ in sched} | {n})
         forced = mode_schedule is not None or self.bound is None
         # ---- records
         kz = self.n_faults
@@ -583,7 +598,6 @@ class Simulator:
         mode_rec = np.zeros(n, dtype=np.int64)
         ymeas = np.zeros((n, my))
         ucmd = np.zeros((n, mu))
-        uapp = np.zeros((n, mu))
         codes = _ModeCodes(self.mu)
         sup = self.bound.new_state(dt, initial_mode if isinstance(initial_mode, FaultMode)
                                    else None) if self.bound is not None else None
@@ -627,15 +641,14 @@ class Simulator:
             visited[id(cfg)] = cfg
             L = min(end - pos, N * self.chunk_blocks)
             nb = -(-L // N)
-            _, O2, T2, Psi2, PhiNT = cfg.lift(N)
+            _, O2, T2, Psi2, PhiN = cfg.lift(N)
             Wb = np.zeros((nb * N, nw))
             Wb[:L] = W[pos:pos + L]
             Wb = Wb.reshape(nb, N * nw)
             F = Wb @ Psi2
             X0 = np.empty((nb + 1, x.size))
             X0[0] = x
-            for j in range(nb):
-                X0[j + 1] = X0[j] @ PhiNT + F[j]
+            _carry(X0, PhiN, F)
             Z = (X0[:nb] @ O2 + Wb @ T2).reshape(nb * N, -1)[:L]
             sl = slice(pos, pos + L)
             if sup is not None:
@@ -649,7 +662,6 @@ class Simulator:
             raw[pos:pos + Lk] = Z[:Lk, :kz]
             ymeas[pos:pos + Lk] = Z[:Lk, kz:kz + my]
             ucmd[pos:pos + Lk] = Z[:Lk, kz + my:kz + my + mu]
-            uapp[pos:pos + Lk] = Z[:Lk, kz + my + mu:]
             # state at pos + Lk
             j = Lk // N
             x = X0[j].copy()
@@ -669,8 +681,9 @@ class Simulator:
                 cfg = self._cfg_at(mode, min(nxt, n - 1), gains, smask, plant_id, probe, cols)
             pos += Lk
         if pos < n:  # diverged: fill the rest with NaN
-            for arr in (raw, cres, ymeas, ucmd, uapp):
+            for arr in (raw, cres, ymeas, ucmd):
                 arr[pos:] = np.nan
+        uapp = gains * ucmd + p
         y_rec = ymeas.copy()
         y_rec[nanmask] = np.nan
         fault_active = np.zeros((n, kz), dtype=bool)
@@ -726,6 +739,18 @@ class Simulator:
         else:
             xk2 = np.zeros(nk2)
         return np.concatenate([xp, xk2, xf, xd])
+
+
+@numba.njit(cache=True, nogil=True, fastmath=True)
+def _carry(X0, PhiN, F):  # pragma: no cover - compiled
+    """Block-end states: ``X0[j + 1] = Phi^N X0[j] + F[j]``."""
+    nb, n = F.shape
+    for j in range(nb):
+        for c in range(n):
+            acc = 0.0
+            for r in range(n):
+                acc += PhiN[c, r] * X0[j, r]
+            X0[j + 1, c] = acc + F[j, c]
 
 
 def _resize(x, sizes, new_sizes):
@@ -788,7 +813,7 @@ def simulate(plant, controllers, monitor=None, supervisor=None, *, duration: flo
              dt: float | None = None, faults: Sequence = (),
              disturbance: Disturbance | None = None, sensor_noise: SensorNoise | None = None,
              seed: int = 0, mode_schedule=None, initial_mode=None, delay: bool = False,
-             controller_init: str = "reset", x0=None, block: int = 32) -> SimulationResult:
+             controller_init: str = "reset", x0=None, block: int = 16) -> SimulationResult:
     """Simulate the fault-tolerant loop (one-shot :class:`Simulator`).
 
     Parameters

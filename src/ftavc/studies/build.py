@@ -7,9 +7,11 @@ and calls the public APIs of the layers below. A layer that is not installed giv
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import json
 import math
+from types import SimpleNamespace
 from typing import Any
 
 import control
@@ -101,22 +103,32 @@ def select_io(sys: control.StateSpace, inputs: list[str], outputs: list[str] | N
                       states=list(sys.state_labels), name=name or sys.name)
 
 
-def _identified(s: dict, ctx) -> dict:
-    """Virtual laboratory -> identified discrete model (issue 7), memoised."""
+def identified(s: dict, ctx) -> SimpleNamespace:
+    """Virtual laboratory -> identified discrete model (issue 7), memoised.
+
+    Returns ``model`` (identified, restricted to the disturbance and ``[identification]
+    pairs``, relabelled ``d, u1.., y1..``), ``lab_plant`` (the true continuous plant with
+    its anti-aliasing filters, same channels), ``result`` (the full identification),
+    ``dataset`` and ``setup``.
+    """
     idn = s["identification"]
     key = design_key("identified", idn)
 
     def make():
         sysid = need("ftavc.sysid", what="system identification (issue 7)")
-        fn = getattr(sysid, "virtual_lab_model", None)
-        if fn is None:
-            from .runner import NotAvailableError
-
-            raise NotAvailableError("not available: ftavc.sysid.virtual_lab_model (system "
-                                    "identification, issue 7)")
-        kw: dict[str, Any] = {"pairs": tuple(p - 1 for p in idn["pairs"]),
-                              "order": idn["order"], "seed": idn["seed"]}
-        return fn(**kw)
+        pipeline = need("ftavc.sysid.pipeline", what="system identification (issue 7)")
+        setup = sysid.LabSetup(rate_hz=idn["rate_hz"], n_modes=idn["lab_modes"],
+                               noise=idn["noise_fraction"])
+        seconds = idn["seconds"] or (6.0 if idn["quick"] else 60.0)
+        orders = idn["arx_orders"] or ([10] if idn["quick"] else [12, 16, 20])
+        ds = sysid.run_experiment(seed=idn["seed"], duration=seconds, setup=setup,
+                                  progress=ctx.progress)
+        res = sysid.identify(ds, order=idn["order"], arx_orders=orders, progress=ctx.progress)
+        pairs = [p - 1 for p in idn["pairs"]]
+        return SimpleNamespace(model=pipeline._subset(res.model, pairs),
+                               lab_plant=pipeline._subset(sysid.true_plant(setup), pairs),
+                               result=res, dataset=ds, setup=setup, seconds=seconds,
+                               arx_orders=orders)
 
     return ctx.memo(key, make)
 
@@ -139,7 +151,7 @@ def simulated_plant(s: dict, ctx) -> tuple[control.StateSpace, dict]:
         info["natural_frequencies_hz"] = [round(float(f), 3)
                                           for f in beam.natural_frequencies_hz[:9]]
         return sys, info
-    ident = _identified(s, ctx)
+    ident = identified(s, ctx)
     if plant["source"] == "identified":
         sys = ident.model
     else:
@@ -162,7 +174,7 @@ def design_models(s: dict, ctx, section: str) -> control.StateSpace:
         if rate:
             sys = discretize(sys, 1.0 / rate)
         return sys
-    return _identified(s, ctx).model
+    return identified(s, ctx).model
 
 
 def _du(sys: control.StateSpace) -> control.StateSpace:
@@ -181,8 +193,14 @@ def controller_library(s: dict, ctx, model: control.StateSpace) -> tuple[dict, d
 
 
 def ctx_model_key(model: control.StateSpace) -> str:
-    A = np.asarray(model.A)
-    return f"{model.nstates}:{model.dt}:{float(np.sum(A)):.12e}:{float(np.sum(model.B)):.12e}"
+    """Exact fingerprint of a model (all matrices, dt, labels) for the design cache."""
+    h = hashlib.sha256()
+    for m in (model.A, model.B, model.C, model.D):
+        a = np.ascontiguousarray(np.asarray(m, float))
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update(repr((model.dt, list(model.input_labels), list(model.output_labels))).encode())
+    return h.hexdigest()
 
 
 def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
@@ -210,9 +228,22 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
 
         raise NotAvailableError("not available: ftavc.controllers.ControllerLibrary with H2 "
                                 "designs (issue 3)")
+    iu = input_indices(model, "u")
+    Du = np.asarray(model.D, float)[:, iu]
+    design_model = model
+    if np.any(Du != 0):
+        # Levine-Athans needs y = C x: design on the model without its (small) actuator
+        # feed-through; the loop with the true D is checked for stability separately.
+        D = np.array(model.D, float)
+        D[:, iu] = 0.0
+        design_model = control.ss(model.A, model.B, model.C, D, model.dt,
+                                  inputs=list(model.input_labels),
+                                  outputs=list(model.output_labels),
+                                  states=list(model.state_labels))
+        records["feedthrough_ignored_in_design"] = float(np.linalg.norm(Du, 2))
     for m in all_modes(monitored):
         working = [u_labels[i] for i in m.working(len(u_labels))]
-        sub = select_io(model, working, y_labels)
+        sub = select_io(design_model, working, y_labels)
         Q = controllers.state_weight(sub, Ws=c["sensor_weight"],
                                      Wm=c["modal_weight"] or None)
         res = controllers.output_feedback(sub, Q, c["control_weight"])
@@ -286,13 +317,14 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
         info.update(_bj_info(bj, A))
     elif f["method"] == "parity":
         Lib = need("ftavc.fdi.parity", "ObserverLibrary", "parity observer library (issue 5)")
-        kw = {}
-        if f["speed"]:
-            kw["time_constant"] = 1.0 / f["speed"]
+        kw = {"closed_loop": f["observer_library"]}
+        if f["time_constant"]:
+            kw["time_constant"] = f["time_constant"]
         key = design_key("parity", f, monitored, ctx_model_key(model),
                          [ctx_model_key(k) for k in controllers.values()])
         lib = ctx.memo(key, lambda: Lib(_du(model), controllers, monitored, **kw))
-        gens = {m: lib[m] for m in lib.modes()}
+        modes = lib.modes() if callable(lib.modes) else lib.modes
+        gens = {m: lib[m] for m in modes}
         if f["lowpass_hz"]:
             gens = {m: _Monitor(_lowpass_inputs(g.monitor, f["lowpass_hz"]),
                                 list(g.fault_names)) for m, g in gens.items()}

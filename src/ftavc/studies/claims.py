@@ -70,7 +70,8 @@ def check_claims(checks: list[Mapping[str, Any]], runs: Mapping[str, Mapping],
     out = []
     for c in checks:
         measured = resolve(c["metric"], runs, study, primary)
-        res: dict[str, Any] = {"metric": c["metric"], "op": c["op"], "why": c.get("why", "")}
+        res: dict[str, Any] = {"metric": c["metric"], "op": c["op"], "why": c.get("why", ""),
+                               "deviation": c.get("deviation", "")}
         if c.get("ref"):
             ref = resolve(c["ref"], runs, study, primary)
             if ref is _MISSING or ref is None:

@@ -121,14 +121,16 @@ def evaluate_run(
             ev["detection_delay"] = None
         before = int(mode[ia - 1]) if ia > 0 else 0
         ch = np.flatnonzero(mode[ia:ib] != before)
-        if mode[ia] & m and (ia == 0 or before & m):
-            gained = m  # already flagged at onset
+        ev["flagged_before_onset"] = bool(ia > 0 and before & m)
+        if ev["flagged_before_onset"]:
+            gained = 0  # a false alarm already flagged it: no isolation can be credited
         elif ch.size:
             k = ia + int(ch[0])
             gained = int(mode[k]) & ~before
         else:
             gained = 0
-        ev["isolated_as"] = _bits_name(int(gained), bit_names) if gained else None
+        ev["isolated_as"] = (_bits_name(int(gained), bit_names) if gained else
+                             "(already flagged)" if ev["flagged_before_onset"] else None)
         ev["isolated_correctly"] = bool(gained == m)
         ev["mode_after"] = (code_name(int(mode[ib - 1]), mode_codes, mode_names)
                             if ib > ia else None)
@@ -199,7 +201,10 @@ def evaluate_run(
         if r.ndim == 1:
             r = r[:, None]
         thr = np.broadcast_to(np.asarray(threshold, float), (r.shape[1],))
-        nominal = (active_mask == 0) & (t >= settle)
+        # fault-free part: after the start-up, before the first fault (residual
+        # transients after a clearance are not "nominal")
+        first = min((e["onset"] for e in events), default=math.inf)
+        nominal = (t >= settle) & (t < first)
         if nominal.any():
             metrics["nominal_residual_peak_ratio"] = float(np.max(r[nominal] / thr[None, :]))
         metrics["cross_talk"] = _cross_talk(t, r, fa, events)

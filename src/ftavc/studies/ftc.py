@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..models import discretize, input_indices
+from ..modes import all_modes
 from ..plotting import figure, frf_db, save
 from . import build
 from .runner import Context, RunData, StudyOutput
@@ -49,10 +50,11 @@ def _noise_rms(s: dict, plant, lib, mon, ctx: Context) -> Any:
     if not n["relative"]:
         return rms if rms.size > 1 else float(rms[0])
     key = build.design_key("noise-ref", s["plant"], s["controller"], s["fdi"], s["disturbance"],
-                           s["identification"], s["run"]["seed"], s["run"]["duration"])
+                           s["identification"], s["faults"], s["run"])
 
     def ref():
-        res = _simulate(s, plant, lib, mon, None, [], seed=s["run"]["seed"] + 104729)
+        # the run's own faults and disturbance, noise-free, nominal controller (no switching)
+        res = _simulate(s, plant, lib, mon, None, build.fault_events(s), seed=s["run"]["seed"])
         return np.sqrt(np.mean(res.y ** 2, axis=0))
 
     yrms = ctx.memo(key, ref)
@@ -163,10 +165,13 @@ def execute(sc, ctx: Context) -> StudyOutput:
             res = _simulate(s, plant, lib, mon, sup, faults, seed=s["run"]["seed"],
                             noise_rms=noise_rms)
             bar.update()
-            n_codes = len(res.mode_names)
+            mode = np.asarray(res.mode, np.int64)
+            codes = sorted({m.code for m in all_modes(res.actuators)}
+                           | {int(c) for c in np.unique(mode)})
             arrays = {
-                "t": res.t, "mode": np.asarray(res.mode, np.int64),
-                "mode_codes": np.arange(n_codes), "mode_names": list(res.mode_names),
+                "t": res.t, "mode": mode,
+                "mode_codes": np.asarray(codes, np.int64),
+                "mode_names": [str(res.mode_names[c]) for c in codes],
                 "residual": res.residual, "residual_raw": res.residual_raw,
                 "threshold": np.atleast_1d(res.threshold_on),
                 "threshold_off": np.atleast_1d(res.threshold_off),

@@ -109,7 +109,9 @@ def write_report(path: str | Path, summary: Mapping[str, Any], scenario_text: st
                 "op": c.get("op"),
                 "required": c.get("required"),
                 "result": "PASS" if c.get("passed") else "FAIL",
-                "meaning / why it failed": c.get("why") or "",
+                "meaning / why it failed": (c.get("why") or "") + (
+                    f" Known deviation from the dissertation: {c['deviation']}"
+                    if c.get("deviation") else ""),
             })
         tbl = _table(rows, ("check", "measured", "op", "required", "result",
                             "meaning / why it failed"))

@@ -189,6 +189,8 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
     claim = sc.settings["claim"]
     checks = check_claims(claim["checks"], runs, result.metrics, primary)
     passed = bool(checks) and all(c["passed"] for c in checks)
+    deviations = [c["metric"] for c in checks if c.get("deviation") and not c["passed"]]
+    unexpected = [c["metric"] for c in checks if not c["passed"] and not c.get("deviation")]
     prim = runs.get(primary, {})
     study = sc.settings["study"]
     summary = {
@@ -208,7 +210,8 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
         "bounded": prim.get("metrics", {}).get("bounded"),
         "metrics": result.metrics,
         "runs": runs,
-        "claim": {"text": claim["text"], "passed": passed, "checks": checks},
+        "claim": {"text": claim["text"], "passed": passed, "checks": checks,
+                  "failed_known_deviations": deviations, "failed_unexpected": unexpected},
         "notes": result.notes,
         "runtime_s": round(time.perf_counter() - t0, 3),
     }

@@ -93,14 +93,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "pairs": Key("ints", [1, 3, 5], "which of the six identification pairs (1-based) "
                      "form the control/FDI model (0.25/0.54/0.87 m by default)"),
         "order": Key("int", 36, "state dimension of the identified model", min=2, max=400),
+        "arx_orders": Key("ints", [], "candidate ARX orders (empty = 12, 16, 20; quick: 10)"),
         "lab_modes": Key("int", 30, "assumed modes of the virtual laboratory beam", min=3,
                          max=200),
         "noise_fraction": Key("float", 0.01, "sensor noise RMS / sensor RMS in the "
                               "experiments", min=0.0),
-        "sample_rate_hz": Key("float", 0.0, "sample rate of the experiments (0 = the sysid "
-                              "module's default)", min=0.0),
-        "seconds": Key("float", 0.0, "record length per experiment (0 = default)", min=0.0),
+        "rate_hz": Key("float", 2500.0, "sample rate of the experiments and of the "
+                       "identified model (Hz)", min=0.0, min_exclusive=True),
+        "seconds": Key("float", 0.0, "record length per experiment (s; 0 = 60, quick: 6)",
+                       min=0.0),
         "seed": Key("int", 0, "seed of the virtual laboratory", min=0),
+        "quick": Key("bool", False, "short records and one ARX order (set by --quick)"),
     },
     "controller": {
         "type": Key("str", "sof", "controller family", choices=("sof", "h2", "none")),
@@ -125,8 +128,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             min=0),
         "eigenvalues": Key("floats", [], "detection-space eigenvalues, one per fault "
                            "(continuous: rad/s < 0; discrete: |z| < 1); empty = default"),
-        "speed": Key("float", 0.0, "parity: first-order residual pole (rad/s, 0 = default)",
-                     min=0.0),
+        "time_constant": Key("float", 0.0, "parity: time constant of the first-order target "
+                             "Z = 1/(tau s + 1) (s; 0 = the module's default)", min=0.0),
+        "observer_library": Key("bool", True, "parity: one generator per fault mode designed "
+                                "on that mode's closed loop (the dissertation), or one "
+                                "open-loop generator for all modes"),
         "lowpass_hz": Key("float", 0.0, "low-pass (4-pole Butterworth) on the sensor signals "
                           "sent to the FDI filter (0 = none; Ch. II / III)", min=0.0),
         "disturbance_known": Key("bool", True, "feed the disturbance signal to the filter "
@@ -225,6 +231,8 @@ CHECK_KEYS = {
     "ref": Key("str", "", "another metric path to compare with (instead of value)"),
     "factor": Key("float", 1.0, "multiplies ref"),
     "why": Key("str", "", "what the check means"),
+    "deviation": Key("str", "", "known deviation from the dissertation: why this check "
+                     "fails in ftavc (the check still runs and is reported)"),
 }
 
 VARIANT_KEYS = ("name", "description", "set", "primary")
@@ -468,7 +476,9 @@ class Scenario:
         out = copy.deepcopy(self)
         for v in out.variants:
             _quicken(v["settings"])
+            _quick_ident(v["settings"])
         _quicken(out.settings)
+        _quick_ident(out.settings)
         return out
 
 
@@ -486,6 +496,10 @@ def _quicken(s: dict) -> None:
         s["parametric"]["onset"] *= scale
         run["settle"] *= scale
     run["duration"] = qd
+
+
+def _quick_ident(s: dict) -> None:
+    s["identification"]["quick"] = True
 
 
 def parse_scenario(text: str, source: str = "<string>") -> Scenario:

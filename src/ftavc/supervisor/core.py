@@ -21,9 +21,9 @@ Release policies (what clears ``bit_c``):
               ``probing.dwell`` seconds. A disconnected actuator keeps answering the
               dither, a reconnected one does not (see :class:`Probing`).
 
-The baseline ``b_c`` of the DC block stops tracking while fault ``c`` is declared, so a steady step fault keeps its full residual
-for as long as it lasts and its clearance is seen as the return to the baseline. The
-trade-off is documented in ``docs/simulation.md``.
+The baseline ``b_c`` of the DC block stops tracking while fault ``c`` is declared, so a
+steady step fault keeps its full residual for as long as it lasts and its clearance is
+seen as the return to the baseline. The trade-off is documented in ``docs/simulation.md``.
 
 The per-sample logic is a numba kernel (:func:`scan_kernel`) shared by the block
 simulator and the per-sample runtime.
@@ -101,16 +101,17 @@ class Probing:
 
     Parameters
     ----------
-    While a fault is declared, its actuator is removed from the controller and driven
-    by ``amplitude sin(2 pi f t)`` instead; the supervisor demodulates the (DC-blocked,
-    low-passed) residual at ``f`` (lock-in: ``I, Q = EMA(2 v sin), EMA(2 v cos)``,
-    level ``sqrt(I^2 + Q^2)``). An actuator whose applied signal differs from the
-    command (disconnected, stuck, weak) answers the dither in its residual with about
-    ``amplitude`` (times the filter gain at ``f``); a healthy one does not. The fault
-    is released after the lock-in level has stayed below ``release_threshold`` for
-    ``dwell`` seconds, and the residual baseline is then re-anchored (the marginal
-    filter modes' drift accumulated while removed is discarded). The lock-in ignores
-    DC, so the probe judges the actuator's health, not a constant additive offset.
+    While a fault is declared, its actuator is removed from the controller and driven by
+    ``amplitude sin(2 pi f t)`` instead; the supervisor demodulates the (DC-blocked,
+    low-passed) residual at ``f`` (lock-in: ``I, Q = LP2(2 v sin), LP2(2 v cos)``, two
+    cascaded first-order low-passes, level ``sqrt(I^2 + Q^2)``). An actuator whose
+    applied signal differs from the command (disconnected, stuck, weak) answers the
+    dither in its residual with about ``amplitude`` (times the filter gain at ``f``); a
+    healthy one does not. The fault is released after the lock-in level has stayed below
+    ``release_threshold`` for ``dwell`` seconds, and the residual baseline is then re-
+    anchored (the marginal filter modes' drift accumulated while removed is discarded).
+    The lock-in ignores DC, so the probe judges the actuator's health, not a constant
+    additive offset.
 
     Parameters
     ----------
@@ -125,7 +126,8 @@ class Probing:
         Lock-in level below which the actuator counts as healthy. ``None``:
         ``amplitude / 2``.
     lockin_time : float or None
-        Lock-in time constant [s]; ``None``: ``dwell / 5``.
+        Time constant [s] of each of the two cascaded lock-in low-passes; ``None``:
+        ``dwell / 10``.
     """
 
     amplitude: float | Sequence[float] | None = None
@@ -238,7 +240,9 @@ def _per_fault(value, n: int, name: str) -> np.ndarray:
     if arr.size == 1:
         arr = np.full(n, float(arr[0]))
     if arr.size != n or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ModelError(f"{name} must be positive, one value or one per fault ({n}), got {value!r}")
+        raise ModelError(
+            f"{name} must be positive, one value or one per fault ({n}), got {value!r}"
+        )
     return arr
 
 
@@ -277,12 +281,12 @@ class SupervisorState:
         self.ipar = np.array([n_on, n_rel, int(spec.policy == "latch"),
                               int(spec.policy == "probe")], dtype=np.int64)
         pr = spec.probing
-        a_li = 1.0 - np.exp(-dt / (pr.lockin_time if pr.lockin_time else pr.dwell / 5))
+        a_li = 1.0 - np.exp(-dt / (pr.lockin_time if pr.lockin_time else pr.dwell / 10))
         self.fpar = np.r_[self.fpar, 2 * np.pi * pr.frequency_hz * dt, a_li]
         self.th = np.vstack([bound.threshold_on, bound.threshold_off, bound.release,
                              bound.dither_amplitude])
         self.act_bits = np.array([1 << a for a in bound.actuators], dtype=np.int64)
-        self.fstate = np.zeros((6, k))
+        self.fstate = np.zeros((9, k))
         self.istate = np.zeros((3, k), dtype=np.int64)
         self.mode_arr = np.zeros(2, dtype=np.int64)
         self.reset(mode)
@@ -296,6 +300,7 @@ class SupervisorState:
         for c, a in enumerate(self.bound.actuators):
             self.istate[0, c] = int(a in mode.failed)
             self.fstate[4, c] = self.bound.dither_amplitude[c] if self.istate[0, c] else 0.0
+            self.fstate[7, c] = self.fstate[4, c]
         self.mode_arr[0] = sum(int(self.act_bits[c]) for c in range(self.bound.n_faults)
                                if self.istate[0, c])
 
@@ -331,7 +336,8 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     counter]``; the counter gives the phase of the probing dither.
 
     State rows: ``fstate = [baseline, low-pass, mean square, envelope, lock-in I,
-    lock-in Q]``, ``istate = [bit, on-counter, release-counter]``. Parameters:
+    lock-in Q, lock-in DC block, I stage 1, Q stage 1]``,
+    ``istate = [bit, on-counter, release-counter]``. Parameters:
     ``fpar = [use_dc, a_dc, use_lp, a_lp, a_ms, freeze, omega_dt, a_lockin]``,
     ``ipar = [n_on, n_release, latch, probe]``, ``th = [on, off, release, dither amp]``.
     """
@@ -365,6 +371,9 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
                     fstate[0, c] += a_dc * v
             else:
                 v = r
+            if probe:  # an always-tracking DC block feeds the lock-in
+                vac = r - fstate[6, c]
+                fstate[6, c] += a_dc * vac
             if use_lp:
                 fstate[1, c] += a_lp * (v - fstate[1, c])
                 v = fstate[1, c]
@@ -380,14 +389,19 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
                         istate[2, c] = 0
                         # lock-in starts pessimistic: "still answering the dither"
                         fstate[4, c] = th[3, c]
+                        fstate[7, c] = th[3, c]
                         fstate[5, c] = 0.0
+                        fstate[8, c] = 0.0
                 else:
                     istate[1, c] = 0
             elif not latch:
                 if probe:
                     # lock-in amplitude of the residual at the dither frequency
-                    fstate[4, c] += a_li * (2.0 * v * sn - fstate[4, c])
-                    fstate[5, c] += a_li * (2.0 * v * cs - fstate[5, c])
+                    # (two cascaded first-order low-passes on I and Q)
+                    fstate[7, c] += a_li * (2.0 * vac * sn - fstate[7, c])
+                    fstate[8, c] += a_li * (2.0 * vac * cs - fstate[8, c])
+                    fstate[4, c] += a_li * (fstate[7, c] - fstate[4, c])
+                    fstate[5, c] += a_li * (fstate[8, c] - fstate[5, c])
                     level = np.sqrt(fstate[4, c] ** 2 + fstate[5, c] ** 2)
                 else:
                     level = cres

@@ -20,8 +20,8 @@ from .validation import (
     frf_figure,
     h1_estimate,
     resonances,
-    validate_model,
     vaf,
+    validate_model,
 )
 
 __all__ = [

@@ -228,25 +228,19 @@ def _layout_columns(layout, ny: int, nu: int) -> np.ndarray:
     return np.asarray(idx, dtype=int)
 
 
-def _lag_gram(u: np.ndarray, y: np.ndarray, n: int, chunk: int = 20000) -> np.ndarray:
+def _lag_gram(u: np.ndarray, y: np.ndarray, n: int) -> np.ndarray:
     """``sum_{t=n}^{N-1} Z(t) Z(t)^T`` with ``Z(t) = [z(t); z(t-1); ...; z(t-n)]``, ``z = [u; -y]``.
 
-    Only the first block row ``sum_t z(t) Z(t)^T = [C(0) ... C(n)]`` is accumulated
-    (one ``m x N x (n+1) m`` product, chunked); every other block follows from the
+    Only the first block row ``sum_t z(t) Z(t)^T = [C(0) ... C(n)]`` is formed
+    (``n + 1`` products ``m x N x m``); every other block follows from the
     shift structure, ``sum_{t=n}^{N-1} z(t-i) z(t-j)^T = C(j-i) + (head) - (tail)``
     with at most ``n`` edge rows each: exactly (to rounding) the Gram matrix of the
     full lag regressor at ``O(N n m^2)`` instead of ``O(N (n m)^2)`` cost.
     """
     z = np.hstack([u, -y])
     N, m = z.shape
-    row = np.zeros((m, (n + 1) * m))
-    for s in range(n, N, chunk):
-        e = min(s + chunk, N)
-        Zc = np.empty((e - s, (n + 1) * m))
-        for lag in range(n + 1):
-            Zc[:, lag * m:(lag + 1) * m] = z[s - lag: e - lag]
-        row += z[s:e].T @ Zc
-    C = [row[:, k * m:(k + 1) * m] for k in range(n + 1)]
+    zt = np.ascontiguousarray(z[n:].T)
+    C = [zt @ z[n - k: N - k] for k in range(n + 1)]
     G = np.empty(((n + 1) * m, (n + 1) * m))
     for i in range(n + 1):
         for j in range(i, n + 1):
@@ -261,17 +255,30 @@ def _lag_gram(u: np.ndarray, y: np.ndarray, n: int, chunk: int = 20000) -> np.nd
     return G
 
 
-def _residual_products(exps, na, nb, direct, theta_lag, n, chunk):
-    """``Phi^T E`` and ``E^T E`` for ``E = Y - Phi Theta^T`` (chunked regressor)."""
+def _residual_products(exps, layout, theta_lag, ny, nu, n):
+    """``Phi^T E`` and ``E^T E`` for ``E = Y - Phi Theta^T``, lag by lag (no regressor).
+
+    ``E = y - sum_l z(t-l) Theta_l^T`` and ``sum_t z(t-l) E(t)^T`` are ``n + 1``
+    products of ``N x m`` by ``m x ny`` each.
+    """
+    m = nu + ny
+    cols = _layout_columns(layout, ny, nu)
+    Th = np.zeros((ny, (n + 1) * m))
+    Th[:, cols] = theta_lag
     p = theta_lag.shape[1]
-    ny = theta_lag.shape[0]
-    PtE = np.zeros((p, ny))
+    PtE_full = np.zeros(((n + 1) * m, ny))
     EtE = np.zeros((ny, ny))
-    for u, y, s, e in _chunks(exps, n, chunk):
-        Phi = arx_regressor(u, y, na, nb, direct, s, e)
-        E = y[s:e] - Phi @ theta_lag.T
-        PtE += Phi.T @ E
+    for u, y in exps:
+        z = np.hstack([u, -y])
+        N = z.shape[0]
+        E = y[n:].copy()
+        for lag in range(n + 1):
+            E -= z[n - lag: N - lag] @ Th[:, lag * m:(lag + 1) * m].T
+        for lag in range(n + 1):
+            PtE_full[lag * m:(lag + 1) * m] += z[n - lag: N - lag].T @ E
         EtE += E.T @ E
+    PtE = PtE_full[cols]
+    assert PtE.shape[0] == p
     return PtE, EtE
 
 
@@ -334,7 +341,8 @@ def fit_arx(data: Dataset | Sequence[Experiment] | Sequence[tuple], na: int,
     if rows < 2 * p:
         raise ModelError(
             f"records too short: {rows} regressor rows for {p} parameters per output "
-            f"(na={na}, nb={nb}); need at least {2 * p} (longer or more experiments, or lower orders)"
+            f"(na={na}, nb={nb}); need at least {2 * p} (longer or more experiments, or "
+            "lower orders)"
         )
     labels_in: tuple[str, ...] = ()
     labels_out: tuple[str, ...] = ()
@@ -375,7 +383,7 @@ def _solve_refined(exps, layout, ny, nu, n, p, rows, na, nb, direct, chunk, max_
     if progress:
         from tqdm import tqdm
         it = tqdm(exps, desc=f"ARX({na},{nb}) correlations", unit="exp")
-    Gf = sum(_lag_gram(u, y, n, chunk) for u, y in it)
+    Gf = sum(_lag_gram(u, y, n) for u, y in it)
     ycols = np.arange(nu, m)
     G = Gf[np.ix_(cols, cols)]
     PtY = -Gf[np.ix_(cols, ycols)]
@@ -406,7 +414,7 @@ def _solve_refined(exps, layout, ny, nu, n, p, rows, na, nb, direct, chunk, max_
     tol = max(1e-13, 10 * cond * _EPS)  # attainable relative accuracy ~ cond * eps
     converged = False
     for _ in range(6):
-        PtE, EtE = _residual_products(exps, na, nb, direct, theta, n, chunk)
+        PtE, EtE = _residual_products(exps, layout, theta, ny, nu, n)
         delta = (solve(PtE / d[:, None]) / d[:, None]).T
         rel = float(np.linalg.norm(delta) / max(np.linalg.norm(theta), 1e-300))
         theta = theta + delta

@@ -105,7 +105,7 @@ class Dataset:
         return sum(e.n_samples for e in self.experiments)
 
     def split(self, fraction: float = 0.7) -> tuple[Dataset, Dataset]:
-        """Estimation / validation split: the first ``fraction`` of every experiment, and the rest."""
+        """Estimation / validation split: first ``fraction`` of every experiment, and the rest."""
         if not 0 < fraction < 1:
             raise ModelError(f"fraction must be between 0 and 1, got {fraction}")
         est, val = [], []
@@ -120,7 +120,7 @@ class Dataset:
 
     def select(self, inputs: Sequence[str] | None = None,
                outputs: Sequence[str] | None = None) -> Dataset:
-        """Sub-dataset with the named channels only (experiments exciting a dropped input are dropped)."""
+        """Sub-dataset with the named channels (experiments exciting a dropped input go)."""
         ii = self._indices(self.input_labels, inputs, "input")
         oo = self._indices(self.output_labels, outputs, "output")
         keep_in = [self.input_labels[i] for i in ii]
@@ -148,8 +148,9 @@ class Dataset:
                  f"{self.rate_hz:g} Hz; inputs {','.join(self.input_labels)}; outputs "
                  f"{','.join(self.output_labels)}"]
         for i, e in enumerate(self.experiments):
-            lines.append(f"  experiment {i}: {e.n_samples} samples ({e.n_samples / self.rate_hz:g} s),"
-                         f" excited {e.excited or '-'}")
+            dur = e.n_samples / self.rate_hz
+            lines.append(f"  experiment {i}: {e.n_samples} samples ({dur:g} s), "
+                         f"excited {e.excited or '-'}")
         return "\n".join(lines)
 
     def save(self, path: str | Path) -> Path:
@@ -287,7 +288,8 @@ def _from_flat(u, y, idx, header: dict[str, Any], source: str) -> Dataset:
         raise ModelError(f"{source}: the experiment column has a non-finite entry")
     idx = idx.astype(int)
     if idx.shape[0] != u.shape[0]:
-        raise ModelError(f"{source}: experiment index has {idx.shape[0]} rows, signals {u.shape[0]}")
+        raise ModelError(f"{source}: experiment index has {idx.shape[0]} rows, signals "
+                         f"{u.shape[0]}")
     ids = list(dict.fromkeys(idx.tolist()))
     excited = list(header.get("excited") or [""] * len(ids))
     if len(excited) != len(ids):

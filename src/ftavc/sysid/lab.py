@@ -150,8 +150,10 @@ def run_experiment(seed: int = 0, duration: float = 60.0, rate_hz: float | None 
         y = simulate(sysd, u)[n_settle:]
         u = u[n_settle:]
         rms = np.sqrt(np.mean(y**2, axis=0))
+        # the noise is always drawn, so that the excitation of later experiments does not
+        # depend on the noise level (same seed -> same inputs for any ``noise``)
+        w = rng.standard_normal((n + n_settle, ny))
         if lvl > 0:
-            w = rng.standard_normal((n + n_settle, ny))
             v = simulate(noise_d, w)[n_settle:] if setup.noise_stage == "sensor" else w[n_settle:]
             v = v / np.sqrt(np.mean(v**2, axis=0))
             y = y + lvl * rms * v
@@ -168,8 +170,8 @@ def run_experiment(seed: int = 0, duration: float = 60.0, rate_hz: float | None 
         "noise": f"{100 * lvl:g}% of each sensor's RMS, {setup.noise_stage} stage",
         "noise_fraction": lvl,
         "simulation": "exact ZOH discretisation at the sample rate (DAC hold), 84 states",
-        "natural_frequencies_hz": [float(f) for f in
-                                   preset(setup.preset, n_modes=setup.n_modes).natural_frequencies_hz],
+        "natural_frequencies_hz": [
+            float(f) for f in preset(setup.preset, n_modes=setup.n_modes).natural_frequencies_hz],
     }
     return Dataset(tuple(exps), fs, tuple(labels_in), tuple(labels_out),
                    (0.0, float(setup.band_hz)), {}, meta)

@@ -98,7 +98,7 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
     orders = sorted({int(o) for o in arx_orders})
     if not orders or orders[0] < 1:
         raise ModelError(f"arx_orders must be positive integers, got {arx_orders!r}")
-    ny, nu = data.n_outputs, data.n_inputs
+    nu = data.n_inputs
     t0 = time.perf_counter()
     est, val = data.split(1 - val_fraction)
     nmax = orders[-1]

@@ -23,8 +23,11 @@ Method (discrete time, square root, Enns 1984):
   gain at ``z = 1`` and changes ``D``).
 
 SLICOT's frequency-weighted routine (AB09ID) is not wrapped by slycot 0.7, so the
-Gramians are solved here (``scipy.linalg.solve_discrete_lyapunov``, bilinear /
-Bartels-Stewart); for unweighted balanced reduction use
+weighted Gramians are formed here, as Cholesky factors computed directly by SLICOT
+SB03OD (Hammarling's method, ``dico='D'``) on the augmented systems, after diagonal
+state scaling (``scipy.linalg.matrix_balance``: the beam models have ``|C| ~ 1e14``,
+on which unscaled Gramians lose about 1 % in the Hankel singular values). For
+unweighted balanced reduction use
 :func:`ftavc.models.balanced_reduction` (SLICOT AB09AD/AB09BD, ``dico`` from ``dt``).
 With input weighting only, the reduced model inherits stability from the Lyapunov
 inequality of ``Q`` in most cases but it is not guaranteed: the result is checked and
@@ -39,6 +42,7 @@ import control
 import numpy as np
 import scipy.linalg as sla
 import scipy.signal as sig
+import slycot
 
 from .._validation import check_statespace, is_discrete
 from ..exceptions import ModelError
@@ -82,12 +86,28 @@ def _balance(A, B, C):
     return A / s[:, None] * s[None, :], B / s[:, None], C * s[None, :]
 
 
-def _psd_factor(X: np.ndarray) -> np.ndarray:
-    """``L`` with ``L L^T = X`` for a symmetric positive semi-definite ``X``."""
-    X = (X + X.T) / 2
-    lam, V = np.linalg.eigh(X)
-    lam = np.clip(lam, 0.0, None)
-    return V * np.sqrt(lam)
+def _ctrb_factor(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``L`` with ``L L^T = P``, ``A P A^T - P + B B^T = 0`` (SLICOT SB03OD, Hammarling).
+
+    The Cholesky factor is computed directly (never from ``P``), which keeps the
+    small Hankel singular values accurate when ``P`` spans many decades.
+    """
+    n, m = B.shape
+    Bp = np.zeros((n, max(n, m)), order="F")
+    Bp[:, :m] = B
+    U, scale, _ = slycot.sb03od(n, m, np.array(A, order="F"), np.zeros((n, n), order="F"),
+                                Bp, "D", fact="N", trans="T")
+    return np.triu(U[:n, :n]) / scale
+
+
+def _obsv_factor(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """``L`` with ``L L^T = Q``, ``A^T Q A - Q + C^T C = 0`` (SLICOT SB03OD)."""
+    p, n = C.shape
+    Cp = np.zeros((max(n, p), n), order="F")
+    Cp[:p] = C
+    U, scale, _ = slycot.sb03od(n, p, np.array(A, order="F"), np.zeros((n, n), order="F"),
+                                Cp, "D", fact="N", trans="N")
+    return np.triu(U[:n, :n]).T / scale
 
 
 def weighted_balanced_reduction(
@@ -139,24 +159,21 @@ def weighted_balanced_reduction(
         nw = Aw.shape[0]
         Ae = np.block([[A, B @ Cw], [np.zeros((nw, n)), Aw]])
         Be = np.vstack([B @ Dw, Bw])
-        Pe = sla.solve_discrete_lyapunov(Ae, Be @ Be.T)
-        P = Pe[:n, :n]
+        Lp = _ctrb_factor(Ae, Be)[:n]  # P = (P_e)_11 = L_e[:n] L_e[:n]^T
     else:
-        P = sla.solve_discrete_lyapunov(A, B @ B.T)
+        Lp = _ctrb_factor(A, B)
     if output_weight is not None:
         Av, Bv, Cv, Dv = (np.asarray(m, float) for m in (output_weight.A, output_weight.B,
                                                            output_weight.C, output_weight.D))
         if Bv.shape[1] != C.shape[0]:
-            raise ModelError(f"output_weight has {Bv.shape[1]} inputs; sys has {C.shape[0]} outputs")
+            raise ModelError(f"output_weight has {Bv.shape[1]} inputs; sys has "
+                             f"{C.shape[0]} outputs")
         nv = Av.shape[0]
         Ae = np.block([[A, np.zeros((n, nv))], [Bv @ C, Av]])
         Ce = np.hstack([Dv @ C, Cv])
-        Qe = sla.solve_discrete_lyapunov(Ae.T, Ce.T @ Ce)
-        Q = Qe[:n, :n]
+        Lq = _obsv_factor(Ae, Ce)[:n]
     else:
-        Q = sla.solve_discrete_lyapunov(A.T, C.T @ C)
-    Lp = _psd_factor(P)
-    Lq = _psd_factor(Q)
+        Lq = _obsv_factor(A, C)
     U, s, Vt = np.linalg.svd(Lq.T @ Lp)
     if s[order - 1] <= s[0] * 1e-15:
         raise ModelError(f"only {int(np.sum(s > s[0] * 1e-15))} weighted Hankel singular values "

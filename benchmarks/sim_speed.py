@@ -1,0 +1,179 @@
+"""Speed of the fault-tolerant closed-loop simulator (issue 6).
+
+Scenario: three-pair 20-mode beam (40 states), 40-state Beard-Jones filter, static
+velocity-feedback library, supervisor; 20 s at 5 kHz (1e5 steps), band-limited
+disturbance + sensor noise, actuator 1 fails at 0.2 s and actuator 2 at 0.4 s.
+
+Prints, in the same run:
+  * the block engine (warm: configurations cached; cold: including their construction),
+  * a straightforward per-step numpy loop of the same closed loop (same exact discrete
+    matrices, supervisor in plain Python) -- checked to give the same mode sequence,
+  * scipy.signal.dlsim of the nominal 80-state LTI loop (no switching, reference),
+  * the per-sample runtime ``FaultTolerantRuntime.step`` (discrete filter + supervisor +
+    controller, one call per sample).
+
+Run: ``python benchmarks/sim_speed.py``
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import control
+import numpy as np
+import scipy.signal as sig
+
+from ftavc.fdi import design_beard_jones
+from ftavc.models import discretize, preset
+from ftavc.modes import FaultMode, all_modes
+from ftavc.runtime import FaultTolerantRuntime
+from ftavc.simulation import AdditiveFault, Disturbance, SensorNoise, Simulator
+from ftavc.simulation._blas import single_thread_blas
+from ftavc.supervisor import Supervisor
+
+DT = 2e-4
+T_END = 20.0
+
+
+def library(m: int, gain: float, dt=None) -> dict:
+    out = {}
+    for mode in all_modes((0, 1)):
+        K = gain * np.eye(m)
+        for a in mode.failed:
+            K[a, :] = 0
+        args = (np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), -K)
+        out[mode] = control.ss(*args, dt) if dt else control.ss(*args)
+    return out
+
+
+def best_of(fn, n=3):
+    best = math.inf
+    out = None
+    for _ in range(n):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def numpy_loop(sim: Simulator, W: np.ndarray, cols, sup: Supervisor, n: int):
+    """Per-step loop: x <- Phi x + Gamma w, z = H x + J w, Python supervisor."""
+    b = sim.bound
+    k = b.n_faults
+    c = sup.conditioning
+    a_dc = 1 - math.exp(-2 * math.pi * c.dc_block_hz * DT)
+    a_lp = 1 - math.exp(-2 * math.pi * c.lowpass_hz * DT)
+    a_ms = 1 - math.exp(-DT / c.rms_time)
+    n_on = max(1, round(sup.debounce / DT))
+    n_off = max(1, round(sup.clear_debounce / DT))
+    th_on, th_off = b.threshold_on.tolist(), b.threshold_off.tolist()
+    base, lp, ms = [0.0] * k, [0.0] * k, [0.0] * k
+    bit, con, coff = [0] * k, [0] * k, [0] * k
+    ones = np.ones(sim.mu)
+    smask = np.ones(sim.my)
+    mode = FaultMode()
+    cfg = sim._cfg_at(mode, 0, ones[None], smask[None], np.zeros(1, int), False, cols)
+    Phi, Gam, H, J = cfg.Phi, cfg.Gam, cfg.H, cfg.J
+    x = np.zeros(Phi.shape[0])
+    modes = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        w = W[i]
+        z = H @ x + J @ w
+        x = Phi @ x + Gam @ w
+        code = 0
+        for j in range(k):
+            r = float(z[j])
+            v = r - base[j]
+            if not bit[j]:
+                base[j] += a_dc * v
+            lp[j] += a_lp * (v - lp[j])
+            ms[j] += a_ms * (lp[j] * lp[j] - ms[j])
+            e = math.sqrt(ms[j])
+            if not bit[j]:
+                con[j] = con[j] + 1 if e > th_on[j] else 0
+                if con[j] >= n_on:
+                    bit[j], con[j], coff[j] = 1, 0, 0
+            else:
+                coff[j] = coff[j] + 1 if e < th_off[j] else 0
+                if coff[j] >= n_off:
+                    bit[j], coff[j], con[j] = 0, 0, 0
+            if bit[j]:
+                code |= 1 << b.actuators[j]
+        modes[i] = mode.code
+        if code != mode.code:
+            old = cfg
+            mode = FaultMode(tuple(a for a in range(sim.mu) if code >> a & 1))
+            cfg = sim._cfg_at(mode, 0, ones[None], smask[None], np.zeros(1, int), False, cols)
+            assert cfg.sizes == old.sizes
+            Phi, Gam, H, J = cfg.Phi, cfg.Gam, cfg.H, cfg.J
+    return modes
+
+
+def main() -> None:
+    P = preset("m1", n_modes=20).statespace()
+    F = design_beard_jones(P, ["u1", "u2"], detection_hz=100.0)
+    lib = library(3, 3.0)
+    sup = Supervisor(threshold=[0.42, 0.46])
+    sim = Simulator(P, lib, F, sup, dt=DT)
+    faults = [AdditiveFault(actuator=0, start=0.2), AdditiveFault(actuator=1, start=0.4)]
+    kw = dict(disturbance=Disturbance(rms=2.0), sensor_noise=SensorNoise(0.01), seed=1)
+    n = int(round(T_END / DT)) + 1
+    t0 = time.perf_counter()
+    r = sim.run(T_END, faults, **kw)
+    cold = time.perf_counter() - t0
+    warm, r = best_of(lambda: sim.run(T_END, faults, **kw))
+    print(f"scenario: plant {P.nstates} states + BJ filter {F.monitor.nstates} states + static "
+          f"gain + supervisor, {n - 1} steps at {1 / DT:.0f} Hz")
+    print(f"  mode sequence {r.mode_sequence()}, switches at {np.round(r.switch_times, 4)}")
+    us_warm = warm / (n - 1) * 1e6
+    print(f"block engine (warm, cached configs) : {us_warm:8.3f} us/step  ({warm:.3f} s)")
+    print(f"block engine (cold, incl. build)    : {cold / (n - 1) * 1e6:8.3f} us/step  "
+          f"({cold:.3f} s)")
+    # same exogenous inputs for the reference loops
+    nd, my, mu = len(sim.d_idx), sim.my, sim.mu
+    ss = np.random.SeedSequence(1)
+    s_dist, s_noise = ss.spawn(2)
+    from ftavc.simulation.faults import band_limited_noise
+
+    d = band_limited_noise(n, DT, (5.0, 500.0), 2.0, s_dist, 4, nd)
+    noise = np.random.default_rng(s_noise).standard_normal((n, my)) * 0.01
+    p = np.zeros((n, mu))
+    p[int(round(0.2 / DT)):, 0] = 1.0
+    p[int(round(0.4 / DT)):, 1] = 1.0
+    W = np.ascontiguousarray(np.hstack([d, noise, p]))
+    cols = tuple(range(nd + my + mu))
+    with single_thread_blas():
+        t_np, modes = best_of(lambda: numpy_loop(sim, W, cols, sup, n), n=1)
+    us_np = t_np / (n - 1) * 1e6
+    same = np.array_equal(modes, r.mode)
+    print(f"per-step numpy loop (same matrices) : {us_np:8.3f} us/step  ({t_np:.3f} s)  "
+          f"same modes as engine: {same}")
+    cfg = sim._cfg_at(FaultMode(), 0, np.ones((1, mu)), np.ones((1, my)), np.zeros(1, int),
+                      False, cols)
+    dsys = (cfg.Phi, cfg.Gam, cfg.H, cfg.J, DT)
+    with single_thread_blas():
+        t_dl, _ = best_of(lambda: sig.dlsim(dsys, W, t=np.arange(n) * DT), n=1)
+    print(f"scipy.signal.dlsim ({cfg.Phi.shape[0]}-state LTI loop)  : "
+          f"{t_dl / (n - 1) * 1e6:8.3f} us/step  (no switching, reference)")
+    print(f"ratio numpy loop / engine = {us_np / us_warm:6.1f}x   (target >= 10x; engine "
+          f"target <= 1 us/step: {'met' if us_warm <= 1.0 else 'NOT met'})")
+    print(f"ratio dlsim / engine      = {t_dl / (n - 1) * 1e6 / us_warm:6.1f}x")
+    # per-sample runtime (discrete filter at 5 kHz)
+    Pd = discretize(P, DT)
+    Fd = design_beard_jones(Pd, ["u1", "u2"], detection_hz=100.0)
+    rt = FaultTolerantRuntime(library(3, 0.02, dt=DT), Fd, Supervisor(threshold=[0.42, 0.46]))
+    y = np.random.default_rng(0).standard_normal((20_000, 3)) * 0.1
+    dd = np.zeros(len(rt.d_labels))
+    for k in range(100):
+        rt.step(y[k], dd)
+    t0 = time.perf_counter()
+    for k in range(y.shape[0]):
+        rt.step(y[k], dd)
+    t_rt = time.perf_counter() - t0
+    print(f"runtime.step (40-state filter + supervisor + gain, NaN guard): "
+          f"{t_rt / y.shape[0] * 1e6:8.3f} us/sample")
+
+
+if __name__ == "__main__":
+    main()

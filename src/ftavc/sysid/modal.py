@@ -1,0 +1,163 @@
+"""Weak low-frequency modes: find them in the measured FRFs and add them to a model.
+
+On the laboratory's strain-rate sensors the 6.5 Hz and 26 Hz modes sit 40-80 dB below
+the band peak. The ARX equation error and the weighted Hankel singular values are
+dominated by the strong modes, so the 36-state model drops them (and so does the true
+84-state model reduced to 36 states). The deliberate choice made here:
+
+1. **Find** lightly damped modes in a low band by a common-denominator least-squares
+   fit of the H1 estimates of all input-output paths (the linearised "LSCF"/Levy
+   criterion, ``min sum_ij || w_ij (b_ij(s) - a(s) H_ij(s)) ||^2`` with the numerators
+   eliminated and ``w_ij`` the inverse standard deviation of H1 from the coherence),
+   over narrow sub-bands (a 4th-order denominator per sub-band). Computational poles
+   (``zeta`` outside ``[0.005, 0.25]`` or at the band edges) are discarded.
+2. Modes that the reduced model does not already have (no pole within 3 %) are
+   **added** as 2-state modal blocks: discrete pole ``z = exp(lambda T)``, residue
+   matrix fitted by linear least squares to the simulation error of the reduced model
+   on the estimation data, then made rank one (SVD), as a structural mode's residue is.
+   The main model is reduced to ``order - 2 k`` states so the total stays ``order``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import control
+import numpy as np
+import scipy.signal as sig
+
+from .dataset import Dataset
+from .validation import h1_estimate
+
+__all__ = ["add_modes", "find_modes"]
+
+
+def _lscf(data: Dataset, band: tuple[float, float], na: int, nperseg: int) -> np.ndarray:
+    """Continuous poles (rad/s) of the common denominator fitted on ``band`` (Hz)."""
+    lo, hi = band
+    D = np.zeros((na + 1, na + 1))
+    nb = na + 1
+    for e in data.experiments:
+        if e.excited not in data.input_labels:
+            continue
+        j = list(data.input_labels).index(e.excited)
+        f, H, coh = h1_estimate(e, j, data.rate_hz, nperseg)
+        sel = (f >= lo) & (f <= hi)
+        if sel.sum() < 2 * nb + 2:
+            continue
+        f, H, coh = f[sel], H[sel], np.clip(coh[sel], 0.0, 0.999)
+        s = 1j * f / hi
+        Oa = s[:, None] ** np.arange(na + 1)
+        Ob = s[:, None] ** np.arange(nb + 1)
+        for k in range(H.shape[1]):
+            scale = np.abs(H[:, k]).mean()
+            if scale == 0:
+                continue
+            w = np.sqrt(coh[:, k] / (1 - coh[:, k])) / scale
+            Mb = w[:, None] * Ob
+            Ma = (w * H[:, k])[:, None] * Oa
+            Mb = np.vstack([Mb.real, Mb.imag])
+            Ma = np.vstack([Ma.real, Ma.imag])
+            Q, _ = np.linalg.qr(Mb)
+            R = Ma - Q @ (Q.T @ Ma)
+            D += R.T @ R
+    if not np.any(D):
+        return np.zeros(0, complex)
+    a = np.append(np.linalg.solve(D[:na, :na], -D[:na, na]), 1.0)
+    return np.roots(a[::-1]) * hi * 2 * np.pi
+
+
+def find_modes(data: Dataset, band: tuple[float, float] = (3.0, 40.0), ratio: float = 4.0,
+               nperseg: int | None = None, zeta_range: tuple[float, float] = (0.005, 0.25)
+               ) -> list[dict[str, float]]:
+    """Lightly damped modes in ``band`` (Hz) from the H1 estimates of every path.
+
+    The band is covered by overlapping sub-bands ``[f, ratio f]``; each gets a
+    4th-order common-denominator fit. Returns ``[{"f_hz", "zeta", "pole"}...]``
+    (continuous pole in rad/s), duplicates (within 2 %) merged.
+    """
+    lo, hi = band
+    if nperseg is None:
+        # about 12 frequency lines across the half-power band of a 5 % mode at lo
+        nperseg = int(2 ** np.ceil(np.log2(data.rate_hz / (0.1 * lo * 0.05 * 2))))
+        nperseg = min(nperseg, min(e.n_samples for e in data.experiments) // 2)
+    found: list[dict[str, float]] = []
+    f1 = lo
+    while f1 < hi:
+        f2 = min(f1 * ratio, hi * 1.2)
+        poles = _lscf(data, (f1, f2), 4, nperseg)
+        for p in poles:
+            if p.imag <= 0:
+                continue
+            wn = abs(p)
+            z = -p.real / wn
+            fn = wn / (2 * np.pi)
+            inside = f1 + 0.1 * (f2 - f1) < fn < f2 - 0.1 * (f2 - f1) and fn <= hi
+            if inside and zeta_range[0] < z < zeta_range[1]:
+                if all(abs(fn / m["f_hz"] - 1) > 0.02 for m in found):
+                    found.append({"f_hz": float(fn), "zeta": float(z), "pole": complex(p)})
+        f1 = f1 * ratio / 2  # half-overlapping sub-bands
+    return sorted(found, key=lambda m: m["f_hz"])
+
+
+def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Dataset,
+              starts: Sequence[int] | None = None) -> tuple[control.StateSpace, dict[str, Any]]:
+    """Append 2-state modal blocks for ``modes`` to discrete ``sys``, residues by LS.
+
+    The residues are fitted to ``y - y_sys`` (simulation error of ``sys``) on the first
+    ``starts[i]`` samples of every experiment (default: all samples).
+    """
+    from .simulate import simulate
+
+    dt = float(sys.dt)
+    zs = [np.exp(complex(m["pole"]) * dt) for m in modes]
+    k = len(zs)
+    if k == 0:
+        return sys, {"added": []}
+    nu, ny = sys.ninputs, sys.noutputs
+    cols = []  # per experiment: regressors (N, 2 k nu)
+    errs = []
+    for i, e in enumerate(data.experiments):
+        n = e.n_samples if starts is None else int(starts[i])
+        u = e.u[:n]
+        err = e.y[:n] - simulate(sys, u)
+        Phi = np.zeros((n, 2 * k * nu))
+        for r, z in enumerate(zs):
+            for j in range(nu):
+                if not np.any(u[:, j]):
+                    continue
+                xi = sig.lfilter([0.0, 1.0], [1.0, -z], u[:, j].astype(complex))
+                c = 2 * (r * nu + j)
+                Phi[:, c] = xi.real
+                Phi[:, c + 1] = xi.imag
+        cols.append(Phi)
+        errs.append(err)
+    Phi = np.vstack(cols)
+    E = np.vstack(errs)
+    used = np.any(Phi != 0, axis=0)
+    theta = np.zeros((2 * k * nu, ny))
+    theta[used] = np.linalg.lstsq(Phi[:, used], E, rcond=None)[0]
+    A = [np.asarray(sys.A)]
+    Bs = [np.asarray(sys.B)]
+    Cs = [np.asarray(sys.C)]
+    added = []
+    for r, z in enumerate(zs):
+        alpha = theta[2 * r * nu:2 * (r + 1) * nu:2].T  # (ny, nu) = 2 Re R
+        beta = theta[2 * r * nu + 1:2 * (r + 1) * nu:2].T  # = -2 Im R
+        Rm = (alpha - 1j * beta) / 2
+        U, S, Vh = np.linalg.svd(Rm)
+        c = np.sqrt(S[0]) * U[:, 0]
+        g = np.sqrt(S[0]) * Vh[0]  # xi+ = z xi + g . u
+        a, b = z.real, z.imag
+        A.append(np.array([[a, -b], [b, a]]))
+        Bs.append(np.vstack([g.real, g.imag]))
+        Cs.append(np.column_stack([2 * c.real, -2 * c.imag]))
+        added.append({"f_hz": float(modes[r]["f_hz"]), "zeta": float(modes[r]["zeta"]),
+                      "rank1_fraction": float(S[0] / S.sum()) if S.sum() > 0 else 0.0})
+    from scipy.linalg import block_diag
+
+    out = control.ss(block_diag(*A), np.vstack(Bs), np.hstack(Cs), sys.D, sys.dt,
+                     inputs=list(sys.input_labels), outputs=list(sys.output_labels),
+                     name=sys.name)
+    return out, {"added": added}
