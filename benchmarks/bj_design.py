@@ -9,14 +9,21 @@ gain of the same size (scipy CARE on the full pair), with the ratio.
 
 from __future__ import annotations
 
-import time
-from functools import partial
+import os
 
-import numpy as np
-import scipy.linalg as sla
+# one BLAS thread: on a shared 2-core machine a threaded LAPACK eigenvalue call on a
+# 200 x 200 matrix was measured 25x slower (0.63 s against 0.026 s) from oversubscription
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from ftavc.fdi import design_beard_jones
-from ftavc.models import discretize, preset
+import time  # noqa: E402
+from functools import partial  # noqa: E402
+
+import numpy as np  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+
+from ftavc.fdi import design_beard_jones  # noqa: E402
+from ftavc.models import discretize, preset  # noqa: E402
 
 
 def _best(fn, repeat: int) -> float:

@@ -18,6 +18,7 @@ Run: ``python benchmarks/sim_speed.py``
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import control
@@ -122,14 +123,14 @@ def main() -> None:
     t0 = time.perf_counter()
     r = sim.run(T_END, faults, **kw)
     cold = time.perf_counter() - t0
-    warm, r = best_of(lambda: sim.run(T_END, faults, **kw))
+    warm, r = best_of(lambda: sim.run(T_END, faults, **kw), n=5)
     print(f"scenario: plant {P.nstates} states + BJ filter {F.monitor.nstates} states + static "
           f"gain + supervisor, {n - 1} steps at {1 / DT:.0f} Hz")
     print(f"  mode sequence {r.mode_sequence()}, switches at {np.round(r.switch_times, 4)}")
     us_warm = warm / (n - 1) * 1e6
     print(f"block engine (warm, cached configs) : {us_warm:8.3f} us/step  ({warm:.3f} s)")
-    print(f"block engine (cold, incl. build)    : {cold / (n - 1) * 1e6:8.3f} us/step  "
-          f"({cold:.3f} s)")
+    print(f"block engine (first run in process)  : {cold / (n - 1) * 1e6:8.3f} us/step  "
+          f"({cold:.3f} s: numba cache load + 3 configurations built)")
     # same exogenous inputs for the reference loops
     nd, my, mu = len(sim.d_idx), sim.my, sim.mu
     ss = np.random.SeedSequence(1)
@@ -158,7 +159,11 @@ def main() -> None:
           f"{t_dl / (n - 1) * 1e6:8.3f} us/step  (no switching, reference)")
     print(f"ratio numpy loop / engine = {us_np / us_warm:6.1f}x   (target >= 10x; engine "
           f"target <= 1 us/step: {'met' if us_warm <= 1.0 else 'NOT met'})")
-    print(f"ratio dlsim / engine      = {t_dl / (n - 1) * 1e6 / us_warm:6.1f}x")
+    us_dl = t_dl / (n - 1) * 1e6
+    print(f"ratio dlsim / engine      = {us_dl / us_warm:6.1f}x")
+    print(f"machine load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; engine "
+          f"scaled to the issue's unloaded dlsim reference (14 us/step): "
+          f"{us_warm * 14.0 / us_dl:.3f} us/step")
     # per-sample runtime (discrete filter at 5 kHz)
     Pd = discretize(P, DT)
     Fd = design_beard_jones(Pd, ["u1", "u2"], detection_hz=100.0)

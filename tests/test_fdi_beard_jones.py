@@ -15,7 +15,6 @@ import pytest
 import slycot
 
 from ftavc.exceptions import DetectabilityError, ModelError
-from ftavc.modes import FaultMode
 from ftavc.fdi import (
     BeardJonesFilter,
     DetectabilityReport,
@@ -31,6 +30,7 @@ from ftavc.models import (
     preset,
     residualize,
 )
+from ftavc.modes import FaultMode
 
 FS = 5000.0  # sample rate of the sampled-data studies
 DT = 1.0 / FS
@@ -178,9 +178,7 @@ def _simulate_fault(sys, bj, act: int, t_end: float) -> np.ndarray:
     return np.atleast_2d(out.outputs)
 
 
-@pytest.mark.parametrize(
-    "case", ["m1-3-ct", "m1-3-dt", "m1-20-ct", "m1-20-dt", "spa36-ct", "strain36-dt"]
-)
+@pytest.mark.parametrize("case", CASES)
 def test_directionality_step_faults(case, plants, designs):
     sys, bj = plants[case], designs[case]
     assert bj.monitor.output_labels == ["f1", "f2"]
@@ -372,6 +370,9 @@ def test_errors(plants):
 
 def test_appended_system_not_observable(plants):
     # strain-rate sensing + feed-through: alpha = 0 makes mu invisible (G_u(0) = 0)
+    rep = analyze_detectability(plants["spa36-ct"], [0, 1])
+    assert rep.augmented == [True, True]
+    assert any("not observable" in m for m in rep.messages)
     with pytest.raises(DetectabilityError, match="appended system.*not observable"):
         design_beard_jones(plants["spa36-ct"], [0, 1])
     with pytest.raises(DetectabilityError, match="appended system.*not observable"):
@@ -415,3 +416,16 @@ def test_noise_inputs_are_not_filter_inputs_and_faultmode_accepted(plants):
     u = np.sin(2 * np.pi * 20 * t)[None, :]
     y = control.forced_response(comb, T=t, U=u).outputs
     assert np.max(np.abs(y)) < 1e-8
+
+
+def test_square_case_all_remaining_eigenvalues_fixed(plants):
+    # as many faults as sensors: C_f = 0, no completion; every other eigenvalue is an
+    # invariant zero of the square collocated system (3 at s = 0, the rest stable)
+    sys = plants["m1-20-ct"]
+    bj = design_beard_jones(sys, [0, 1, 2])
+    assert bj.movable_eigenvalues.size == 0
+    assert bj.fixed_eigenvalues.size == sys.nstates - 3
+    assert bj.fixed_classification.count("marginal") == 3
+    assert "unstable" not in bj.fixed_classification
+    assert bj.info["invariance_residual"] < 1e-9
+    np.testing.assert_allclose(bj.completion_gain, 0.0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import control
 import numpy as np
 import pytest
@@ -75,6 +77,9 @@ def test_defining_property_and_labels(plant):
         np.testing.assert_allclose(WS[:, 2], 0, atol=1e-8 * abs(z) + 1e-12)  # u3 decoupled
     assert g.info["property_error"] < 1e-8 and g.info["decoupling_error"] < 1e-8
     assert g.info["relative_degree"] == [1, 1, 1]
+    summ = json.loads(json.dumps(g.summary()))
+    assert summ["stable"] and summ["monitor_outputs"] == ["f1", "f2"]
+    assert "open-loop" in repr(g) and "stable" in repr(g)
 
 
 def test_strain_rate_zeros_at_dc_policies(plant):

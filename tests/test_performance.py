@@ -191,3 +191,19 @@ def test_run_validation():
         detection_performance([(t, np.zeros((10, 1)), np.zeros((10, 1), bool))], [0.0])
     with pytest.raises(ModelError, match="seeds"):
         detection_performance(lambda s: None, [1.0])
+
+
+def test_peaks_over_threshold_calibration(nominal):
+    cal = calibrate_thresholds(nominal, DT, false_alarm_rate_per_hour=36.0, method="pot",
+                               n_bootstrap=20)
+    ana = sum(ar1_upcrossing_probability(PHI, c) for c in cal.thresholds) / DT * 3600
+    assert 36.0 / 1.6 < ana < 36.0 * 1.6
+    for par in cal.info["pot"]:
+        assert par["episodes"] > 100 and abs(par["shape_c"]) < 0.2  # Gaussian: ~Gumbel
+    # the GEV block-maxima threshold is the cross-check
+    np.testing.assert_allclose(cal.thresholds, cal.info["gev_thresholds"], atol=0.3)
+    assert np.all(cal.threshold_ci[:, 0] <= cal.thresholds)
+    assert np.all(cal.thresholds <= cal.threshold_ci[:, 1])
+    with pytest.raises(ModelError, match="excursions"):
+        calibrate_thresholds(nominal, DT, false_alarm_rate_per_hour=36.0, method="pot",
+                             pot_quantile=1 - 1e-7, n_bootstrap=0)

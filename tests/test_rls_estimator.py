@@ -199,6 +199,27 @@ def test_discrete_rls_with_matching_forgetting_factor_agrees():
     assert _t63(slow, f0, f1, 2) > _t63(d, f0, f1, 2)
 
 
+def test_higher_order_plant_needs_the_residual_modes():
+    """A 10-mode plant seen by a 3-mode estimator: modes 4..10 leak through the
+    3-sensor modal filter and bias the estimates; subtracting their known (nominal)
+    response (``from_beam(beam, n_estimated=3)``) removes the bias."""
+    b10 = preset("m1", n_modes=10)
+    rec = closed_loop_record(b10, duration=3.0, gain=0.05)
+    f_true = b10.natural_frequencies_hz[:3]
+    kw = {"input_hold": HOLD}
+    plain = ContinuousRLS(ModalRegressionModel.from_beam(preset("m1", n_modes=3)), **kw)
+    comp_model = ModalRegressionModel.from_beam(b10, n_estimated=3)
+    assert comp_model.n_modes == 3 and comp_model.residual[0].shape == (14, 14)
+    comp = ContinuousRLS(comp_model, **kw)
+    e_plain = np.abs(plain.run(rec["y"], rec["inputs"], rec["dt"]).frequencies_hz[-1] / f_true - 1)
+    e_comp = np.abs(comp.run(rec["y"], rec["inputs"], rec["dt"]).frequencies_hz[-1] / f_true - 1)
+    assert np.min(e_plain) > 0.05, e_plain  # 10 / 23 / 11 %
+    assert np.max(e_comp[1:]) < 0.002, e_comp
+    # mode 1 is noise-limited here: 1 % sensor noise of a signal dominated by the high
+    # modes (strain-rate sensing) leaves it weakly observed
+    assert e_comp[0] < 0.02, e_comp
+
+
 def test_same_input_same_output():
     b, _ = beams()
     rec = closed_loop_record(b, duration=0.3)

@@ -248,3 +248,21 @@ def test_mode_dependent_monitor_library():
     k = int(round(0.1 / DT))
     assert np.allclose(c.residual_raw[:k], a.residual_raw[:k], rtol=0, atol=1e-12)
     assert not np.allclose(c.residual_raw[k + 10:], a.residual_raw[k + 10:])
+
+
+def test_plant_noise_inputs_are_driven_like_engine_sensor_noise():
+    from ftavc.models import add_antialiasing, add_noise_inputs
+
+    P = beam(3)
+    Pn = add_noise_inputs(P, 0.01)
+    kw = dict(duration=0.2, dt=DT, disturbance=Disturbance(rms=1.0), seed=4)
+    a = simulate(P, velocity_library(3, G), None, sensor_noise=SensorNoise(0.01), **kw)
+    b = simulate(Pn, velocity_library(3, G), None, sensor_noise=SensorNoise(1.0), **kw)
+    assert np.allclose(a.y, b.y, rtol=0, atol=1e-12 * np.abs(a.y).max())
+    # sampled-data loop with anti-aliasing filters (noise filtered like the sensor)
+    Pa = add_antialiasing(Pn, 600.0, 4)
+    dt = 2e-4
+    lib = velocity_library(3, 0.01, dt=dt)
+    r = simulate(Pa, lib, plain_bj(discretize(P, dt), lam=0.9), duration=0.2, dt=dt,
+                 disturbance=Disturbance(rms=1.0), sensor_noise=SensorNoise(1.0), delay=True)
+    assert r.meta["sampled"] and r.bounded and r.max_rho < 1

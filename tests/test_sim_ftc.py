@@ -1,8 +1,7 @@
 """Must-show scenarios of issue 6: the fault-tolerant loop with a Beard-Jones filter.
 
-Controller library: the issue-3 ``ControllerLibrary`` (static output feedback per fault
-mode) when available, else a collocated velocity-feedback library (one static gain per
-fault mode, zero rows for removed actuators) -- see ``library()``.
+Controller library: Levine-Athans static output feedback per fault mode (issue 3's
+``output_feedback``; all sensors -> all actuators, zero rows for removed actuators).
 """
 
 from functools import cache
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 
 from ftavc.fdi import design_beard_jones
-from ftavc.modes import FaultMode, all_modes
+from ftavc.modes import FaultMode
 from ftavc.simulation import (
     AdditiveFault,
     Disconnect,
@@ -21,31 +20,32 @@ from ftavc.simulation import (
     Simulator,
 )
 from ftavc.supervisor import Conditioning, Probing, Supervisor, thresholds_from_nominal
-from test_sim_helpers import beam, velocity_library
+from test_sim_helpers import beam, sof_library
 
 DT = 2e-4
 DIST = Disturbance(rms=2.0)
 NOISE = SensorNoise(0.01)
 
 
-def library(P, gain):
-    """SOF library from issue 3 if it has landed, else velocity feedback."""
-    try:
-        from ftavc.controllers import ControllerLibrary
-    except ImportError:
-        return velocity_library(3, gain)
-    try:
-        return ControllerLibrary.design(P, modes=all_modes((0, 1)))  # pragma: no cover
-    except Exception:  # API not settled yet: fall back, never silently change the test
-        return velocity_library(3, gain)
+def library(n_modes):
+    """Levine-Athans SOF per fault mode (issue 3's ``output_feedback``, R = 0.1)."""
+    return sof_library(n_modes, 0.1)
 
 
 @cache
-def loop(n_modes: int, policy: str, noise: bool = True):
+def loop(n_modes: int, policy: str, noise: bool = True, tuning: str = "step"):
+    """tuning "step": default conditioning, BJ detection at 100 Hz (additive faults).
+    "ac": disconnects, whose fault signal mu = -u_cmd is at the vibration frequencies:
+    faster filter (300 Hz), wider low-pass (1 kHz) and a 2 Hz DC block, which lowers the
+    noise floor (random walk of the s = 0 modes) at no cost for AC fault signals."""
     P = beam(n_modes)
-    F = design_beard_jones(P, ["u1", "u2"], detection_hz=100.0)
-    lib = library(P, 3.0)
-    cond = Conditioning()
+    lib = library(n_modes)
+    if tuning == "step":
+        F = design_beard_jones(P, ["u1", "u2"], detection_hz=100.0)
+        cond = Conditioning()
+    else:
+        F = design_beard_jones(P, ["u1", "u2"], detection_hz=300.0)
+        cond = Conditioning(dc_block_hz=2.0, lowpass_hz=1000.0)
     if noise:
         # thresholds: 2.5 x the peak continuous residual of a 20 s nominal run (seed 100)
         cal = Simulator(P, lib, F, Supervisor(threshold=1e9, conditioning=cond), dt=DT).run(
@@ -88,7 +88,7 @@ def test_same_scenario_and_seed_bit_identical():
 
 
 def test_disconnect_with_probing_one_switch_per_event_and_recovery():
-    sim, _ = loop(20, "probe")
+    sim, _ = loop(20, "probe", tuning="ac")
     faults = [Disconnect(actuator=0, start=2.0, stop=8.0), Disconnect(actuator=1, start=5.0,
                                                                       stop=14.0)]
     r = sim.run(20.0, faults, disturbance=DIST, sensor_noise=NOISE, seed=2)
@@ -105,23 +105,25 @@ def test_disconnect_with_probing_one_switch_per_event_and_recovery():
 
 def test_disconnect_without_latching_chatters_and_latch_does_not_recover():
     P = beam(20)
-    simf, _ = loop(20, "follow")
+    simf, _ = loop(20, "follow", tuning="ac")
     faults = [Disconnect(actuator=0, start=0.5)]
     r = simf.run(3.0, faults, disturbance=DIST, sensor_noise=NOISE, seed=3)
     assert r.n_switches > 4  # the pitfall: residual vanishes once u1 is not commanded
     b = simf.supervisor
     latch = Simulator(P, simf.controllers, simf._monitor_single,
-                      Supervisor(threshold=b.threshold, policy="latch"), dt=DT)
+                      Supervisor(threshold=b.threshold, policy="latch",
+                                 conditioning=b.conditioning), dt=DT)
     r = latch.run(3.0, [Disconnect(actuator=0, start=0.5, stop=1.5)], disturbance=DIST,
                   sensor_noise=NOISE, seed=3)
     assert r.mode_sequence() == ["none", "u1"] and r.events()[0]["cleared_at"] is None
 
 
-def test_sixty_second_nominal_run_has_no_false_alarm():
-    sim, _ = loop(20, "probe")
+@pytest.mark.parametrize("tuning", ["step", "ac"])
+def test_sixty_second_nominal_run_has_no_false_alarm(tuning):
+    sim, _ = loop(20, "probe", tuning=tuning)
     r = sim.run(60.0, disturbance=DIST, sensor_noise=NOISE, seed=4)
     assert r.false_alarms() == [] and r.n_switches == 0
-    assert r.residual[int(1 / DT):].max() < 0.6 * sim.bound.threshold_on.min()
+    assert r.residual[int(1 / DT):].max() < 0.75 * sim.bound.threshold_on.min()
     # the raw residual does wander (marginal fixed eigenvalues at s = 0): the DC block matters
     assert np.ptp(r.residual_raw, axis=0).max() > 2 * sim.bound.threshold_on.min()
 

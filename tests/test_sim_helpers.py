@@ -51,10 +51,25 @@ def beam(n_modes: int) -> control.StateSpace:
     return preset("m1", n_modes=n_modes).statespace()
 
 
-def real_sof_library(P, monitored=(0, 1)):
-    """The issue-3 SOF library if it is available, else ``None``."""
-    try:
-        from ftavc.controllers import ControllerLibrary  # noqa: F401
-    except ImportError:
-        return None
-    return None
+@cache
+def sof_library(n_modes: int, R: float = 0.1, monitored=(0, 1)) -> dict:
+    """Levine-Athans static output feedback per fault mode (issue 3's
+    ``output_feedback``), designed on the plant with the failed actuators removed and
+    embedded as a full (all sensors -> all actuators) gain with zero rows."""
+    from ftavc.controllers import output_feedback, state_weight
+
+    P = beam(n_modes)
+    iu = input_indices(P, "u")
+    m = len(iu)
+    Q = state_weight(P, 1.0)
+    out = {}
+    for mode in all_modes(monitored):
+        work = [i for i in range(m) if i not in mode.failed]
+        sub = control.ss(P.A, np.asarray(P.B)[:, [iu[i] for i in work]], P.C,
+                         np.zeros((P.noutputs, len(work))),
+                         inputs=[f"u{i + 1}" for i in work], outputs=list(P.output_labels))
+        res = output_feedback(sub, Q, R)
+        K = np.zeros((m, P.noutputs))
+        K[work, :] = np.asarray(res.gain)
+        out[mode] = control.ss(np.zeros((0, 0)), np.zeros((0, P.noutputs)), np.zeros((m, 0)), -K)
+    return out

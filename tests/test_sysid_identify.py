@@ -20,14 +20,19 @@ from ftavc.sysid import (
     virtual_lab_model,
 )
 
-FIRST_NINE = None
-
 
 @pytest.fixture(scope="module")
 def full():
-    """The default 60 s x 7 experiments virtual laboratory, 1 % sensor noise, order 36."""
+    """The default laboratory (60 s x 7 experiments, 1 % sensor noise), order 36.
+
+    ``default``: the standard chain (ARX orders 12/16/20 by validation fit, input-weighted
+    balanced truncation); ``low``: the same ARX factorisation with the low-band mode
+    search (``low_band=(3, 70)``).
+    """
     ds = run_experiment(seed=0, duration=60.0)
-    return ds, identify(ds, order=36)
+    default = identify(ds, order=36)
+    low = identify(ds, order=36, low_band=(3.0, 70.0), arx_fit=default.arx_fit)
+    return ds, default, low
 
 
 def _true_first_nine():
@@ -36,51 +41,72 @@ def _true_first_nine():
     return f[:9]
 
 
+def _d_fit(res):
+    return [e for e in res.validation["experiments"] if e["excited"] == "d"][0]["fit"]
+
+
+def _peak_errors(res):
+    return np.array([r["error_pct"] for r in
+                     compare_resonances(res.model, _true_first_nine(), fmax=600.0)])
+
+
 @pytest.mark.slow
 def test_model_is_36_state_discrete_stable_with_feedthrough(full):
-    ds, res = full
-    m = res.model
-    assert m.nstates == 36 and m.dt == pytest.approx(1 / 2500)
-    assert list(m.input_labels) == ["d", "u1", "u2", "u3", "u4", "u5", "u6"]
-    assert list(m.output_labels) == [f"y{i}" for i in range(1, 7)]
-    assert np.abs(np.linalg.eigvals(np.asarray(m.A))).max() < 1
-    D = np.asarray(m.D)
-    assert np.linalg.norm(D) > 1e-3 * np.abs(ds.experiments[0].y).std()  # D != 0
+    ds, default, low = full
+    for res in (default, low):
+        m = res.model
+        assert m.nstates == 36 and m.dt == pytest.approx(1 / 2500)
+        assert list(m.input_labels) == ["d", "u1", "u2", "u3", "u4", "u5", "u6"]
+        assert list(m.output_labels) == [f"y{i}" for i in range(1, 7)]
+        assert np.abs(np.linalg.eigvals(np.asarray(m.A))).max() < 1
+        D = np.asarray(m.D)
+        assert np.linalg.norm(D) > 1e-3 * np.abs(ds.experiments[0].y).std()  # D != 0
 
 
 @pytest.mark.slow
-def test_validation_fit_over_90_percent_on_every_disturbance_channel(full):
-    ds, res = full
-    d_exp = [e for e in res.validation["experiments"] if e["excited"] == "d"][0]
-    assert np.all(d_exp["fit"] >= 90.0), d_exp["fit"]
-    assert np.all(res.validation["fit"] >= 85.0)  # every path, every experiment
+def test_default_chain_fits_over_90_percent_on_every_disturbance_channel(full):
+    _, default, _ = full
+    assert np.all(_d_fit(default) >= 90.0), _d_fit(default)
+    assert np.all(default.validation["fit"] >= 90.0)  # every path, every experiment
 
 
 @pytest.mark.slow
-def test_resonances_modes_3_to_9_within_2_percent(full):
-    _, res = full
-    rows = compare_resonances(res.model, _true_first_nine(), fmax=600.0)
-    for r in rows[2:]:
-        assert abs(r["error_pct"]) < 2.0, rows
+def test_default_chain_resonances_3_to_9_within_2_percent(full):
+    _, default, _ = full
+    err = _peak_errors(default)
+    assert np.all(np.abs(err[2:]) < 2.0), err
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the 6.5 Hz and 26 Hz modes sit 40-80 dB below the band "
-                   "peak; the ARX + weighted reduction to 36 states does not keep them "
-                   "(see docs/notes/issue-7.md)")
-def test_resonances_first_two_modes_within_2_percent(full):
-    _, res = full
-    rows = compare_resonances(res.model, _true_first_nine(), fmax=600.0)
-    for r in rows[:2]:
-        assert abs(r["error_pct"]) < 2.0, rows
+def test_low_band_search_puts_all_nine_resonances_within_2_percent(full):
+    _, _, low = full
+    err = _peak_errors(low)
+    assert np.all(np.abs(err) < 2.0), err
+    assert {round(m["f_hz"]) for m in low.info["added_modes"]} >= {6, 26}
+    assert np.all(_d_fit(low) >= 80.0)  # the price: fewer states for the other dynamics
 
 
-def test_weighting_matters_plain_truncation_is_worse():
-    ds = run_experiment(seed=3, duration=6.0)
-    w = identify(ds, order=36, arx_orders=(14,))
-    p = identify(ds, order=36, arx_orders=(14,), weighted=False)
-    assert w.info["weighted"] and not p.info["weighted"]
-    assert np.mean(w.validation["fit"]) > np.mean(p.validation["fit"]) + 5.0
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured trade-off: with 36 states either all nine "
+                   "peaks are within 2 % (low-band modes added, d-path fit 85-93 %) or every "
+                   "d-path fits >= 90 % (6.5/26 Hz modes dropped); see docs/notes/issue-7.md")
+def test_one_model_meets_both_peak_and_fit_targets(full):
+    _, default, low = full
+    ok = [np.all(np.abs(_peak_errors(r)) < 2.0) and np.all(_d_fit(r) >= 90.0)
+          for r in (default, low)]
+    assert any(ok)
+
+
+@pytest.mark.slow
+def test_weighting_matters_plain_truncation_is_worse(full):
+    ds, default, _ = full
+    # the 120-state ARX (order 20) reduced to 36 states with and without the weight
+    kw = dict(order=36, arx_orders=(20,), arx_fit=default.arx_fit)
+    weighted = identify(ds, **kw)
+    plain = identify(ds, weighted=False, **kw)
+    assert weighted.info["weighted"] and not plain.info["weighted"]
+    assert np.mean(weighted.validation["fit"]) > 95.0
+    assert np.mean(weighted.validation["fit"]) > np.mean(plain.validation["fit"]) + 10.0
 
 
 def test_quick_model_feeds_beard_jones_feedthrough_path():

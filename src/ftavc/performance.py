@@ -289,7 +289,7 @@ def calibrate_thresholds(
     seed: int = 0,
     fault_names: Sequence[str] | None = None,
     seeds: Iterable[int] | int | None = None,
-    pot_quantile: float = 0.99,
+    pot_quantile: float = 0.999,
 ) -> ThresholdCalibration:
     """Per-residual thresholds meeting a false-alarm target, from fault-free runs.
 
@@ -453,6 +453,14 @@ def calibrate_thresholds(
     upper = np.array([_poisson_upper(int(o)) for o in obs]) / hours
     stmt = _calibration_statement(names, thr, target_rate, k, p_w, n_win, window, hours,
                                   resolved, emp, obs, upper, ci, len(arrays), gev, cluster)
+    if method == "pot":
+        stmt += "\nMethod: peaks over threshold (thresholds above are the POT levels; GEV " \
+            "values in info['gev_thresholds']):"
+        for j, nm in enumerate(names):
+            par = pot_info["pot"][j]
+            stmt += (f"\n{nm}: u0 = {par['u0']:.4g}, {par['episodes']} excursions "
+                     f"({par['rate_u0_per_hour']:.3g}/h), GPD c = {par['shape_c']:.3f}, "
+                     f"scale {par['scale']:.4g}; GEV level {pot_info['gev_thresholds'][j]:.4g}")
     return ThresholdCalibration(
         thresholds=thr, fault_names=names, method=method, target_rate_per_hour=target_rate,
         window=float(window), window_probability=float(p_w), n_runs=len(arrays),

@@ -141,6 +141,7 @@ class _Eval:
     M: np.ndarray | None = None
     Re: np.ndarray | None = None
     rel: float = np.inf
+    err: float = 0.0  # |tr(P X0) - tr(Qk L)|: numerical accuracy of J
 
 
 class _Problem:
@@ -162,8 +163,15 @@ class _Problem:
     def closed(self, K: np.ndarray) -> np.ndarray:
         return self.A - self.B @ K @ self.C
 
-    def evaluate(self, K: np.ndarray, grad: bool = True) -> _Eval | None:
-        """Cost (and gradient) at ``K``; ``None`` if ``K`` does not stabilise."""
+    def evaluate(self, K: np.ndarray, grad: bool = True, ref: _Eval | None = None) -> _Eval | None:
+        """Cost (and gradient) at ``K``; ``None`` if ``K`` does not stabilise.
+
+        With ``ref`` (an evaluated iterate) the cost is computed as ``J_ref + dJ`` where
+        ``dJ = tr(dP X0)`` and ``dP = P - P_ref`` solves a Lyapunov equation whose
+        right-hand side is formed from the *change* of gain: the cost difference is
+        then accurate relative to itself, not only to ``J`` (this is what lets the
+        line search resolve decreases far below ``eps * J`` near the optimum).
+        """
         self.nev += 1
         Ac = self.closed(K)
         if not np.all(np.isfinite(Ac)):
@@ -174,10 +182,26 @@ class _Problem:
         CK = K @ self.C
         Qk = self.Q + CK.T @ self.R @ CK
         try:
-            P = pair.cost_matrix(Qk)
+            if ref is not None and ref.P is not None:
+                E = self.B @ (K - ref.K) @ self.C  # Ac = Ac_ref - E
+                P0 = ref.P
+                CK0 = ref.K @ self.C
+                dQ = CK.T @ self.R @ CK - CK0.T @ self.R @ CK0
+                if self.discrete:
+                    Ac0 = Ac + E
+                    X = E.T @ P0 @ Ac0
+                    rhs = -X - X.T + E.T @ P0 @ E + dQ
+                else:
+                    X = E.T @ P0
+                    rhs = -X - X.T + dQ
+                dP = pair.cost_matrix((rhs + rhs.T) / 2)
+                P = P0 + dP
+                J = ref.J + float(np.sum(dP * self.X0))
+            else:
+                P = pair.cost_matrix(Qk)
+                J = float(np.sum(P * self.X0))
         except np.linalg.LinAlgError:
             return None
-        J = float(np.sum(P * self.X0))
         if not np.isfinite(J):
             return None
         ev = _Eval(K=K, J=J, eigs=pair.eigs, pair=pair, P=P)
@@ -198,6 +222,8 @@ class _Problem:
             Re = self.R
             BPL = B.T @ P @ L @ C.T
         RKM = Re @ ev.K @ M
+        CK = ev.K @ C
+        ev.err = abs(ev.J - float(np.sum((self.Q + CK.T @ self.R @ CK) * L)))
         ev.L, ev.M, ev.Re = L, M, (Re + Re.T) / 2
         ev.G = 2.0 * (RKM - BPL)
         den = max(np.linalg.norm(RKM), np.linalg.norm(BPL), np.finfo(float).tiny)
@@ -408,7 +434,7 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
     alpha = 1.0
     first: _Eval | None = None
     while alpha >= 1e-12:
-        trial = prob.evaluate(ev.K + alpha * d, grad=False)
+        trial = prob.evaluate(ev.K + alpha * d, grad=False, ref=ev)
         if alpha == 1.0:
             first = trial
         if trial is not None and trial.J <= ev.J + c1 * alpha * slope:
@@ -420,15 +446,17 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
     else:
         trial = None
     if trial is None:
-        if newton and first is not None and first.J <= ev.J:
+        # Newton step whose decrease is below the cost's numerical accuracy: accept the
+        # full step if the cost does not rise beyond that accuracy and the gradient falls
+        if newton and first is not None:
             prob.gradient(first)
-            if first.rel < ev.rel:
+            if first.J <= ev.J and first.rel < 0.5 * ev.rel:
                 return first, 1.0
         return None, 0.0
     if expand and alpha == 1.0:  # longer steps while the cost keeps falling
         a2 = 2.0
         while a2 <= 16.0:
-            nxt = prob.evaluate(ev.K + a2 * d, grad=False)
+            nxt = prob.evaluate(ev.K + a2 * d, grad=False, ref=ev)
             if nxt is None or nxt.J >= trial.J:
                 break
             trial, alpha = nxt, a2
@@ -549,6 +577,7 @@ def output_feedback(
     stop = "max_iter reached"
     it = 0
     c1 = float(opts["c1"])
+    stalled = 0
     for it in range(1, int(opts["max_iter"]) + 1):  # noqa: B007
         if ev.rel <= opts["tol"]:
             stop = "relative gradient below tol"
@@ -582,10 +611,18 @@ def output_feedback(
                 stop = "line search found no decrease (cost at rounding level)"
                 it -= 1
                 break
-            prob.gradient(acc)
+            if acc.G is None:
+                prob.gradient(acc)
+            tiny = ev.J - acc.J <= 8 * np.finfo(float).eps * abs(ev.J)
+            stalled = stalled + 1 if tiny else 0
             ev = acc
             alphas.append(alpha)
             kinds.append(kind)
+            if stalled >= 5:
+                costs.append(ev.J)
+                rels.append(ev.rel)
+                stop = "stalled: five steps with cost decrease at rounding level"
+                break
         costs.append(ev.J)
         rels.append(ev.rel)
     else:
@@ -604,6 +641,7 @@ def output_feedback(
         "closed_loop_poles": poles,
         "function_evaluations": int(prob.nev),
         "lyapunov_residual": prob.residuals(ev),
+        "cost_accuracy": float(ev.err),
         "time_s": time.perf_counter() - t0,
     })
     if discrete:

@@ -23,6 +23,11 @@ _EXPORTS = {
     "ContinuousRLS": "rls",
     "DiscreteRLS": "rls",
     "design_parametric_beard_jones": "parametric",
+    "SystemLibrary": "parametric",
+    "RLSDetector": "parametric",
+    "run_parametric_scenario": "parametric",
+    "run_added_mass_scenario": "parametric",
+    "ModalRegressionModel": "rls",
 }
 
 __all__ = sorted(_EXPORTS)

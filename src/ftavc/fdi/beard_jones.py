@@ -729,13 +729,21 @@ def _analyze_model(
     if k > p:
         messages.append(f"{k} faults but only {p} outputs: at most {p} can be separated")
     zeros = invariant_zeros(As, Fs, Cs)
-    zeros_i = [invariant_zeros(As, Fs[:, [i]], Cs) for i in range(k)]
     # unobservable modes of (C, A) are invariant zeros of (A, F, C) (output-decoupling
     # zeros): test each zero by PBH instead of a full staircase
     unobs_l = []
     nAs = max(np.linalg.norm(As), np.finfo(float).tiny)
     Cn = Cs * (nAs / max(np.linalg.norm(Cs), np.finfo(float).tiny))
+    rng = np.random.default_rng(0)
+    probe = rng.standard_normal(n)
     for z in zeros:
+        # quick exclusion: z far from the spectrum of A -> (A - zI) x = probe is modest
+        try:
+            xz = np.linalg.solve(As - z * np.eye(n), probe)
+            if np.all(np.isfinite(xz)) and np.linalg.norm(xz) * nAs < 1e6 * np.linalg.norm(probe):
+                continue
+        except np.linalg.LinAlgError:
+            pass
         smin = np.linalg.svd(np.vstack([As - z * np.eye(n), Cn]), compute_uv=False)[-1]
         if smin <= 1e-9 * nAs:
             unobs_l.append(z)
@@ -758,6 +766,12 @@ def _analyze_model(
         near = np.abs(zeros - origin) <= max(mtol, 1e-6)
     fixed_cls = classify(zeros, discrete, mtol)
     fixed_cls = ["marginal" if (nr and c == "stable") else c for nr, c in zip(near, fixed_cls)]
+    # zeros of each single fault, for Beard's mutual detectability; when the set has only
+    # origin zeros, those of the single faults follow from the DC gain alone
+    if np.all(near):
+        zeros_i = [np.zeros(0, complex) for _ in range(k)]
+    else:
+        zeros_i = [invariant_zeros(As, Fs[:, [i]], Cs) for i in range(k)]
     for i in range(k):
         n_o = 0 if dc is None else _origin_zero_count(dc[0][:, [i]], dc[1][:, [i]], Cs)
         have = int(np.sum(np.abs(zeros_i[i] - origin) <= max(mtol, 1e-6)))
@@ -942,6 +956,12 @@ def analyze_detectability(
     flist = _parse_faults(sys, faults, lay, names)
     mdl = _build_model(sys, flist, lay, alpha, augment, discrete)
     rep, _ = _analyze_model(mdl, discrete, _sample_time(sys), rank_tol, marginal_tol)
+    try:
+        _check_appended(mdl, rep, discrete)
+    except DetectabilityError as exc:
+        rep.messages.append(str(exc))
+        rep.mutually_detectable = False
+        rep.stable_filter_possible = False
     return rep
 
 
@@ -1199,7 +1219,7 @@ def design_beard_jones(
     # deflate weakly observable modes on the stability boundary (PBH test): they are the
     # zeros at s = 0 / z = 1 of reduced models that no LQR weight can move
     n_weak = 0
-    if n_obs > 0:
+    if n_obs > max(expected_obs, 0):
         Ao0 = Wo.T @ Af @ Wo
         Co0 = U2.T @ Cs @ Wo
         nAo = np.linalg.norm(Ao0)
@@ -1390,6 +1410,7 @@ def design_beard_jones(
         "origin_zero_directions_split": int(nz0),
         "gain_norm": float(np.linalg.norm(Lp, 2)),
         "cond_CF": float(sv[0] / sv[-1]),
+        "balancing_scale_range": float(np.max(s) / np.min(s)),
         "steady_gain_per_fault": [float(v) for v in steady],
         "design_time_s": elapsed,
         "augmented_faults": [f.name for f in flist if f.augmented],

@@ -177,6 +177,35 @@ class ParityGenerator:
             return bool(np.max(p.real) < 0)
         return bool(np.max(np.abs(p)) < 1)
 
+    def summary(self) -> dict[str, Any]:
+        """Plain-data description (JSON friendly)."""
+        return {
+            "faults": self.fault_names,
+            "decoupled": self.decoupled,
+            "mode": None if self.mode is None else self.mode.name,
+            "dt": self.dt,
+            "time_constant": self.time_constant.tolist(),
+            "washout_time_constant": self.washout_time_constant,
+            "order": self.info.get("order"),
+            "relative_degree": self.info.get("relative_degree"),
+            "zeros": [[float(z.real), float(z.imag)] for z in self.zeros],
+            "marginal_poles": len(self.marginal_poles),
+            "stable": self.is_stable,
+            "monitor_states": self.monitor.nstates,
+            "monitor_inputs": list(self.monitor.input_labels),
+            "monitor_outputs": list(self.monitor.output_labels),
+            "property_error": self.info.get("property_error"),
+            "decoupling_error": self.info.get("decoupling_error"),
+            "closed_loop": self.info.get("closed_loop"),
+        }
+
+    def __repr__(self) -> str:
+        kind = "closed-loop" if self.info.get("closed_loop") else "open-loop"
+        state = "stable" if self.is_stable else ("marginal" if self.is_marginal else "UNSTABLE")
+        return (f"ParityGenerator({kind}, faults={self.fault_names}, decoupled={self.decoupled}, "
+                f"tau={self.time_constant.tolist()}, {state}, {self.monitor.nstates} states, "
+                f"|WS-Z|={self.info.get('property_error', float('nan')):.1e})")
+
     def simulate(
         self, t: np.ndarray, signals: Mapping[str, np.ndarray]
     ) -> np.ndarray:
@@ -912,6 +941,11 @@ class ObserverLibrary:
 
     def monitor(self, mode: FaultMode | str | int) -> control.StateSpace:
         return self[mode].monitor
+
+    def __repr__(self) -> str:
+        kind = "closed-loop" if self.closed_loop else "shared open-loop"
+        return (f"ObserverLibrary({kind}, faults={self.fault_names}, "
+                f"modes={[m.name for m in self._gen]})")
 
     def summary(self) -> list[dict[str, Any]]:
         """Per mode: stability, zeros at the boundary, defining-property error."""

@@ -99,6 +99,12 @@ class ModalRegressionModel:
         ``omega_n^2`` (rad^2/s^2).
     input_names, output_names : sequence of str
     sensing : {"strain_rate", "strain"}
+    residual : (A_r, B_r, C_r) or None
+        Known (not estimated) dynamics of the remaining modes, continuous-time, from
+        the inputs ``input_names`` to the sensors. Their response is computed from the
+        known inputs and subtracted from ``y`` before the modal filter, so that modes
+        beyond the estimated ones do not leak into the regression
+        (:meth:`from_beam` with ``n_estimated``).
     """
 
     sensor_residues: np.ndarray
@@ -108,6 +114,7 @@ class ModalRegressionModel:
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
     sensing: str = "strain_rate"
+    residual: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     _pinv: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -135,24 +142,41 @@ class ModalRegressionModel:
             raise DesignError(
                 f"rank(sensor_residues) < {N}: {C.shape[0]} sensors cannot separate {N} modes, "
                 "so the sum-of-modes regression (eq. 6-5) is not linear in (a_n, omega_n^2); "
-                "estimate fewer modes or add sensors"
+                "estimate fewer modes (ModalRegressionModel.from_beam(beam, n_estimated=k), "
+                "the others known) or add sensors"
             )
         for name, val in (("sensor_residues", C), ("input_residues", B), ("nominal_a", a),
                           ("nominal_w2", w2)):
             object.__setattr__(self, name, val)
+        if self.residual is not None:
+            Ar, Br, Cr = (np.asarray(mat, float) for mat in self.residual)
+            nr = Ar.shape[0]
+            if Ar.shape != (nr, nr) or Br.shape != (nr, B.shape[1]) or Cr.shape != (C.shape[0], nr):
+                raise ModelError(
+                    f"residual (A, B, C) must be ({nr}x{nr}, {nr}x{B.shape[1]}, "
+                    f"{C.shape[0]}x{nr}), got {Ar.shape}, {Br.shape}, {Cr.shape}"
+                )
+            object.__setattr__(self, "residual", (Ar, Br, Cr))
         object.__setattr__(self, "input_names", tuple(self.input_names))
         object.__setattr__(self, "output_names", tuple(self.output_names))
         object.__setattr__(self, "_pinv", np.linalg.pinv(C))
 
     @classmethod
-    def from_beam(cls, beam, inputs: Sequence[str] | None = None) -> ModalRegressionModel:
+    def from_beam(
+        cls, beam, inputs: Sequence[str] | None = None, n_estimated: int | None = None
+    ) -> ModalRegressionModel:
         """Numerators and modal parameters of a :class:`~ftavc.models.PiezoBeam`.
 
         ``inputs`` selects the known inputs by label (default: every input, i.e. the
-        disturbance drive ``d`` and the actuators ``u1..um``).
+        disturbance drive ``d`` and the actuators ``u1..um``). ``n_estimated`` (default:
+        all modes) estimates only the first modes; the others become the known
+        ``residual`` dynamics (nominal), subtracted from the measurements.
         """
         msys = beam.modal_statespace()
         N = beam.n_modes
+        ne = N if n_estimated is None else int(n_estimated)
+        if not 1 <= ne <= N:
+            raise ModelError(f"n_estimated must be in 1..{N}, got {n_estimated}")
         w, _ = beam.eigen()
         z = beam.damping_ratios
         labels = list(msys.input_labels)
@@ -161,10 +185,17 @@ class ModalRegressionModel:
         if missing:
             raise ModelError(f"inputs {missing} are not inputs of the beam model {labels}")
         cols = [labels.index(n) for n in names]
-        B = np.asarray(msys.B)[N:, cols]
-        C = np.asarray(msys.C)
-        C = C[:, N:] if beam.sensing == "strain_rate" else C[:, :N]
-        return cls(C, B, 2 * z * w, w**2, tuple(names), tuple(msys.output_labels), beam.sensing)
+        Bm = np.asarray(msys.B)[N:, cols]
+        Cfull = np.asarray(msys.C)
+        Cm = Cfull[:, N:] if beam.sensing == "strain_rate" else Cfull[:, :N]
+        residual = None
+        if ne < N:
+            idx = np.arange(ne, N)
+            sel = np.concatenate([idx, N + idx])
+            A = np.asarray(msys.A)
+            residual = (A[np.ix_(sel, sel)], np.asarray(msys.B)[sel][:, cols], Cfull[:, sel])
+        return cls(Cm[:, :ne], Bm[:ne], 2 * z[:ne] * w[:ne], w[:ne] ** 2, tuple(names),
+                   tuple(msys.output_labels), beam.sensing, residual)
 
     @property
     def n_modes(self) -> int:
@@ -276,11 +307,21 @@ def _lambda_poly(lam: float, zeta: float, order: int) -> np.ndarray:
     return poly
 
 
-def _filter_matrix(lam: float, zeta: float, order: int) -> np.ndarray:
-    """Augmented generator, state ``[xi_m (r), xi_w (r), m, w, m', w']``.
+def _state_scaling(lam: float, order: int) -> np.ndarray:
+    """Diagonal ``d`` of the state scaling ``zeta_i = lam^(r - i) xi_i`` (both filter
+    blocks; the signal states are left alone): every filter state is then of the order
+    of the input near ``lam`` and the generator's entries are ``O(lam)``, instead of
+    companion coefficients up to ``lam^r``."""
+    r = order
+    d = lam ** (r - np.arange(r, dtype=float))
+    return np.concatenate([d, d, np.ones(4)])
 
-    ``xi`` is the controllable-canonical state of ``1/Lambda(s)``:
-    ``(s^i / Lambda) x = xi_i`` for ``i < r``.
+
+def _filter_matrix(lam: float, zeta: float, order: int) -> np.ndarray:
+    """Augmented generator, state ``[xi_m (r), xi_w (r), m, w, m', w']`` (scaled).
+
+    ``xi`` is the controllable-canonical state of ``1/Lambda(s)``,
+    ``(s^i / Lambda) x = xi_i`` for ``i < r``, scaled by :func:`_state_scaling`.
     """
     r = order
     c = _lambda_poly(lam, zeta, r)[1:][::-1]  # c_0 .. c_{r-1}
@@ -295,7 +336,8 @@ def _filter_matrix(lam: float, zeta: float, order: int) -> np.ndarray:
     A[2 * r - 1, 2 * r + 1] = 1.0  # xi_w driven by w
     A[2 * r, 2 * r + 2] = 1.0  # m' (hold slope)
     A[2 * r + 1, 2 * r + 3] = 1.0
-    return A
+    d = _state_scaling(lam, order)
+    return (A * d[:, None]) / d[None, :]
 
 
 def _readouts(
@@ -328,9 +370,32 @@ def _readouts(
     wk = s_pow(k + j, "w")
     phi_a = -s_pow(1 + j, "m")
     phi_w = -s_pow(j, "m")
-    if estimate_gain:
-        return np.vstack([z, phi_a, phi_w, wk])
-    return np.vstack([z - wk, phi_a, phi_w])
+    H = np.vstack([z, phi_a, phi_w, wk]) if estimate_gain else np.vstack([z - wk, phi_a, phi_w])
+    return H / _state_scaling(lam, order)[None, :]
+
+
+def _hold_response(
+    residual: tuple[np.ndarray, np.ndarray, np.ndarray], u: np.ndarray, du: np.ndarray,
+    dt: float,
+) -> np.ndarray:
+    """Exact sampled response of ``(A, B, C)`` (zero initial state) to inputs with value
+    ``u_k`` and slope ``du_k`` on each interval (ZOH channels have zero slope)."""
+    A, B, C = residual
+    n, m = B.shape
+    M = np.zeros((n + 2 * m, n + 2 * m))
+    M[:n, :n] = A
+    M[:n, n:n + m] = B
+    M[n:n + m, n + m:] = np.eye(m)
+    E = sla.expm(M * dt)
+    Phi, G0, G1 = E[:n, :n], E[:n, n:n + m], E[:n, n + m:]
+    drive = u @ G0.T + du @ G1.T
+    PhiT = np.ascontiguousarray(Phi.T)
+    X = np.zeros((u.shape[0], n))
+    x = np.zeros(n)
+    for k in range(u.shape[0] - 1):
+        x = x @ PhiT + drive[k]
+        X[k + 1] = x
+    return X @ C.T
 
 
 def weighted_gramian(A: np.ndarray, Q: np.ndarray, h: float, alpha: float = 0.0) -> np.ndarray:
@@ -472,29 +537,20 @@ class _ModalEstimator:
         if T < 2:
             raise ModelError("need at least two samples")
         u = self._inputs_array(inputs, T)
-        m = self.model.modal_signals(y)
         # modal force with per-channel holds: value and slope on each interval
         du = np.zeros_like(u)
         foh = np.array([self.input_hold[n] == "foh" for n in self.model.input_names])
         du[:-1, foh] = (u[1:, foh] - u[:-1, foh]) / dt
+        if self.model.residual is not None:
+            y = y - _hold_response(self.model.residual, u, du, dt)
+        m = self.model.modal_signals(y)
         w = self.model.modal_forces(u)
         dw = self.model.modal_forces(du)
         dm = np.zeros_like(m)
         if self.output_hold == "foh":
             dm[:-1] = (m[1:] - m[:-1]) / dt
-        # normalisation (a fixed gain per mode, from the first scale_window seconds)
-        N = self.model.n_modes
-        if isinstance(self.scale, str):
-            if self.scale != "auto":
-                raise ModelError(f"scale must be 'auto' or positive numbers, got {self.scale!r}")
-            k = max(2, min(T, int(round(self.scale_window / dt))))
-            c = np.sqrt(np.mean(m[:k] ** 2, axis=0))
-            c = np.where(c > 0, c, 1.0)
-        else:
-            c = np.broadcast_to(np.asarray(self.scale, float), (N,)).copy()
-            check_positive(c, "scale")
-        X = np.stack([m, w, dm, dw], axis=-1) / c[None, :, None]  # (T, N, 4)
-        return X, c
+        X = np.stack([m, w, dm, dw], axis=-1)  # (T, N, 4), unscaled
+        return X
 
     def _filter_states(self, X: np.ndarray, dt: float) -> tuple[np.ndarray, list[np.ndarray]]:
         """Exact filter states at the samples; returns (T, N, 2r+4) augmented states."""
@@ -521,6 +577,29 @@ class _ModalEstimator:
             xi_all[k + 1] = xi
         aug[:, :, :r2] = xi_all.reshape(T, N, r2)
         return aug, gens
+
+    def _states(self, y, inputs, dt: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+        """Filter states (exact at the samples), normalised per mode.
+
+        The normalisation is one fixed gain per mode: ``scale="auto"`` divides by the
+        RMS of the filtered ``z_n`` over the first ``scale_window`` seconds, so that the
+        regressors are of order one whatever the excitation (and whatever leaks in from
+        unmodelled modes, which a scale on the raw modal signal would count).
+        """
+        X = self._prepare(y, inputs, dt)
+        aug, gens = self._filter_states(X, dt)
+        T, N, _ = aug.shape
+        if isinstance(self.scale, str):
+            if self.scale != "auto":
+                raise ModelError(f"scale must be 'auto' or positive numbers, got {self.scale!r}")
+            k = max(2, min(T, int(round(self.scale_window / dt))))
+            c = np.array([np.sqrt(np.mean((aug[:k, n, :] @ self._readouts(n)[0]) ** 2))
+                          for n in range(N)])
+            c = np.where(c > 0, c, 1.0)
+        else:
+            c = np.broadcast_to(np.asarray(self.scale, float), (N,)).copy()
+            check_positive(c, "scale")
+        return aug / c[None, :, None], gens, c
 
     def _prior(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Prior information in normalised parameters: ``R0 = I / prior_rel^2``."""
@@ -561,8 +640,8 @@ class ContinuousRLS(_ModalEstimator):
         normalised regression, where one second of data carries information of order
         one.
     scale : "auto" or float(s)
-        Per-mode normalisation of the modal signals; "auto" uses the RMS over the
-        first ``scale_window`` seconds.
+        Per-mode normalisation of the filtered signals; "auto" uses the RMS of the
+        filtered ``z_n`` over the first ``scale_window`` seconds.
     output_hold, input_hold : "foh" | "zoh" (input_hold may map input names to holds)
         Interpolation of the samples between sampling instants.
 
@@ -585,8 +664,7 @@ class ContinuousRLS(_ModalEstimator):
         Returns a dict with ``dR (T-1, N, p, p)``, ``db (T-1, N, p)``, ``dzz (T-1, N)``,
         ``dw (float, weight increment)``, ``aug (T, N, 2r+4)``, ``scale (N,)``.
         """
-        X, c = self._prepare(y, inputs, dt)
-        aug, gens = self._filter_states(X, dt)
+        aug, gens, c = self._states(y, inputs, dt)
         T, N, _ = aug.shape
         p = self.n_params
         dR = np.zeros((T - 1, N, p, p))
@@ -710,8 +788,7 @@ class DiscreteRLS(ContinuousRLS):
 
     def regressors(self, y, inputs, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sampled ``(z (T, N), phi (T, N, p), scale)`` in normalised parameter units."""
-        X, c = self._prepare(y, inputs, dt)
-        aug, _ = self._filter_states(X, dt)
+        aug, _, c = self._states(y, inputs, dt)
         N = aug.shape[1]
         z = np.zeros(aug.shape[:2])
         phi = np.zeros(aug.shape[:2] + (self.n_params,))

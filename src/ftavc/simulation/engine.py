@@ -121,10 +121,11 @@ class _Config:
         for j in range(N - 1, -1, -1):
             Psi[:, j, :] = G
             G = Phi @ G
+        # one GEMM per chunk: [X_0 | W] @ [O; T]
+        OT = np.vstack([O.reshape(N * nz, n).T, T.reshape(N * nz, N * nw).T])
         self.lifted = (
             N,
-            np.ascontiguousarray(O.reshape(N * nz, n).T),
-            np.ascontiguousarray(T.reshape(N * nz, N * nw).T),
+            np.ascontiguousarray(OT),
             np.ascontiguousarray(Psi.reshape(n, N * nw).T),
             np.ascontiguousarray(PhiN),
         )
@@ -160,7 +161,9 @@ class Simulator:
     controller_init : {"reset", "keep", "bumpless"}
         New controller state on a switch: zeros; the old state if the dimensions match
         (else zeros); or the least-squares state reproducing the last command
-        (``C_new x = u_prev - D_new y``).
+        (``C_new x = u_prev - D_new y``). The monitor keeps running; with a
+        mode-dependent monitor (observer library) a *different* observer starts from
+        zero (use ``Supervisor(blanking=...)`` to ignore its start-up transient).
     block : int
         Lifted block length ``N``.
     """
@@ -176,7 +179,7 @@ class Simulator:
         delay: bool = False,
         controller_init: str = "reset",
         block: int = 16,
-        chunk_blocks: int = 256,
+        chunk_blocks: int = 128,
     ) -> None:
         if not isinstance(plant, control.StateSpace):
             raise ModelError(f"plant must be a StateSpace, got {type(plant).__name__}")
@@ -206,7 +209,10 @@ class Simulator:
         self._monitor_single: control.StateSpace | None = None
         if monitor is None:
             pass
-        elif isinstance(monitor, Mapping):
+        elif isinstance(monitor, Mapping) or (
+            callable(getattr(monitor, "items", None))
+            and not isinstance(getattr(monitor, "monitor", None), control.StateSpace)
+        ):  # a mode -> monitor mapping, e.g. ftavc.fdi.ObserverLibrary
             self._monitor_map = {k: self._as_monitor(v) for k, v in monitor.items()}
         else:
             self._monitor_single = self._as_monitor(monitor)
@@ -560,7 +566,8 @@ class Simulator:
         spec += [(nd + my + mu + i, ("b", i)) for i in range(my) if np.any(bias[:, i] != 0)]
         spec += [(nd + 2 * my + mu + i, ("q", i)) for i in range(mu) if dither_amp[i] != 0]
         cols = tuple(c for c, _ in spec) or (0,)
-        W = np.zeros((n, max(1, len(spec))))
+        pad = self.block * self.chunk_blocks  # zero rows: whole blocks past the end
+        W = np.zeros((n + pad, max(1, len(spec))))
         dist = (band_limited_noise(n, dt, disturbance.band, disturbance.rms, s_dist,
                                    disturbance.order, nd) if disturbance is not None else None)
         noise = (np.random.default_rng(s_noise).standard_normal((n, my))
@@ -568,15 +575,15 @@ class Simulator:
         sq = np.sin(2 * np.pi * self.supervisor.probing.frequency_hz * t) if probe else None
         for j, (_, (kind, i)) in enumerate(spec):
             if kind == "d":
-                W[:, j] = dist[:, i]
+                W[:n, j] = dist[:, i]
             elif kind == "n":
-                W[:, j] = noise[:, i] * rms[i]
+                W[:n, j] = noise[:, i] * rms[i]
             elif kind == "p":
-                W[:, j] = p[:, i]
+                W[:n, j] = p[:, i]
             elif kind == "b":
-                W[:, j] = bias[:, i]
+                W[:n, j] = bias[:, i]
             else:
-                W[:, j] = sq * dither_amp[i]
+                W[:n, j] = sq * dither_amp[i]
         nw = W.shape[1]
         # ---- boundaries (scheduled configuration changes)
         change = set()
@@ -592,12 +599,14 @@ class Simulator:
         forced = mode_schedule is not None or self.bound is None
         # ---- records
         kz = self.n_faults
-        raw = np.zeros((n, kz))
+        nz = kz + my + mu
+        Zall = np.zeros((n + pad, nz))  # engine outputs [r, y, u_cmd]
+        raw = Zall[:n, :kz]
+        ymeas = Zall[:n, kz:kz + my]
+        ucmd = Zall[:n, kz + my:nz]
         cres = np.zeros((n, kz))
         bits = np.zeros((n, kz), dtype=np.int8)
         mode_rec = np.zeros(n, dtype=np.int64)
-        ymeas = np.zeros((n, my))
-        ucmd = np.zeros((n, mu))
         codes = _ModeCodes(self.mu)
         sup = self.bound.new_state(dt, initial_mode if isinstance(initial_mode, FaultMode)
                                    else None) if self.bound is not None else None
@@ -641,15 +650,19 @@ class Simulator:
             visited[id(cfg)] = cfg
             L = min(end - pos, N * self.chunk_blocks)
             nb = -(-L // N)
-            _, O2, T2, Psi2, PhiN = cfg.lift(N)
-            Wb = np.zeros((nb * N, nw))
-            Wb[:L] = W[pos:pos + L]
-            Wb = Wb.reshape(nb, N * nw)
+            _, OT, Psi2, PhiN = cfg.lift(N)
+            nx_ = x.size
+            Wb = W[pos:pos + nb * N].reshape(nb, N * nw)  # W is zero-padded at the end
             F = Wb @ Psi2
-            X0 = np.empty((nb + 1, x.size))
+            X0 = np.empty((nb + 1, nx_))
             X0[0] = x
             _carry(X0, PhiN, F)
-            Z = (X0[:nb] @ O2 + Wb @ T2).reshape(nb * N, -1)[:L]
+            A = np.empty((nb, nx_ + N * nw))
+            A[:, :nx_] = X0[:nb]
+            A[:, nx_:] = Wb
+            Zv = Zall[pos:pos + nb * N]
+            np.matmul(A, OT, out=Zv.reshape(nb, N * nz))
+            Z = Zv[:L]
             sl = slice(pos, pos + L)
             if sup is not None:
                 isw = sup.scan(Z[:, :kz], cres[sl], bits[sl], mode_rec[sl], forced)
@@ -659,9 +672,6 @@ class Simulator:
             if forced:
                 mode_rec[sl] = codes.code(mode)
             Lk = L if isw < 0 else isw + 1
-            raw[pos:pos + Lk] = Z[:Lk, :kz]
-            ymeas[pos:pos + Lk] = Z[:Lk, kz:kz + my]
-            ucmd[pos:pos + Lk] = Z[:Lk, kz + my:kz + my + mu]
             # state at pos + Lk
             j = Lk // N
             x = X0[j].copy()
@@ -683,6 +693,7 @@ class Simulator:
         if pos < n:  # diverged: fill the rest with NaN
             for arr in (raw, cres, ymeas, ucmd):
                 arr[pos:] = np.nan
+        raw, ymeas, ucmd = (np.ascontiguousarray(a) for a in (raw, ymeas, ucmd))
         uapp = gains * ucmd + p
         y_rec = ymeas.copy()
         y_rec[nanmask] = np.nan
@@ -726,7 +737,9 @@ class Simulator:
         xk = x[npl:npl + nk]
         xf = x[npl + nk:npl + nk + nf]
         xd = x[npl + nk + nf:]
-        if self._monitor_map is not None and nf2 != nf:
+        if self._monitor_map is not None and self._monitor(new) is not self._monitor(old):
+            # another observer (own coordinates): it starts from zero; the supervisor's
+            # ``blanking`` hides its start-up transient
             xf = np.zeros(nf2)
         if nk2 == 0:
             xk2 = np.zeros(0)

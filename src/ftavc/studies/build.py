@@ -119,8 +119,10 @@ def identified(s: dict, ctx) -> SimpleNamespace:
         pipeline = need("ftavc.sysid.pipeline", what="system identification (issue 7)")
         setup = sysid.LabSetup(rate_hz=idn["rate_hz"], n_modes=idn["lab_modes"],
                                noise=idn["noise_fraction"])
-        seconds = idn["seconds"] or (6.0 if idn["quick"] else 60.0)
-        orders = idn["arx_orders"] or ([10] if idn["quick"] else [12, 16, 20])
+        if idn["quick"]:
+            seconds, orders = idn["quick_seconds"], idn["quick_arx_orders"]
+        else:
+            seconds, orders = idn["seconds"] or 60.0, idn["arx_orders"] or [12, 16, 20]
         ds = sysid.run_experiment(seed=idn["seed"], duration=seconds, setup=setup,
                                   progress=ctx.progress)
         res = sysid.identify(ds, order=idn["order"], arx_orders=orders, progress=ctx.progress)
@@ -306,6 +308,7 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
                       "Beard-Jones filter (issue 4)")
         kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else "ignore",
                               "q": f["completion_q"], "r": f["completion_r"]}
+        kw["augment"] = {"auto": "auto", "always": True, "never": False}[f["augment"]]
         if f["feedthrough_alpha"]:
             kw["alpha"] = f["feedthrough_alpha"]
         eig = f["eigenvalues"] or None

@@ -197,6 +197,8 @@ def execute(sc, ctx: Context) -> StudyOutput:
                                 description=v["description"], settle=s["run"]["settle"],
                                 bound=s["run"]["bound"],
                                 title=f"{sc.name} [{v['name']}]"))
+            if v is sc.primary:
+                study_metrics.update(_model_facts(fmodel, finfo))
             if v is sc.primary and s["controller"]["type"] != "none":
                 m, figs = _frf_study(s, plant, lib, ctx.out, sc.name)
                 study_metrics.update(m)
@@ -204,6 +206,22 @@ def execute(sc, ctx: Context) -> StudyOutput:
     finally:
         bar.close()
     return StudyOutput(runs=runs, metrics=study_metrics, figures=figures, notes=notes)
+
+
+def _model_facts(model, finfo: dict) -> dict:
+    iu = input_indices(model, "u")
+    Du = np.asarray(model.D, float)[:, iu]
+    out = {"model_states": int(model.nstates), "model_D_norm": float(np.linalg.norm(Du, 2)),
+           "model_discrete": bool(model.isdtime(strict=True))}
+    if finfo.get("method") == "beard_jones" and "filter_states" in finfo:
+        out["filter_states"] = finfo["filter_states"]
+        out["filter_augmented"] = bool(finfo["filter_states"] > model.nstates)
+        for k in ("invariance_residual", "movable_max_real_part", "movable_spectral_radius"):
+            if k in finfo:
+                out[f"filter_{k}"] = finfo[k]
+        if "fixed_eigenvalues" in finfo:
+            out["filter_fixed_eigenvalues"] = finfo["fixed_eigenvalues"]
+    return out
 
 
 def _monitor_states(mon) -> int | dict:

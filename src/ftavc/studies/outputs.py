@@ -94,7 +94,7 @@ def write_json(path: str | Path, obj: Any) -> Path:
     return path
 
 
-def _decimate(n: int, limit: int = 20000) -> slice:
+def _decimate(n: int, limit: int = 8000) -> slice:
     return slice(None, None, max(1, n // limit))
 
 

@@ -43,6 +43,7 @@ class RunData:
     settle: float = 0.0
     bound: float = 1e3
     title: str = ""
+    plot: bool = True
 
 
 @dataclass
@@ -182,7 +183,7 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
                         "false_alarm_list": ev["false_alarm_list"],
                         "metrics": metrics, "design": r.design}
         title = r.title or f"{sc.name}: {r.name}"
-        for p in run_figure(a, title, out / f"{stem}.png"):
+        for p in (run_figure(a, title, out / f"{stem}.png") if r.plot else []):
             files.append(p)
             figures.append((p, f"time history, run '{r.name}' (faults, sensor 1, continuous "
                                "residual with thresholds, fault mode)"))
@@ -219,6 +220,7 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
     (out / "scenario.toml").write_text(sc.text, encoding="utf-8")
     files.append(out / "scenario.toml")
     files.append(write_report(out / "report.html", summary, sc.text, figures))
+    files += [p for p, _ in result.figures if p not in files]
     return StudyResult(out=out, summary=summary, passed=passed, files=files)
 
 

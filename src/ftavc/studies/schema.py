@@ -103,7 +103,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "seconds": Key("float", 0.0, "record length per experiment (s; 0 = 60, quick: 6)",
                        min=0.0),
         "seed": Key("int", 0, "seed of the virtual laboratory", min=0),
-        "quick": Key("bool", False, "short records and one ARX order (set by --quick)"),
+        "quick_seconds": Key("float", 6.0, "record length per experiment with --quick (s)",
+                             min=0.0, min_exclusive=True),
+        "quick_arx_orders": Key("ints", [10], "candidate ARX orders with --quick"),
+        "quick": Key("bool", False, "use the quick_* settings (set by --quick)"),
     },
     "controller": {
         "type": Key("str", "sof", "controller family", choices=("sof", "h2", "none")),
@@ -143,8 +146,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             min=0.0, min_exclusive=True),
         "feedthrough_alpha": Key("float", 0.0, "first-order fault dynamics alpha of eq. 3-15 "
                                  "(0 = the module's default)"),
-        "discrete": Key("bool", False, "design the filter directly in discrete time at the "
-                        "control rate (Ch. IV)"),
+        "augment": Key("str", "auto", "append a fault state mu per actuator (eq. 3-16): "
+                       "when the model has feed-through D (auto), always, or never (d_i "
+                       "ignored)", choices=("auto", "always", "never")),
     },
     "supervisor": {
         "threshold": Key("float|floats", 0.5, "continuous-residual threshold(s), in the "
@@ -556,7 +560,8 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         for i, c in enumerate(settings["claim"]["checks"]):
             for path in (c["metric"], c["ref"]):
                 head = path.split(".", 1)[0]
-                if path and "." in path and head not in names and head != "study":
+                if (path and "." in path and head not in names and head != "study"
+                        and settings["study"]["kind"] == "ftc"):
                     raise ScenarioError(f"[claim] checks[{i}]: {path!r} names variant {head!r};"
                                         " variants: " + ", ".join(sorted(names)))
     except ScenarioError as exc:

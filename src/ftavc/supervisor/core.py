@@ -158,6 +158,10 @@ class Supervisor:
     clear_debounce : float
         Seconds below ``threshold_off`` before the bit is cleared (policy ``"follow"``).
     policy : {"follow", "latch", "probe"}
+    blanking : float
+        Seconds after every mode switch during which the discrete residual is frozen
+        (no bit set or cleared; conditioning keeps running). For observer libraries,
+        whose newly selected observer starts with a transient.
     probing : Probing
     conditioning : Conditioning
     """
@@ -170,6 +174,7 @@ class Supervisor:
     debounce: float = 0.002
     clear_debounce: float = 0.05
     policy: str = "follow"
+    blanking: float = 0.0
     probing: Probing = field(default_factory=Probing)
     conditioning: Conditioning = field(default_factory=Conditioning)
 
@@ -178,8 +183,8 @@ class Supervisor:
             raise ModelError(f"policy must be one of {POLICIES}, got {self.policy!r}")
         if not 0 < self.hysteresis <= 1:
             raise ModelError(f"hysteresis must be in (0, 1], got {self.hysteresis}")
-        if self.debounce < 0 or self.clear_debounce < 0:
-            raise ModelError("debounce and clear_debounce must be non-negative")
+        if self.debounce < 0 or self.clear_debounce < 0 or self.blanking < 0:
+            raise ModelError("debounce, clear_debounce and blanking must be non-negative")
 
     # ------------------------------------------------------------------ binding
     def bind(self, fault_names: Sequence[str] | None, n_faults: int) -> BoundSupervisor:
@@ -278,8 +283,9 @@ class SupervisorState:
         n_on = max(1, int(round(spec.debounce / dt)))
         n_off = max(1, int(round(spec.clear_debounce / dt)))
         n_rel = max(1, int(round(spec.probing.dwell / dt))) if spec.policy == "probe" else n_off
+        n_blank = int(round(spec.blanking / dt))
         self.ipar = np.array([n_on, n_rel, int(spec.policy == "latch"),
-                              int(spec.policy == "probe")], dtype=np.int64)
+                              int(spec.policy == "probe"), n_blank], dtype=np.int64)
         pr = spec.probing
         a_li = 1.0 - np.exp(-dt / (pr.lockin_time if pr.lockin_time else pr.dwell / 10))
         self.fpar = np.r_[self.fpar, 2 * np.pi * pr.frequency_hz * dt, a_li]
@@ -288,7 +294,7 @@ class SupervisorState:
         self.act_bits = np.array([1 << a for a in bound.actuators], dtype=np.int64)
         self.fstate = np.zeros((9, k))
         self.istate = np.zeros((3, k), dtype=np.int64)
-        self.mode_arr = np.zeros(2, dtype=np.int64)
+        self.mode_arr = np.zeros(3, dtype=np.int64)
         self.reset(mode)
 
     def reset(self, mode: FaultMode | None = None) -> None:
@@ -297,6 +303,7 @@ class SupervisorState:
         self.fstate[:] = 0.0
         self.istate[:] = 0
         self.mode_arr[1] = 0
+        self.mode_arr[2] = 0
         for c, a in enumerate(self.bound.actuators):
             self.istate[0, c] = int(a in mode.failed)
             self.fstate[4, c] = self.bound.dither_amplitude[c] if self.istate[0, c] else 0.0
@@ -314,6 +321,7 @@ class SupervisorState:
             self.istate[0, c] = int(a in mode.failed)
         self.mode_arr[0] = sum(int(self.act_bits[c]) for c in range(self.bound.n_faults)
                                if self.istate[0, c])
+        self.mode_arr[2] = self.ipar[4]
 
     def scan(self, raw: np.ndarray, out_c: np.ndarray, out_bits: np.ndarray,
              out_mode: np.ndarray, forced: bool = False) -> int:
@@ -333,13 +341,14 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     the first ``i`` at which the mode code changes (the new mode applies from
     ``i + 1``), or ``-1``. With ``forced`` the mode never changes (external schedule)
     but bits and residuals are still evaluated. ``mode_arr = [mode code, sample
-    counter]``; the counter gives the phase of the probing dither.
+    counter, blanking samples left]``; the counter gives the phase of the probing
+    dither.
 
     State rows: ``fstate = [baseline, low-pass, mean square, envelope, lock-in I,
     lock-in Q, lock-in DC block, I stage 1, Q stage 1]``,
     ``istate = [bit, on-counter, release-counter]``. Parameters:
     ``fpar = [use_dc, a_dc, use_lp, a_lp, a_ms, freeze, omega_dt, a_lockin]``,
-    ``ipar = [n_on, n_release, latch, probe]``, ``th = [on, off, release, dither amp]``.
+    ``ipar = [n_on, n_release, latch, probe, n_blank]``, ``th = [on, off, release, dither amp]``.
     """
     n, k = raw.shape
     use_dc = fpar[0] > 0.5
@@ -354,6 +363,7 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     n_rel = ipar[1]
     latch = ipar[2] == 1
     probe = ipar[3] == 1
+    n_blank = ipar[4]
     mode = mode_arr[0]
     for i in range(n):
         code = 0
@@ -361,6 +371,9 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
         mode_arr[1] += 1
         sn = np.sin(ph)
         cs = np.cos(ph)
+        blank = mode_arr[2] > 0
+        if blank:
+            mode_arr[2] -= 1
         for c in range(k):
             r = raw[i, c]
             if not np.isfinite(r):
@@ -380,7 +393,9 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
             fstate[2, c] += a_ms * (v * v - fstate[2, c])
             cres = np.sqrt(fstate[2, c])
             fstate[3, c] = cres
-            if istate[0, c] == 0:
+            if blank:
+                pass
+            elif istate[0, c] == 0:
                 if cres > th[0, c]:
                     istate[1, c] += 1
                     if istate[1, c] >= n_on:
@@ -426,6 +441,7 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
         out_mode[i] = mode
         if (not forced) and code != mode:
             mode_arr[0] = code
+            mode_arr[2] = n_blank
             return i
     return -1
 

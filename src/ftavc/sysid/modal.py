@@ -102,11 +102,13 @@ def find_modes(data: Dataset, band: tuple[float, float] = (3.0, 40.0), ratio: fl
 
 
 def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Dataset,
-              starts: Sequence[int] | None = None) -> tuple[control.StateSpace, dict[str, Any]]:
+              starts: Sequence[int] | None = None, lowpass_hz: float | None = None
+              ) -> tuple[control.StateSpace, dict[str, Any]]:
     """Append 2-state modal blocks for ``modes`` to discrete ``sys``, residues by LS.
 
     The residues are fitted to ``y - y_sys`` (simulation error of ``sys``) on the first
-    ``starts[i]`` samples of every experiment (default: all samples).
+    ``starts[i]`` samples of every experiment (default: all samples), after a zero-phase
+    low-pass at ``lowpass_hz`` of regressors and error (default: 1.5 x the highest mode).
     """
     from .simulate import simulate
 
@@ -116,6 +118,8 @@ def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Da
     if k == 0:
         return sys, {"added": []}
     nu, ny = sys.ninputs, sys.noutputs
+    if lowpass_hz is None:
+        lowpass_hz = 1.5 * max(float(m["f_hz"]) for m in modes)
     cols = []  # per experiment: regressors (N, 2 k nu)
     errs = []
     for i, e in enumerate(data.experiments):
@@ -131,6 +135,12 @@ def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Da
                 c = 2 * (r * nu + j)
                 Phi[:, c] = xi.real
                 Phi[:, c + 1] = xi.imag
+        if lowpass_hz is not None:
+            # fit the residues in the low band only (the simulation error elsewhere is
+            # the main model's, not these modes')
+            sos = sig.butter(4, lowpass_hz, fs=1 / dt, output="sos")
+            Phi = sig.sosfiltfilt(sos, Phi, axis=0)
+            err = sig.sosfiltfilt(sos, err, axis=0)
         cols.append(Phi)
         errs.append(err)
     Phi = np.vstack(cols)

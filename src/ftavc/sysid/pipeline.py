@@ -24,7 +24,7 @@ import scipy.io
 
 from .._validation import is_discrete
 from ..exceptions import ModelError
-from .arx import ArxModel, fit_arx, order_table
+from .arx import ArxFit, ArxModel, fit_arx, order_table
 from .dataset import Dataset
 from .lab import LabSetup, run_experiment, true_plant
 from .reduction import excitation_weight, weighted_balanced_reduction
@@ -42,6 +42,7 @@ class IdentificationResult:
     table: list[dict[str, Any]]
     validation: dict[str, Any]
     info: dict[str, Any] = field(default_factory=dict)
+    arx_fit: ArxFit | None = None  # the factorisation (reusable: ``identify(arx_fit=...)``)
 
     def fit_table(self) -> dict[str, Any]:
         """JSON-ready summary: per-experiment, per-channel fit % and VAF, orders, peaks."""
@@ -66,8 +67,9 @@ def _r(v, nd: int = 3):
 
 def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16, 20),
              select: str = "fit", val_fraction: float = 0.3, weighted: bool = True,
-             method: str = "truncate", solver: str = "auto", progress: bool = False
-             ) -> IdentificationResult:
+             method: str = "truncate", solver: str = "auto",
+             low_band: tuple[float, float] | None = None, arx_fit: ArxFit | None = None,
+             progress: bool = False) -> IdentificationResult:
     """Identify a discrete state-space model of ``order`` states from ``data``.
 
     Parameters
@@ -88,6 +90,16 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
         is plain balanced truncation (kept for comparison: it fails on this problem).
     method : {"truncate", "residualize"}
     solver : passed to :func:`fit_arx`.
+    low_band : (f_lo, f_hi) or None
+        Band (Hz) searched for weak, lightly damped modes in the H1 estimates
+        (:func:`ftavc.sysid.modal.find_modes`); those the reduced model lacks are added
+        as modal blocks (the main model then gets ``order - 2 k`` states). ``None``
+        switches this off (default). ``(3, 70)`` recovers the 6.5 / 26 / 58.6 Hz modes
+        of the laboratory beam at the price of fit % on the other paths (the main model
+        has fewer states): see ``docs/sysid.md``.
+    arx_fit : ArxFit, optional
+        A factorisation from :func:`fit_arx` on ``data.split(1 - val_fraction)[0]``
+        with ``na = nb = max(arx_orders)``, to reuse (e.g. to compare reductions).
     progress : bool
         tqdm progress bars.
     """
@@ -106,7 +118,15 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
     if short <= nmax + 1:
         raise ModelError(f"records too short: the shortest estimation record has {short} "
                          f"samples, ARX order {nmax} needs more than {nmax + 1}")
-    fit = fit_arx(est, nmax, solver=solver, progress=progress)
+    if arx_fit is not None:
+        if arx_fit.model.na != nmax or arx_fit.model.nb != nmax:
+            raise ModelError(f"arx_fit has orders ({arx_fit.model.na}, {arx_fit.model.nb}); "
+                             f"max(arx_orders) is {nmax}")
+        if arx_fit.n_rows != sum(e.n_samples - nmax for e in est.experiments):
+            raise ModelError("arx_fit was not computed on this dataset's estimation part")
+        fit = arx_fit
+    else:
+        fit = fit_arx(est, nmax, solver=solver, progress=progress)
     t_fit = time.perf_counter() - t0
     table = order_table(fit, orders)
     weight = None
@@ -118,6 +138,10 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
             filt_order = int(data.meta.get("excitation_filter_order", 8))
             weight = excitation_weight(data.band_hz, data.rate_hz, nu, filt_order)
     starts = [e.n_samples for e in est.experiments]
+    low_modes: list[dict[str, Any]] = []
+    if low_band is not None:
+        from .modal import find_modes
+        low_modes = find_modes(est, tuple(low_band))
     it = table
     if progress:
         from tqdm import tqdm
@@ -143,6 +167,22 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
             continue
         try:
             red, rinfo = weighted_balanced_reduction(ss, order, weight, method=method)
+            missing = _missing(red, low_modes)
+            main = red
+            while missing and order - 2 * len(missing) >= 1:
+                # a smaller main model may lose further modes of the low band: add those too
+                main, rinfo = weighted_balanced_reduction(ss, order - 2 * len(missing), weight,
+                                                          method=method)
+                more = _missing(main, [m for m in low_modes if m not in missing])
+                if not more or order - 2 * (len(missing) + len(more)) < 1:
+                    break
+                missing = sorted(missing + more, key=lambda m: m["f_hz"])
+            row["added_modes_hz"] = [round(m["f_hz"], 3) for m in missing]
+            if missing and main is not red:
+                from .modal import add_modes
+                red, minfo = add_modes(main, missing, est)
+                mp = float(np.abs(np.linalg.eigvals(np.asarray(red.A))).max())
+                rinfo = {**rinfo, "stable": mp < 1, "max_pole": mp, "modes": minfo}
         except ModelError as exc:
             row["note"] = f"reduction failed: {exc}"
             continue
@@ -170,6 +210,8 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
         "estimation_rows": fit.n_rows, "stable": bool(rinfo["stable"]),
         "max_pole": rinfo["max_pole"], "D_norm": float(np.linalg.norm(np.asarray(red.D))),
         "hsv": rinfo["hsv"][: order + 10].tolist(), "time_arx_s": t_fit,
+        "low_band_modes": [{k: v for k, v in m.items() if k != "pole"} for m in low_modes],
+        "added_modes": rinfo.get("modes", {}).get("added", []),
         "time_total_s": time.perf_counter() - t0,
     }
     ftrue = data.meta.get("natural_frequencies_hz")
@@ -180,7 +222,14 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
     f_id, z_id = resonances(red, fmax=fmax)
     info["identified_resonances_hz"] = f_id.tolist()
     info["identified_damping"] = z_id.tolist()
-    return IdentificationResult(red, arx, table, v, info)
+    return IdentificationResult(red, arx, table, v, info, fit)
+
+
+def _missing(red: control.StateSpace, modes: list[dict[str, Any]], tol: float = 0.03
+             ) -> list[dict[str, Any]]:
+    """Modes with no lightly damped pole of ``red`` within ``tol`` (relative)."""
+    f, _ = resonances(red, zeta_max=0.25)
+    return [m for m in modes if f.size == 0 or np.min(np.abs(f / m["f_hz"] - 1)) > tol]
 
 
 def save_model(sys: control.StateSpace, path: str | Path, info: dict[str, Any] | None = None

@@ -1,0 +1,199 @@
+"""Study kind ``parametric``: a mass added to the beam, RLS vs Beard-Jones (Chapter VI).
+
+Runs :func:`ftavc.fdi.parametric.run_added_mass_scenario` (issue 8): the plant switches
+to the added-mass model at ``[parametric] onset``; continuous RLS on the modal
+parameters (eq. 6-7, 6-8) drives the system-library automaton (Figure 6-3, 6-4) and a
+Beard-Jones filter on the dominant direction of Delta A (eq. 6-9..6-11) switches the
+controller (Figure 6-5, 6-6). Each method's re-simulated run (switch scheduled at its
+detection) is written as a time series: ``mode`` 0 = nominal, 1 = added mass;
+``residual`` is, for RLS, the largest relative frequency deviation ``max_n |f_n_hat /
+f_n - 1|`` (threshold = the RLS threshold), for Beard-Jones the continuous residual
+(threshold = the calibrated one). Figure 6-2: closed-loop disturbance -> sensor 1 with
+and without the mass, each with its own controller.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..models import input_indices
+from ..plotting import figure, frf_db, save
+from . import build
+from .runner import Context, RunData, StudyOutput
+
+__all__ = ["execute"]
+
+
+def execute(sc, ctx: Context) -> StudyOutput:
+    s = sc.primary["settings"]
+    par = build.need("ftavc.fdi.parametric", what="parametric faults (issue 8)")
+    p = s["parametric"]
+    if p["mass_fraction"] <= 0:
+        from ..exceptions import ScenarioError
+
+        raise ScenarioError("[parametric] mass_fraction must be > 0 in a 'parametric' study")
+    beam = build.beam_of(s["plant"], s["plant"]["n_modes"])
+    if not 0 < p["position"] < beam.beam.length:
+        from ..exceptions import ScenarioError
+
+        raise ScenarioError(f"[parametric] position = {p['position']}: must lie on the beam "
+                            f"(0, {beam.beam.length}) m")
+    n = s["noise"]
+    noise_fraction = float(np.max(np.atleast_1d(n["sensor_rms"]))) if n["relative"] else 0.0
+    if not n["relative"] and np.any(np.atleast_1d(n["sensor_rms"]) > 0):
+        from ..exceptions import ScenarioError
+
+        raise ScenarioError("[noise] in a 'parametric' study: give sensor_rms as a fraction "
+                            "of each sensor's RMS with relative = true")
+    kw: dict[str, Any] = {
+        "fraction": p["mass_fraction"], "position": p["position"],
+        "fault_time": p["onset"], "duration": s["run"]["duration"], "dt": s["run"]["dt"],
+        "disturbance_rms": s["disturbance"]["rms"],
+        "disturbance_band": tuple(max(b, 1.0) if i == 0 else b
+                                  for i, b in enumerate(s["disturbance"]["band_hz"])),
+        "noise_fraction": noise_fraction, "seed": s["run"]["seed"],
+    }
+    if p["rls_alpha"]:
+        kw["alpha"] = p["rls_alpha"]
+    if p["threshold"]:
+        kw["rls_threshold"] = p["threshold"]
+    bar = ctx.bar(total=3, desc=sc.name)
+    try:
+        ctx.stage("simulate + detect")
+        key = build.design_key("parametric", s["plant"], kw)
+        out = ctx.memo(key, lambda: par.run_added_mass_scenario(beam, **kw))
+        bar.update()
+        ctx.stage("isolation analysis")
+        L = beam.beam.length
+        positions = [0.2 * L, 0.35 * L, 0.5 * L, 0.65 * L, 0.8 * L]
+        iso = ctx.memo(build.design_key("iso", s["plant"], p["mass_fraction"]),
+                       lambda: par.isolation_analysis(beam, positions, p["mass_fraction"]))
+        bar.update()
+        runs, metrics = _runs(out, kw, s)
+        metrics.update(_isolation(iso, beam))
+        lib = out["library"]
+        f_nom = lib.frequencies_hz()[0]
+        f_add = lib.frequencies_hz()[1]
+        metrics["true_frequencies_nominal_hz"] = [float(x) for x in f_nom]
+        metrics["true_frequencies_added_mass_hz"] = [float(x) for x in f_add]
+        est = out["rls"].get("estimates")
+        if est is not None:
+            fhat = np.asarray(est.frequencies_hz)
+            tail = est.t >= est.t[-1] - 0.25 * (est.t[-1] - p["onset"])
+            final = np.nanmedian(fhat[tail], axis=0)
+            metrics["rls_final_frequencies_hz"] = [float(x) for x in final]
+            rel_est = final / f_nom - 1
+            rel_true = f_add / f_nom - 1
+            metrics["rls_relative_change"] = [float(x) for x in rel_est]
+            metrics["true_relative_change"] = [float(x) for x in rel_true]
+            if f_nom.size >= 2:
+                metrics["rls_mode2_change_pct"] = float(100 * abs(rel_est[1]))
+            if f_nom.size >= 3:
+                metrics["rls_modes_1_3_error_pct"] = [
+                    float(100 * abs(final[i] / f_add[i] - 1)) for i in (0, 2)]
+                metrics["rls_modes_1_3_error_max_pct"] = max(metrics["rls_modes_1_3_error_pct"])
+        ctx.stage("figures")
+        figures = _frf_figure(lib, out["controllers"], ctx.out)
+        bar.update()
+    finally:
+        bar.close()
+    notes = [f"mass {p['mass_fraction'] * 100:g}% of the beam at {p['position']:g} m, added at "
+             f"{p['onset']:g} s; RLS alpha = {kw.get('alpha', 2.0)}, RLS threshold "
+             f"{kw.get('rls_threshold', 0.02)} (relative frequency change); BJ threshold "
+             "calibrated on a fault-free run (2 x its peak)"]
+    return StudyOutput(runs=runs, metrics=metrics, figures=figures, notes=notes)
+
+
+def _runs(out: dict, kw: dict, s: dict) -> tuple[list[RunData], dict]:
+    runs = []
+    metrics: dict[str, Any] = {}
+    onset = kw["fault_time"]
+    for method in ("rls", "bj"):
+        rec = out[method]
+        run = rec["run"]
+        t = np.asarray(run.t)
+        names = list(run.mode_names)
+        mode = np.array([0 if names[int(c)] == "nominal" else 1 for c in run.mode], np.int64)
+        if method == "rls" and rec.get("detection") is not None:
+            dev = np.asarray(rec["detection"].deviation, float)
+            r = np.nanmax(np.abs(dev), axis=1)[:, None]
+            if r.shape[0] != t.size:
+                r = np.interp(t, np.asarray(rec["detection"].t), r[:, 0])[:, None]
+            thr = np.array([kw.get("rls_threshold", 0.02)])
+            extra = {"rls_deviation": dev}
+        else:
+            env = rec.get("envelope")
+            r = (np.zeros((t.size, 1)) if env is None else np.abs(np.asarray(env, float))
+                 .reshape(t.size, -1)[:, :1])
+            thr = np.atleast_1d(np.asarray(out["bj_threshold"], float))[:1]
+            extra = {}
+        arrays = {
+            "t": t, "mode": mode, "mode_codes": np.array([0, 1]),
+            "mode_names": ["nominal", "added_mass"], "residual": r, "threshold": thr,
+            "discrete": (r >= thr[None, :]), "fault_active": (t >= onset)[:, None],
+            "fault_names": ["added_mass"], "fault_bits": [0], "y": np.asarray(run.y),
+            "u_cmd": np.asarray(run.u), **extra,
+        }
+        delay = rec.get("delay")
+        m = {"detection_delay_reported": None if delay is None or (
+            isinstance(delay, float) and math.isnan(delay)) else float(delay),
+             "switches_reported": int(rec.get("n_switches", 0)),
+             "final_mode": rec.get("final_mode"),
+             "prefix_identical": rec.get("prefix_identical")}
+        if method == "rls":
+            m["alarm_delay"] = rec.get("alarm_delay")
+        metrics[f"{method}_detection_delay"] = m["detection_delay_reported"]
+        runs.append(RunData(method, arrays, metrics=m, settle=min(0.5, onset / 2),
+                            description={"rls": "continuous RLS on the modal parameters, "
+                                         "system library (Figures 6-3, 6-4)",
+                                         "bj": "Beard-Jones filter on the dominant Delta A "
+                                         "direction (Figures 6-5, 6-6)"}[method],
+                            title=f"added mass: {method.upper()} detection"))
+    return runs, metrics
+
+
+def _isolation(iso: dict, beam) -> dict:
+    fc = np.asarray(iso["freq_cos"], float)
+    bc = np.asarray(iso["bj_cos"], float)
+    off = ~np.eye(fc.shape[0], dtype=bool)
+    out = {
+        "isolation_positions_m": [float(x) for x in iso["positions"]],
+        "rls_signature_max_cos": float(np.max(fc[off])),
+        "bj_direction_max_cos": float(np.max(bc[off])),
+        "bj_rank_all_positions": int(iso["bj_rank"]),
+        "n_sensors": int(iso["n_sensors"]),
+        "mass_vs_actuator_max_cos": float(np.max(iso["actuator_cos"])),
+    }
+    # BJ can isolate P positions only if their output directions are independent
+    # (rank = P <= number of sensors); RLS signatures that are (nearly) parallel
+    # cannot tell the positions apart either.
+    P = fc.shape[0]
+    out["location_isolable"] = bool(out["bj_rank_all_positions"] >= P and
+                                    out["rls_signature_max_cos"] < 0.99)
+    return out
+
+
+def _frf_figure(lib, controllers, out_dir) -> list:
+    f = np.linspace(1.0, 200.0, 2000)
+    fig, ax = figure(figsize=(7.5, 4.2))
+    for i, case in enumerate(lib.names):
+        sys = lib.statespace(case)
+        pu = build.select_io(sys, [sys.input_labels[j] for j in input_indices(sys, "d")
+                                   + input_indices(sys, "u")])
+        H = build.frf_by_mode(pu, {}, f)["open loop"]
+        cl = build.closed_loop(pu, controllers[case])
+        from ..models import frequency_response
+
+        Hc = frequency_response(cl, f, inputs=[0], outputs=[0])[:, 0, 0]
+        ax.semilogx(f, frf_db(H), ls="--", color=f"C{i}", lw=1.0, label=f"{case}, open loop")
+        ax.semilogx(f, frf_db(Hc), color=f"C{i}", lw=1.3, label=f"{case}, its controller")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|d -> y1| (dB re 1 V/V)")
+    ax.set_title("Figure 6-2: nominal and added-mass beam, open and closed loop")
+    ax.legend()
+    paths = save(fig, out_dir / "frf_parametric", ("png",))
+    return [(p, "disturbance -> sensor 1, nominal and added mass, open loop and with the "
+                "matching controller (Figure 6-2)") for p in paths]
