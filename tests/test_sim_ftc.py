@@ -155,3 +155,20 @@ def test_nan_sensor_samples_never_reach_the_actuators():
     assert np.isnan(r.y[:, 0]).sum() == r.nonfinite_samples == 500
     assert np.all(np.isfinite(r.u_cmd)) and np.all(np.isfinite(r.u_applied))
     assert FaultMode() in [FaultMode()]  # the run completes; switching is allowed
+
+
+def test_parity_observer_library_selected_by_fault_mode():
+    from ftavc.fdi.parity import ObserverLibrary
+
+    P = beam(20)
+    lib = library(20)
+    obs = ObserverLibrary(P, lib, faults=[0, 1])  # one closed-loop generator per mode
+    cal = Simulator(P, lib, obs, Supervisor(threshold=1e9), dt=DT).run(
+        10.0, disturbance=DIST, sensor_noise=NOISE, seed=100)
+    th = thresholds_from_nominal(cal.residual, margin=2.5, skip=int(1.0 / DT))
+    sim = Simulator(P, lib, obs, Supervisor(threshold=th, policy="latch"), dt=DT)
+    r = sim.run(1.0, [AdditiveFault(actuator=0, start=0.2), AdditiveFault(actuator=1, start=0.4)],
+                disturbance=DIST, sensor_noise=NOISE, seed=1)
+    assert r.mode_sequence() == ["none", "u1", "u1+u2"]
+    assert np.all(r.switch_times - [0.2, 0.4] > 0) and np.all(r.switch_times - [0.2, 0.4] < 0.1)
+    assert r.bounded and r.false_alarms() == []

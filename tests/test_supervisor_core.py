@@ -129,3 +129,18 @@ def test_thresholds_from_nominal():
     r = np.array([[0.1, 0.2], [0.3, -0.1], [5.0, 5.0]])
     assert np.allclose(thresholds_from_nominal(r[:2], margin=2.0), [0.6, 0.4])
     assert np.allclose(thresholds_from_nominal(r, margin=1.0, skip=2), [5.0, 5.0])
+
+
+def test_blanking_freezes_the_discrete_residual_after_a_switch():
+    raw = np.zeros((300, 2))
+    raw[10:, 0] = 3.0  # u1 fault -> switch at sample 10
+    raw[12:40, 1] = 3.0  # a transient on u2 right after the switch (new observer)
+    raw[200:, 1] = 3.0  # a real u2 fault later
+    sup = Supervisor(threshold=1.0, policy="latch", blanking=0.05, conditioning=NOCOND)
+    _, b, _, sw = run(sup, raw)
+    assert [s[1].name for s in sw] == ["u1", "u1+u2"]
+    assert sw[0][0] == 12 and sw[1][0] == 202  # debounce 2 samples, effective next sample
+    assert not b[12:200, 1].any()
+    # without blanking the transient switches
+    _, _, _, sw = run(Supervisor(threshold=1.0, policy="latch", conditioning=NOCOND), raw)
+    assert sw[1][0] == 14

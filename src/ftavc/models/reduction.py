@@ -115,20 +115,22 @@ def modal_reduction(
     raise ModelError(f"method must be 'truncate' or 'residualize', got {method!r}")
 
 
-def _discrete_spa(sys: control.StateSpace, order: int, eq: str):
-    """Discrete singular-perturbation approximation.
+def _spa(sys: control.StateSpace, order: int, eq: str, dico: str):
+    """Singular-perturbation approximation (continuous or discrete).
 
-    slycot 0.7.1's ``ab09bd`` with ``dico='D'`` corrupts memory (reproducible
-    segmentation fault / abort), so the discrete case is done in two exact steps:
+    slycot 0.7.1's ``ab09bd`` corrupts the heap (reproducible segmentation fault /
+    ``free(): invalid next size``, seen with ``dico='D'`` at 24 states and with
+    ``dico='C'`` above ~40 states), so SPA is done in two exact steps:
     square-root balanced truncation (AB09AD) to the minimal part (Hankel singular
     values above ``1e-13 * hsv[0]``), which is a balanced realization, then static
-    residualisation of the weak balanced states (``x2[k+1] = x2[k]``).
+    residualisation of the weak balanced states (``dx2/dt = 0``, or
+    ``x2[k+1] = x2[k]`` in discrete time).
     """
     n, m, p = sys.nstates, sys.ninputs, sys.noutputs
     A, B, C = (np.array(mat, dtype=float, order="F") for mat in (sys.A, sys.B, sys.C))
-    hsv = slycot.ab09ad("D", "B", eq, n, m, p, A.copy("F"), B.copy("F"), C.copy("F"), nr=n)[-1]
+    hsv = slycot.ab09ad(dico, "B", eq, n, m, p, A.copy("F"), B.copy("F"), C.copy("F"), nr=n)[-1]
     k = max(order, int(np.sum(hsv > 1e-13 * hsv[0])))
-    nk, Ak, Bk, Ck, _ = slycot.ab09ad("D", "B", eq, n, m, p, A, B, C, nr=k)
+    nk, Ak, Bk, Ck, _ = slycot.ab09ad(dico, "B", eq, n, m, p, A, B, C, nr=k)
     bal = control.ss(Ak[:nk, :nk], Bk[:nk], Ck[:, :nk], np.asarray(sys.D, float), sys.dt)
     red = residualize(bal, list(range(min(order, nk))))
     return red.nstates, np.asarray(red.A), np.asarray(red.B), np.asarray(red.C), \
@@ -148,9 +150,9 @@ def balanced_reduction(
         Order of the reduced model.
     method : {"truncate", "residualize"}
         ``truncate``: square-root balanced truncation (SLICOT AB09AD), ``D`` unchanged;
-        ``residualize``: singular perturbation approximation (SLICOT AB09BD in
-        continuous time; in discrete time AB09AD + residualisation, because slycot's
-        AB09BD wrapper crashes for ``dico='D'``), matches the DC gain, gives ``D != 0``.
+        ``residualize``: singular perturbation approximation (SLICOT AB09AD balancing +
+        static residualisation of the weak states; slycot's AB09BD wrapper corrupts
+        memory), matches the DC gain, gives ``D != 0``.
     equilibrate : bool
         Let SLICOT scale ``(A, B, C)`` first. Off by default: with scaling, AB09BD
         (discrete SPA) was seen to return an unstable model from a stable 24-state beam
@@ -182,10 +184,8 @@ def balanced_reduction(
         if method == "truncate":
             nr, Ar, Br, Cr, hsv = slycot.ab09ad(dico, "B", eq, n, m, p, A, B, C, nr=order)
             Dr = np.asarray(sys.D, float)
-        elif dico == "C":
-            nr, Ar, Br, Cr, Dr, hsv = slycot.ab09bd(dico, "B", eq, n, m, p, A, B, C, D, nr=order)
         else:
-            nr, Ar, Br, Cr, Dr, hsv = _discrete_spa(sys, order, eq)
+            nr, Ar, Br, Cr, Dr, hsv = _spa(sys, order, eq, dico)
         pr = np.linalg.eigvals(Ar[:nr, :nr])
         if np.all(np.abs(pr) < 1) if dico == "D" else np.all(pr.real < 0):
             break
