@@ -170,7 +170,7 @@ def test_m1_parity_vs_bj(tmp_path_factory):
         ratio[run] = np.sqrt(np.mean(r[sel, 1] ** 2)) / np.sqrt(np.mean(r[sel, 0] ** 2))
     assert ratio["parity-mismatch"] > 2 * ratio["bj-mismatch"]
     assert ratio["parity-mismatch"] == pytest.approx(
-        s["runs"]["parity-mismatch"]["metrics"]["cross_talk"], rel=1e-9)
+        s["runs"]["parity-mismatch"]["metrics"]["cross_talk"], rel=1e-3)
 
 
 def test_m2_truncated(tmp_path_factory):

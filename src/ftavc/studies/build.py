@@ -212,24 +212,23 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
     dt = model.dt if model.isdtime(strict=True) else None
     lib: dict[FaultMode, control.StateSpace] = {}
     records: dict[str, Any] = {}
-    Lib = getattr(controllers, "ControllerLibrary", None)
-    if Lib is not None and hasattr(Lib, "design"):
-        try:
-            built = Lib.design(model, monitored=monitored, kind=c["type"],
-                               Ws=c["sensor_weight"], Wm=c["modal_weight"] or None,
-                               R=c["control_weight"], noise=c["noise_weight"])
-            for m in all_modes(monitored):
-                lib[m] = built[m]
-                rec = built.record(m) if hasattr(built, "record") else {}
-                records[m.name] = _short_record(rec)
-            return lib, records
-        except TypeError:
-            lib.clear()
+    if c["type"] == "none":
+        for m in all_modes(monitored):
+            lib[m] = controllers.static_controller(np.zeros((len(u_labels), len(y_labels))),
+                                                   dt, inputs=y_labels, outputs=u_labels,
+                                                   name=f"open_{m.name}")
+        return lib, records
     if c["type"] == "h2":
-        from .runner import NotAvailableError
-
-        raise NotAvailableError("not available: ftavc.controllers.ControllerLibrary with H2 "
-                                "designs (issue 3)")
+        h2 = need("ftavc.controllers", "h2_controller", "H2 controller design (issue 3)")
+        for m in all_modes(monitored):
+            working = [u_labels[i] for i in m.working(len(u_labels))]
+            P = h2_plant(model, working, c)
+            Kw = h2(P, len(y_labels), len(working))
+            lib[m] = _expand(Kw, working, u_labels, y_labels, dt, f"h2_{m.name}")
+            records[m.name] = {"states": int(Kw.nstates),
+                               "closed_loop_h2_norm": _h2_norm(P, Kw, len(y_labels),
+                                                               len(working))}
+        return lib, records
     iu = input_indices(model, "u")
     Du = np.asarray(model.D, float)[:, iu]
     design_model = model
@@ -256,6 +255,57 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
                                                name=f"sof_{m.name}")
         records[m.name] = _short_record(res.record)
     return lib, records
+
+
+def h2_plant(model: control.StateSpace, working: list[str], c: dict) -> control.StateSpace:
+    """Generalized plant of the H2 design (Chapter V, Figure 5-6).
+
+    Exogenous ``w = [d, n_1..n_p]`` (disturbance, unit sensor-noise channels scaled by
+    ``noise_weight``), controls ``u`` = the working actuators; performance ``z =
+    [sqrt(W_s) y, sqrt(R) u]``; measurements ``y + noise_weight n``. The model's own
+    feed-through (identified models) is kept in every path.
+    """
+    il = list(model.input_labels)
+    idd = input_indices(model, "d")
+    iu = [il.index(w) for w in working]
+    A, B, C, D = (np.asarray(x, float) for x in (model.A, model.B, model.C, model.D))
+    p, m = C.shape[0], len(iu)
+    Bd, Bu, Dd, Du = B[:, idd], B[:, iu], D[:, idd], D[:, iu]
+    nd = len(idd)
+    ws, r, nw = np.sqrt(c["sensor_weight"]), np.sqrt(c["control_weight"]), c["noise_weight"]
+    Bp = np.hstack([Bd, np.zeros((A.shape[0], p)), Bu])
+    Cp = np.vstack([ws * C, np.zeros((m, A.shape[0])), C])
+    Dp = np.block([
+        [ws * Dd, np.zeros((p, p)), ws * Du],
+        [np.zeros((m, nd + p)), r * np.eye(m)],
+        [Dd, nw * np.eye(p), Du],
+    ])
+    return control.ss(A, Bp, Cp, Dp, model.dt)
+
+
+def _h2_norm(P, K, nmeas: int, ncon: int) -> float | None:
+    try:
+        cl = control.lft(P, K, ncon, nmeas)
+        return float(control.norm(cl, 2))
+    except Exception:  # pragma: no cover - diagnostics only
+        return None
+
+
+def _expand(K: control.StateSpace, working: list[str], u_labels: list[str],
+            y_labels: list[str], dt, name: str) -> control.StateSpace:
+    """Controller ``y -> u_working`` as ``y -> all actuators`` (zero rows for failed ones)."""
+    n = K.nstates
+    Ck = np.zeros((len(u_labels), n))
+    Dk = np.zeros((len(u_labels), len(y_labels)))
+    Cw = np.asarray(K.C, float).reshape(len(working), n)
+    Dw = np.asarray(K.D, float).reshape(len(working), len(y_labels))
+    for r, lab in enumerate(working):
+        Ck[u_labels.index(lab)] = Cw[r]
+        Dk[u_labels.index(lab)] = Dw[r]
+    A = np.asarray(K.A, float).reshape(n, n)
+    B = np.asarray(K.B, float).reshape(n, len(y_labels))
+    args = (A, B, Ck, Dk) if dt is None else (A, B, Ck, Dk, dt)
+    return control.ss(*args, inputs=y_labels, outputs=u_labels, name=name)
 
 
 def _short_record(rec: Any) -> dict:
@@ -309,6 +359,8 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
         kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else "ignore",
                               "q": f["completion_q"], "r": f["completion_r"]}
         kw["augment"] = {"auto": "auto", "always": True, "never": False}[f["augment"]]
+        if f["detection_hz"]:
+            kw["detection_hz"] = f["detection_hz"]
         if f["feedthrough_alpha"]:
             kw["alpha"] = f["feedthrough_alpha"]
         eig = f["eigenvalues"] or None

@@ -199,7 +199,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
                                 title=f"{sc.name} [{v['name']}]"))
             if v is sc.primary:
                 study_metrics.update(_model_facts(fmodel, finfo))
-            if v is sc.primary and s["controller"]["type"] != "none":
+            if v is sc.primary:
                 m, figs = _frf_study(s, plant, lib, ctx.out, sc.name)
                 study_metrics.update(m)
                 figures += figs

@@ -131,6 +131,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             min=0),
         "eigenvalues": Key("floats", [], "detection-space eigenvalues, one per fault "
                            "(continuous: rad/s < 0; discrete: |z| < 1); empty = default"),
+        "detection_hz": Key("float", 0.0, "Beard-Jones: bandwidth of the default detection "
+                            "eigenvalues (Hz; 0 = the module's default; ignored when "
+                            "eigenvalues are given)", min=0.0),
         "time_constant": Key("float", 0.0, "parity: time constant of the first-order target "
                              "Z = 1/(tau s + 1) (s; 0 = the module's default)", min=0.0),
         "observer_library": Key("bool", True, "parity: one generator per fault mode designed "
