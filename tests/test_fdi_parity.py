@@ -393,3 +393,28 @@ def test_discrete_closed_loop_and_shared_library(plant):
     assert lib.faults == (0, 1)
     assert all(lib[m] is lib[modes[0]] for m in modes)  # one open-loop generator
     assert lib[modes[0]].monitor.input_labels[:3] == ["u1", "u2", "u3"]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_square_systems_defining_property_or_clear_error(seed):
+    """Random 2x2 systems (4-6 states): W S = Z exactly, or a DesignError naming RHP zeros."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(4, 7))
+    A = rng.standard_normal((n, n))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.5) * np.eye(n)  # stable plant
+    B = rng.standard_normal((n, 2))
+    C = rng.standard_normal((2, n))
+    sys = control.ss(A, B, C, np.zeros((2, 2)), inputs=["u1", "u2"], outputs=["y1", "y2"])
+    z = np.asarray(control.ss(A, B, C, np.zeros((2, 2))).zeros())  # independent zeros
+    try:
+        g = design_parity(sys, time_constant=0.2)
+    except DesignError as exc:
+        assert "non-minimum-phase" in str(exc)
+        assert np.any(z.real > 0)
+        return
+    assert np.all(z.real < 0)
+    assert g.is_stable and g.washout_time_constant is None
+    for w in (0.05, 1.0, 20.0):
+        s = 1j * w
+        np.testing.assert_allclose(_eval(g.generator, s) @ _eval(g.fault_transfer, s),
+                                   np.eye(2) / (0.2 * s + 1), atol=1e-8)

@@ -20,7 +20,7 @@ import control
 import numpy as np
 import pytest
 
-from ftavc.controllers import output_feedback, state_weight, static_controller
+from ftavc.controllers import ControllerLibrary, output_feedback, state_weight, static_controller
 from ftavc.fdi import design_parity
 from ftavc.fdi.parity import fault_loop, simulate_lti
 from ftavc.models import preset
@@ -33,7 +33,7 @@ DT = 2e-4
 def setup():
     beam = preset("m1", n_modes=3)
     P = beam.statespace()
-    K = static_controller(output_feedback(P, state_weight(P, Ws=1.0), R=1.0).gain)
+    K = ControllerLibrary(P, monitored=(0, 1))["none"]  # Levine-Athans SOF, issue 3
     return beam, P, K
 
 
@@ -46,8 +46,13 @@ def _mismatched(beam, mode: int, factor: float = 1.5) -> control.StateSpace:
 
 
 @pytest.mark.parametrize("config", ["default", "second_order"])
-def test_noise_figure_2_10_still_isolates(setup, config):
+@pytest.mark.parametrize("controller", ["library", "sof_X0_identity"])
+def test_noise_figure_2_10_still_isolates(setup, config, controller):
     _, P, K = setup
+    if controller == "sof_X0_identity":
+        # Levine-Athans with X0 = I (gain ~0.22, lightly damped loop): larger sensor
+        # signals, hence (by the 99.5 % reading) larger noise
+        K = static_controller(output_feedback(P, state_weight(P, Ws=1.0), R=1.0).gain)
     kw = {} if config == "default" else {"order": 2, "washout_time_constant": 0.5}
     g = design_parity(P, [0, 1], **kw)
     L = control.c2d(fault_loop(P, K, g.monitor), DT)
@@ -72,8 +77,8 @@ def test_noise_figure_2_10_still_isolates(setup, config):
                                false_alarm_probability=0.05, n_bootstrap=0,
                                fault_names=g.fault_names)
     rn = noise_response(range(20))
-    # the noise is "very large": a few times the fault's effect on the residual
-    assert np.std(rn[:, : int(1 / DT)], axis=(0, 1)).max() > 0.05
+    # the noise is "very large": its residual std is a sizeable fraction of the fault's
+    assert np.std(rn[:, : int(1 / DT)], axis=(0, 1)).max() > 0.03
     runs = [(t, r_clean + rn[i], active) for i in range(20)]
     perf = detection_performance(runs, cal, isolation_window=0.5)
     assert perf.n_events.tolist() == [20, 20]
@@ -81,7 +86,7 @@ def test_noise_figure_2_10_still_isolates(setup, config):
     assert perf.isolation_rate.tolist() == [1.0, 1.0]
     assert perf.false_alarms.sum() == 0
     peak = r_clean.max(axis=0)
-    if config == "second_order":
+    if config == "second_order" or controller == "library":
         # robust: both thresholds well below the noise-free residual peak
         assert np.all(cal.thresholds < 0.7 * peak)
     else:
@@ -90,7 +95,7 @@ def test_noise_figure_2_10_still_isolates(setup, config):
         # with the help of the noise -- not robust (reported in docs/parity.md)
         assert cal.thresholds[0] < 0.9 * peak[0]
         assert cal.thresholds[1] > peak[1]
-    # delays: the first-order rise through thresholds of ~0.3..1.0 fault units
+    # delays: the rise of Z through thresholds of ~0.15..1.0 fault units
     assert np.all(perf.median_delay < 0.1) and np.all(perf.p95_delay < 0.2)
 
 

@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--method", default="truncate", choices=["truncate", "residualize"])
     p.add_argument("--unweighted", action="store_true",
                    help="plain balanced truncation (no excitation weighting)")
+    p.add_argument("--low-band", type=float, nargs=2, metavar=("F_LO", "F_HI"),
+                   help="search this band (Hz) for weak modes missing from the model and add "
+                   "them (e.g. 3 70; costs fit %% elsewhere, see docs/sysid.md)")
     p.add_argument("--val-fraction", type=float, default=0.3, help="held-out tail fraction")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--no-figures", action="store_true")
@@ -39,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     print(ds.summary())
     res = identify(ds, order=args.order, arx_orders=args.arx_orders, select=args.select,
                    val_fraction=args.val_fraction, weighted=not args.unweighted,
-                   method=args.method, progress=not args.no_progress)
+                   method=args.method, low_band=tuple(args.low_band) if args.low_band else None,
+                   progress=not args.no_progress)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     table = res.fit_table()
@@ -64,8 +68,11 @@ def run(args: argparse.Namespace) -> int:
     if "resonances" in table:
         print("  resonances (true -> identified, Hz):")
         for r in table["resonances"]:
-            ident = "-" if r["identified_hz"] is None else f"{r['identified_hz']:8.2f}"
-            err = "" if r["error_pct"] is None else f" ({r['error_pct']:+.2f} %)"
+            if not r["matched"]:
+                print(f"    {r['true_hz']:8.2f} -> not in the model")
+                continue
+            ident = f"{r['identified_hz']:8.2f}"
+            err = f" ({r['error_pct']:+.2f} %)"
             print(f"    {r['true_hz']:8.2f} -> {ident}{err}")
     else:
         print("  identified resonances (Hz): " + ", ".join(

@@ -3,8 +3,16 @@
 * :func:`output_feedback` -- optimal constant-gain output feedback ``u = -K y``
   (eq. 2-4/2-5, 3-5/3-6), continuous or discrete by ``sys.dt``.
 * :func:`state_weight` -- ``Q`` of eq. 2-5 from the sensor and modal penalties.
+* :func:`h2_controller` / :func:`h2_design` -- H2-optimal dynamic output feedback
+  (Chapter V), continuous (``control.h2syn``, guarded) or discrete (own, Riccati);
+  :func:`generalized_plant` builds ``P`` from a beam model; :func:`h2_norm`.
+* :class:`ControllerLibrary` -- one controller per fault mode, with spillover checks
+  on an evaluation plant, frequency responses and figures.
+* :func:`switching_stability` -- minimum dwell time and common-Lyapunov test.
 """
 
+from .h2 import closed_loop_lft, generalized_plant, h2_controller, h2_design, h2_norm
+from .library import ControllerLibrary, closed_loop, loop_poles
 from .output_feedback import (
     OutputFeedbackResult,
     check_stabilisable,
@@ -12,15 +20,26 @@ from .output_feedback import (
     output_feedback,
     static_controller,
 )
+from .switching import dwell_time, switching_stability
 from .weights import check_weight, modal_selector, state_weight
 
 __all__ = [
+    "ControllerLibrary",
     "OutputFeedbackResult",
     "check_stabilisable",
     "check_weight",
+    "closed_loop",
+    "closed_loop_lft",
     "collocation_matrix",
+    "dwell_time",
+    "generalized_plant",
+    "h2_controller",
+    "h2_design",
+    "h2_norm",
+    "loop_poles",
     "modal_selector",
     "output_feedback",
     "state_weight",
     "static_controller",
+    "switching_stability",
 ]

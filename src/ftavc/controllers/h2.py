@@ -42,7 +42,7 @@ from ..exceptions import DesignError, ModelError
 from ..models.signals import input_indices
 from ._lyap import lyapunov
 from .output_feedback import check_stabilisable
-from .weights import check_weight, modal_selector, _n_coordinates
+from .weights import _n_coordinates, check_weight, modal_selector
 
 __all__ = ["closed_loop_lft", "generalized_plant", "h2_controller", "h2_design", "h2_norm"]
 
@@ -72,6 +72,12 @@ def h2_norm(sys: control.StateSpace) -> float:
         )
     if not disc and np.any(D):
         return float("inf")
+    # diagonal balancing first: on beam models with anti-aliasing filters the
+    # unbalanced Lyapunov solution loses every digit of the trace
+    _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
+    A = A * sc[None, :] / sc[:, None]
+    B = B / sc[:, None]
+    C = C * sc[None, :]
     W = lyapunov(A, B @ B.T, disc)
     val = float(np.trace(C @ W @ C.T)) + (float(np.sum(D * D)) if disc else 0.0)
     return float(np.sqrt(max(val, 0.0)))

@@ -74,7 +74,7 @@ def static_controller(
         kw["inputs"] = list(inputs)
     if outputs is not None:
         kw["outputs"] = list(outputs)
-    args = (np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), -K)
+    args = (np.zeros((0, 0)), np.zeros((0, p)), np.zeros((m, 0)), 0.0 - K)
     if dt is None or dt is False or dt == 0:
         return control.ss(*args, **kw)
     return control.ss(*args, dt, **kw)
@@ -121,10 +121,10 @@ def check_stabilisable(A: np.ndarray, B: np.ndarray, C: np.ndarray, discrete: bo
             s = np.linalg.svd(pbh, compute_uv=False)
             if s[-1] <= 1e-10 * max(scale, np.linalg.norm(M)):
                 where = f"z = {lam:.6g}" if discrete else f"s = {lam:.6g}"
+                how = "uncontrollable from" if kind == "stabilisable" else "unobservable from"
                 raise DesignError(
-                    f"{what} is not {kind}: the unstable mode at {where} is "
-                    f"{'uncontrollable from the' if kind == 'stabilisable' else 'unobservable from the'}"
-                    f" {mat} in use (PBH rank test)"
+                    f"{what} is not {kind}: the unstable mode at {where} is {how} the "
+                    f"{mat} in use (PBH rank test)"
                 )
 
 

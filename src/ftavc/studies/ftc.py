@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..models import discretize, input_indices
-from ..modes import all_modes
+from ..modes import FaultMode, all_modes
 from ..plotting import figure, frf_db, save
 from . import build
 from .runner import Context, RunData, StudyOutput
@@ -27,8 +27,21 @@ def _sampled(s: dict) -> bool:
     return bool(s["controller"]["sample_rate_hz"]) or s["plant"]["source"] != "beam"
 
 
+def _ideal_schedule(s: dict) -> list:
+    """Mode schedule of a perfect supervisor: the mode follows the injected faults."""
+    monitored = [a - 1 for a in s["controller"]["monitored"]]
+    times = sorted({0.0} | {e["onset"] for e in s["faults"]["events"]}
+                   | {e["clear"] for e in s["faults"]["events"] if np.isfinite(e["clear"])})
+    out = []
+    for t in times:
+        failed = [e["actuator"] - 1 for e in s["faults"]["events"]
+                  if e["onset"] <= t < e["clear"] and e["actuator"] - 1 in monitored]
+        out.append((float(t), FaultMode(tuple(failed))))
+    return out
+
+
 def _simulate(s: dict, plant, lib, mon, sup, faults, seed: int, noise_rms=None,
-              duration: float | None = None):
+              duration: float | None = None, mode_schedule=None):
     eng = build.need("ftavc.simulation.engine", "simulate", "closed-loop simulator (issue 6)")
     fl = build.need("ftavc.simulation.faults", what="fault injection (issue 6)")
     d = s["disturbance"]
@@ -39,7 +52,8 @@ def _simulate(s: dict, plant, lib, mon, sup, faults, seed: int, noise_rms=None,
         noise = fl.SensorNoise(rms=noise_rms)
     dt = None if _sampled(s) else s["run"]["dt"]
     return eng(plant, lib, mon, sup, duration=duration or s["run"]["duration"], dt=dt,
-               faults=faults, disturbance=dist, sensor_noise=noise, seed=seed)
+               faults=faults, disturbance=dist, sensor_noise=noise, seed=seed,
+               mode_schedule=mode_schedule)
 
 
 def _noise_rms(s: dict, plant, lib, mon, ctx: Context) -> Any:
@@ -53,8 +67,10 @@ def _noise_rms(s: dict, plant, lib, mon, ctx: Context) -> Any:
                            s["identification"], s["faults"], s["run"])
 
     def ref():
-        # the run's own faults and disturbance, noise-free, nominal controller (no switching)
-        res = _simulate(s, plant, lib, mon, None, build.fault_events(s), seed=s["run"]["seed"])
+        # the run's own faults and disturbance, noise-free, with a perfect supervisor
+        # (the mode follows the injected faults): the "signal" of the noise ratio
+        res = _simulate(s, plant, lib, mon, None, build.fault_events(s), seed=s["run"]["seed"],
+                        mode_schedule=_ideal_schedule(s))
         return np.sqrt(np.mean(res.y ** 2, axis=0))
 
     yrms = ctx.memo(key, ref)
@@ -76,7 +92,7 @@ def _thresholds(s: dict, plant, lib, mon, noise_rms, ctx: Context):
         return np.max(np.abs(res.residual[keep]), axis=0)
 
     peak = ctx.memo(key, calib)
-    thr = np.maximum(v["calibrate"] * peak, 1e-12)
+    thr = np.maximum(v["calibrate"] * peak, max(v["calibrate_floor"], 1e-12))
     return [float(x) for x in thr], [float(x) for x in peak]
 
 

@@ -159,6 +159,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                          min_exclusive=True),
         "calibrate": Key("float", 0.0, "if > 0: thresholds = calibrate x the peak continuous "
                          "residual of a fault-free calibration run (other seed)", min=0.0),
+        "calibrate_floor": Key("float", 0.0, "lower bound of calibrated thresholds (a "
+                               "noise-free, model-exact calibration run gives round-off "
+                               "level peaks)", min=0.0),
         "hysteresis": Key("float", 0.5, "release level as a fraction of the threshold",
                           min=0.0, max=1.0, min_exclusive=True),
         "debounce": Key("float", 0.002, "time over the threshold before a fault is declared "

@@ -25,6 +25,7 @@ from typing import Any
 
 import control
 import numpy as np
+import scipy.linalg as sla
 import scipy.signal as sig
 
 from .dataset import Dataset
@@ -171,3 +172,108 @@ def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Da
                      inputs=list(sys.input_labels), outputs=list(sys.output_labels),
                      name=sys.name)
     return out, {"added": added}
+
+
+def _tsqr_lstsq(blocks) -> np.ndarray:
+    """Least squares ``min ||R x - y||`` over row blocks ``(R_k, Y_k)``.
+
+    Column-equilibrated normal equations (BLAS-3 Gram matrix) with iterative
+    refinement on explicitly computed residuals ``R^T (Y - R x)``, which converges to
+    the least-squares solution while ``cond(R)^2 eps < 1``; otherwise a tall-skinny
+    Householder QR of ``[R_k Y_k]`` blocks is used.
+    """
+    blocks = [(R, Y.reshape(R.shape[0], -1)) for R, Y in blocks]
+    p = blocks[0][0].shape[1]
+    G = sum(R.T @ R for R, _ in blocks)
+    b = sum(R.T @ Y for R, Y in blocks)
+    d = np.sqrt(np.diag(G))
+    d[d == 0] = 1.0
+    try:
+        L = np.linalg.cholesky(G / np.outer(d, d))
+        sv = np.linalg.svd(L, compute_uv=False)
+        if (sv[0] / sv[-1]) ** 2 * np.finfo(float).eps > 1e-3:
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:
+        facs = [np.linalg.qr(np.hstack([R, Y]), mode="r") for R, Y in blocks]
+        F = np.linalg.qr(np.vstack(facs), mode="r")
+        return sla.solve_triangular(F[:p, :p], F[:p, p:], lower=False)
+
+    def solve(rhs):
+        return sla.cho_solve((L, True), rhs / d[:, None]) / d[:, None]
+
+    x = solve(b)
+    for _ in range(3):
+        r = sum(R.T @ (Y - R @ x) for R, Y in blocks)
+        dx = solve(r)
+        x = x + dx
+        if np.linalg.norm(dx) <= 1e-13 * np.linalg.norm(x):
+            break
+    return x
+
+
+def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | None = None,
+              input_labels: Sequence[str] | None = None) -> tuple[control.StateSpace,
+                                                                  dict[str, Any]]:
+    """Output-error refit of ``B, D`` then ``C, D`` for fixed poles (``A`` kept).
+
+    For fixed ``A`` the simulated output is linear in ``(B, D)`` given ``C`` and in
+    ``(C, D)`` given ``B``: each is one linear least-squares problem on the
+    simulation error over the first ``starts[i]`` samples of every experiment (the
+    estimation data), solved by QR. The column ``j`` of ``B`` and ``D`` is fitted on
+    the experiments exciting input ``j``. Poles, hence resonance frequencies and
+    stability, are unchanged; the fit % (a simulation criterion) can only improve on
+    the data used.
+    """
+    from .simulate import simulate
+
+    A = np.asarray(sys.A, float)
+    B = np.asarray(sys.B, float).copy()
+    C = np.asarray(sys.C, float).copy()
+    D = np.asarray(sys.D, float).copy()
+    n, ny = A.shape[0], C.shape[0]
+    labels = list(input_labels or sys.input_labels)
+    segs = []
+    for i, e in enumerate(data.experiments):
+        k = e.n_samples if starts is None else int(starts[i])
+        segs.append((e.excited, e.u[:k], e.y[:k]))
+    # (B, D) given (A, C), per excited input
+    refit_cols = []
+    for j, lab in enumerate(labels):
+        blocks = []
+        for exc, u, y in segs:
+            if exc != lab or not np.any(u[:, j]):
+                continue
+            uj = u[:, j:j + 1]
+            N = u.shape[0]
+            R = np.empty((N, ny, n + ny))
+            # response of every state direction: (A, e_i, C, 0) driven by u_j
+            for i in range(n):
+                ei = np.zeros((n, 1))
+                ei[i] = 1.0
+                R[:, :, i] = simulate(control.ss(A, ei, C, np.zeros((ny, 1)), sys.dt), uj)
+            R[:, :, n:] = uj[:, :, None] * np.eye(ny)[None]
+            others = np.delete(np.arange(B.shape[1]), j)
+            rest = 0.0
+            if others.size and np.any(u[:, others]):
+                rest = simulate(control.ss(A, B[:, others], C, D[:, others], sys.dt),
+                                u[:, others])
+            blocks.append((R.reshape(N * ny, n + ny), (y - rest).reshape(-1)))
+        if blocks:
+            th = _tsqr_lstsq(blocks)[:, 0]
+            B[:, j] = th[:n]
+            D[:, j] = th[n:]
+            refit_cols.append(lab)
+    # (C, D) given (A, B): states by simulation
+    sx = control.ss(A, B, np.eye(n), np.zeros((n, B.shape[1])), sys.dt)
+    used = np.zeros(n + B.shape[1], bool)
+    used[:n] = True
+    for _, u, _ in segs:
+        used[n:] |= np.any(u != 0, axis=0)
+    blocks = [(np.hstack([simulate(sx, u), u])[:, used], y) for _, u, y in segs]
+    th = np.zeros((n + B.shape[1], ny))
+    th[used] = _tsqr_lstsq(blocks)
+    C = th[:n].T
+    D = th[n:].T
+    out = control.ss(A, B, C, D, sys.dt, inputs=list(sys.input_labels),
+                     outputs=list(sys.output_labels), name=sys.name)
+    return out, {"refit_inputs": refit_cols}

@@ -68,8 +68,8 @@ def _r(v, nd: int = 3):
 def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16, 20),
              select: str = "fit", val_fraction: float = 0.3, weighted: bool = True,
              method: str = "truncate", solver: str = "auto",
-             low_band: tuple[float, float] | None = None, arx_fit: ArxFit | None = None,
-             progress: bool = False) -> IdentificationResult:
+             low_band: tuple[float, float] | None = None, refine: bool | None = None,
+             arx_fit: ArxFit | None = None, progress: bool = False) -> IdentificationResult:
     """Identify a discrete state-space model of ``order`` states from ``data``.
 
     Parameters
@@ -97,6 +97,11 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
         switches this off (default). ``(3, 70)`` recovers the 6.5 / 26 / 58.6 Hz modes
         of the laboratory beam at the price of fit % on the other paths (the main model
         has fewer states): see ``docs/sysid.md``.
+    refine : bool, optional
+        Output-error refit of ``(B, D)`` and ``(C, D)`` of the selected model for fixed
+        poles (:func:`ftavc.sysid.modal.refine_io`) on the estimation data. Default
+        (``None``): only when modes were added by ``low_band`` (there the main model has
+        fewer states and the refit recovers the fit, poles unchanged).
     arx_fit : ArxFit, optional
         A factorisation from :func:`fit_arx` on ``data.split(1 - val_fraction)[0]``
         with ``na = nb = max(arx_orders)``, to reuse (e.g. to compare reductions).
@@ -201,11 +206,17 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
         raise ModelError(f"no candidate ARX order gave a stable {order}-state model ({notes})")
     _, row, red, rinfo, v = best
     arx = row["model"]
+    do_refine = bool(rinfo.get("modes", {}).get("added")) if refine is None else bool(refine)
+    if do_refine:
+        from .modal import refine_io
+        red, _ = refine_io(red, est)
+        v = validate_model(red, data, starts)
+        row["val_fit_mean_refined"] = float(np.nanmean(v["fit"]))
     red = control.ss(red.A, red.B, red.C, red.D, data.dt, inputs=list(data.input_labels),
                      outputs=list(data.output_labels), name=f"identified{order}")
     info: dict[str, Any] = {
         "arx_order": arx.na, "arx_states": row["arx_states"], "select": select,
-        "weighted": weight is not None, "method": method,
+        "weighted": weight is not None, "method": method, "refined": do_refine,
         "solver": fit.info.get("solver"), "regressor_cond": fit.info.get("cond"),
         "estimation_rows": fit.n_rows, "stable": bool(rinfo["stable"]),
         "max_pole": rinfo["max_pole"], "D_norm": float(np.linalg.norm(np.asarray(red.D))),
@@ -281,10 +292,11 @@ def virtual_lab_model(pairs: Sequence[int] = (0, 2, 4), order: int = 36, seed: i
     The kept channels are relabelled ``d, u1..uk`` / ``y1..yk`` in the order of
     ``pairs`` (original pair numbers in ``.name`` and the report).
 
-    Cost: ``quick=False`` records 60 s per experiment (7 x 150 000 samples) and tries
-    ARX orders 12/16/20: about 1-2 min on an idle 2-core machine (several times more
-    when it is shared). ``quick=True`` records 6 s per experiment with ARX order 10 and
-    no order search: a few seconds, for CI (the model is coarser: see its report).
+    Cost (one BLAS thread): ``quick=False`` records 60 s per experiment (7 x 150 000
+    samples) and tries ARX orders 12/16/20: about 6 s. ``quick=True`` records 6 s per
+    experiment with ARX order 10 and no order search: about 0.5 s, for CI (disturbance
+    paths still fit 94-97 %, the 58.6 Hz mode is 3 % off). Multi-threaded BLAS on a
+    loaded machine can be several times slower.
 
     Returns
     -------

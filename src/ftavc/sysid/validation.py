@@ -115,18 +115,21 @@ def compare_resonances(identified: control.StateSpace, true_hz: Sequence[float],
                        fmax: float | None = None) -> list[dict[str, Any]]:
     """For each true natural frequency, the nearest identified resonance and the error %.
 
-    ``true_hz`` are the true model's natural frequencies (e.g. the first nine).
+    ``true_hz`` are the true model's natural frequencies (e.g. the first nine). A row
+    is ``matched`` when the nearest resonance is within 10 %; otherwise the model has
+    no resonance for that mode (the nearest one belongs to another mode).
     """
     f, z = resonances(identified, fmax=fmax)
     rows = []
     for ft in true_hz:
         if f.size == 0:
             rows.append({"true_hz": float(ft), "identified_hz": None, "zeta": None,
-                         "error_pct": None})
+                         "error_pct": None, "matched": False})
             continue
         i = int(np.argmin(np.abs(f - ft)))
+        err = float(100 * (f[i] / ft - 1))
         rows.append({"true_hz": float(ft), "identified_hz": float(f[i]), "zeta": float(z[i]),
-                     "error_pct": float(100 * (f[i] / ft - 1))})
+                     "error_pct": err, "matched": abs(err) <= 10.0})
     return rows
 
 

@@ -1,0 +1,1021 @@
+"""Stability of the switched fault-tolerant loop: checked, not hoped for.
+
+The dissertation (Ch. II "Stability of Fault-Tolerant Control", Ch. III) leaves the
+stability of the switched loop open: "the existence of a common quadratic Lyapunov
+function for a switched system is still lacking" and "demonstrated (although not proven)
+that the system is stable when switching ... slower than the system dynamics". This
+module builds the switched system the simulator actually runs and checks it four ways:
+
+(a) :func:`mode_stability`       every closed loop stable (eigenvalues, margins);
+(b) :func:`common_lyapunov`      a common quadratic Lyapunov function (LMI, cvxpy):
+                                 proves stability under *arbitrary* switching;
+(c) :func:`dwell_time_bound`     a guaranteed minimum dwell time from per-mode
+                                 Lyapunov functions (Hespanha-Morse / Liberzon:
+                                 ``tau > ln(mu) / lambda0``, jump maps included in mu);
+(d) :func:`falsify_switching`    spectral radius of products over dwell-constrained
+                                 periodic switching sequences: a value > 1 is a
+                                 concrete destabilising sequence.
+
+The switched system is over *pairs* (true plant fault configuration, active controller):
+the supervisor sits in the old mode for the detection delay, so the loop "actuator u1
+disconnected, nominal controller still active" is a mode of its own. The residual
+generator (Beard-Jones filter, parity observers) is *excluded*: it runs in cascade (its
+states never feed plant or controller, so the full closed-loop matrix is block
+triangular and its spectrum is the loop's plus the filter's), and with strain-rate
+sensing it has fixed, marginal eigenvalues at ``s = 0`` (``z = 1``) that no design can
+move. No strict Lyapunov function exists for a system with a marginal block, and none
+is needed: the loop's stability is a property of the plant-controller block; the
+filter's boundedness is an input-output question (its ``s = 0`` modes integrate their
+input, which the supervisor's DC block handles).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from .._validation import check_positive, is_discrete
+from ..exceptions import ModelError
+from ..models.signals import input_indices, output_indices
+from ..modes import FaultMode
+
+__all__ = [
+    "CheckRecord",
+    "LoopMode",
+    "SwitchedSystem",
+    "SwitchingReport",
+    "check_switching_stability",
+    "closed_loop_modes",
+    "common_lyapunov",
+    "cvxpy_available",
+    "dwell_time_bound",
+    "falsify_switching",
+    "mode_stability",
+]
+
+PROVEN, NOT_PROVEN, UNSTABLE = "proven", "not proven", "unstable"
+SCENARIOS = ("matched", "reconfiguration", "all")
+CONTROLLER_INIT = ("reset", "keep", "bumpless")
+
+
+def cvxpy_available() -> bool:
+    """True when the optional LMI dependency ``cvxpy`` can be imported."""
+    try:
+        import cvxpy  # noqa: F401
+    except ImportError:  # pragma: no cover - depends on the environment
+        return False
+    return True
+
+
+# =========================================================================== systems
+@dataclass
+class LoopMode:
+    """One closed loop of the switched system.
+
+    ``plant_mode`` is the true fault configuration (failed actuators apply 0),
+    ``controller_mode`` the active controller; ``n_plant`` / ``n_controller`` the state
+    split ``x = [x_plant, x_controller]``.
+    """
+
+    name: str
+    A: np.ndarray
+    plant_mode: FaultMode | None = None
+    controller_mode: FaultMode | None = None
+    n_plant: int = 0
+    n_controller: int = 0
+    S: np.ndarray | None = None  # [y; u_cmd] = S x (algebraic loop solved)
+
+    @property
+    def n(self) -> int:
+        return int(self.A.shape[0])
+
+
+@dataclass
+class SwitchedSystem:
+    """A family of LTI loops ``x' = A_i x`` (or ``x+ = A_i x``) with jump maps.
+
+    Parameters
+    ----------
+    modes : list of LoopMode
+    dt : float or None
+        ``None``: continuous time. Otherwise the matrices are discrete (sample ``dt``).
+    jumps : dict, optional
+        ``(i, j) -> J`` state map applied when switching from mode ``i`` to ``j``
+        (``x_j = J x_i``); missing entries are the identity (same dimension required).
+    edges : list of (i, j), optional
+        Allowed transitions. Default: every ordered pair ``i != j``.
+    """
+
+    modes: list[LoopMode]
+    dt: float | None = None
+    jumps: dict = field(default_factory=dict)
+    edges: list | None = None
+    info: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_matrices(cls, matrices: Sequence, dt: float | None = None,
+                      names: Sequence[str] | None = None, jumps: Mapping | None = None,
+                      edges: Sequence | None = None) -> SwitchedSystem:
+        """A switched system from plain matrices (textbook examples, other tools)."""
+        mats = [np.atleast_2d(np.asarray(a, float)) for a in matrices]
+        if not mats:
+            raise ModelError("a switched system needs at least one matrix")
+        for k, a in enumerate(mats):
+            if a.ndim != 2 or a.shape[0] != a.shape[1] or not np.all(np.isfinite(a)):
+                raise ModelError(f"matrix {k} must be square and finite, got shape {a.shape}")
+        if dt is not None:
+            check_positive(dt, "dt")
+        nm = list(names) if names is not None else [f"A{k + 1}" for k in range(len(mats))]
+        return cls([LoopMode(n, a, n_plant=a.shape[0]) for n, a in zip(nm, mats)],
+                   None if dt is None else float(dt), dict(jumps or {}),
+                   None if edges is None else [tuple(e) for e in edges])
+
+    @property
+    def discrete(self) -> bool:
+        return self.dt is not None
+
+    @property
+    def names(self) -> list[str]:
+        return [m.name for m in self.modes]
+
+    def __len__(self) -> int:
+        return len(self.modes)
+
+    def allowed(self) -> list[tuple[int, int]]:
+        if self.edges is not None:
+            return list(self.edges)
+        r = range(len(self.modes))
+        return [(i, j) for i in r for j in r if i != j]
+
+    def jump(self, i: int, j: int) -> np.ndarray:
+        J = self.jumps.get((i, j))
+        if J is not None:
+            return J
+        ni, nj = self.modes[i].n, self.modes[j].n
+        if ni != nj:
+            raise ModelError(f"no jump map from {self.modes[i].name} ({ni} states) to "
+                             f"{self.modes[j].name} ({nj} states)")
+        return np.eye(ni)
+
+    def transition(self, i: int, hold: float | int) -> np.ndarray:
+        """State transition of mode ``i`` over ``hold`` (seconds; samples if discrete)."""
+        A = self.modes[i].A
+        if self.discrete:
+            return np.linalg.matrix_power(A, int(hold))
+        return sla.expm(A * float(hold))
+
+    def discretize(self, dt: float) -> SwitchedSystem:
+        """Exact discretisation ``expm(A_i dt)`` of a continuous switched system."""
+        if self.discrete:
+            raise ModelError("the switched system is already discrete")
+        check_positive(dt, "dt")
+        modes = [LoopMode(m.name, sla.expm(m.A * dt), m.plant_mode, m.controller_mode,
+                          m.n_plant, m.n_controller, m.S) for m in self.modes]
+        return SwitchedSystem(modes, float(dt), dict(self.jumps), self.edges,
+                              dict(self.info, discretized_from="continuous"))
+
+
+# =========================================================================== loops
+def _mats(sys: control.StateSpace) -> tuple[np.ndarray, ...]:
+    n = sys.nstates
+    return (np.asarray(sys.A, float).reshape(n, n),
+            np.asarray(sys.B, float).reshape(n, sys.ninputs),
+            np.asarray(sys.C, float).reshape(sys.noutputs, n),
+            np.asarray(sys.D, float).reshape(sys.noutputs, sys.ninputs))
+
+
+def _library_modes(library) -> list[FaultMode]:
+    for attr in ("keys", "modes"):
+        f = getattr(library, attr, None)
+        if callable(f):
+            try:
+                keys = list(f())
+                break
+            except TypeError:
+                continue
+    else:
+        keys = list(library)
+    modes = [k for k in keys if isinstance(k, FaultMode)]
+    if not modes:
+        raise ModelError("the controller library has no FaultMode keys")
+    return sorted(set(modes), key=lambda m: (len(m.failed), m.failed))
+
+
+def _pairs(modes: list[FaultMode], scenario: str) -> list[tuple[FaultMode, FaultMode]]:
+    """(true plant configuration, active controller) pairs of a scenario."""
+    if scenario == "matched":
+        return [(m, m) for m in modes]
+    out = []
+    for ctrl in modes:
+        for pl in modes:
+            if scenario == "all" or set(ctrl.failed) <= set(pl.failed):
+                out.append((pl, ctrl))
+    # a controller that does not command an actuator does not care whether it works:
+    # (F, M) with F within M is the loop (M, M); keep one per distinct loop
+    seen, uniq = set(), []
+    for pl, ctrl in out:
+        key = (tuple(sorted(set(pl.failed) - set(ctrl.failed))), ctrl)
+        if scenario == "all" or key not in seen:
+            seen.add(key)
+            uniq.append((pl, ctrl))
+    return uniq
+
+
+def _interconnect(Ap, Bpu, Cpy, Dpu, K, g):
+    """Closed loop ``[x_p; x_k]`` of plant and controller, applied input ``g * u_cmd``."""
+    Ak, Bk, Ck, Dk = K
+    npl, nk = Ap.shape[0], Ak.shape[0]
+    my, mu = Cpy.shape[0], Bpu.shape[1]
+    G = np.diag(g)
+    # algebraic signals s = [y; u_cmd]:  y = Cp xp + Dpu G uc,  uc = Ck xk + Dk y
+    Ms = np.zeros((my + mu, my + mu))
+    Ms[:my, my:] = Dpu @ G
+    Ms[my:, :my] = Dk
+    Nx = np.zeros((my + mu, npl + nk))
+    Nx[:my, :npl] = Cpy
+    Nx[my:, npl:] = Ck
+    IM = np.eye(my + mu) - Ms
+    if np.linalg.cond(IM) > 1e12:
+        raise ModelError("ill-posed algebraic loop: I - D_plant D_controller is singular")
+    S = np.linalg.solve(IM, Nx)
+    A = np.zeros((npl + nk, npl + nk))
+    A[:npl, :npl] = Ap
+    A[:npl] += Bpu @ G @ S[my:]
+    A[npl:, npl:] = Ak
+    A[npl:] += Bk @ S[:my]
+    return A, S
+
+
+def closed_loop_modes(plant: control.StateSpace, library, scenario: str = "reconfiguration",
+                      *, dt: float | None = None, controller_init: str = "reset",
+                      monitored: Sequence[int] | None = None) -> SwitchedSystem:
+    """Closed-loop matrices of every relevant (plant fault configuration, controller) pair.
+
+    Parameters
+    ----------
+    plant : StateSpace
+        Plant with actuator inputs ``u1..um`` and sensors ``y1..ym`` (other inputs, e.g.
+        ``d`` and noise, are exogenous and ignored). Continuous, or discrete.
+    library : mapping FaultMode -> StateSpace
+        The controller library (``ftavc.controllers.ControllerLibrary`` or a dict):
+        every controller from all sensors to all actuator commands.
+    scenario : {"matched", "reconfiguration", "all"}
+        ``"matched"``: loops (M, M) only. ``"reconfiguration"``: also every loop in
+        which faults have occurred that the active controller does not know yet
+        (plant F strictly containing controller M: the detection delay). ``"all"``:
+        every pair (also wrong isolation and repaired actuators).
+    dt : float, optional
+        Sample time of a sampled-data loop (plant ZOH at ``dt``). Taken from the
+        controllers when they are discrete. With continuous (or continuous static)
+        controllers and a continuous plant the loop is continuous; use
+        :meth:`SwitchedSystem.discretize` for its exact discretisation.
+    controller_init : {"reset", "keep", "bumpless"}
+        Jump map at a controller switch, the simulator's rule
+        (``ftavc.simulation.Simulator(controller_init=...)``): new controller state zero;
+        old state kept if the dimensions match; or the least-squares state reproducing
+        the last command, ``C_new x_k = u_cmd - D_new y``. A change of the plant
+        configuration alone (fault onset / repair) keeps the state (identity).
+    monitored : sequence of int, optional
+        Restrict to modes whose failed actuators are all in ``monitored``.
+
+    Returns
+    -------
+    SwitchedSystem
+        Modes named ``"plant <F> / ctrl <M>"``. Every transition between two loops is
+        allowed (conservative: the graph does not encode which fault events can follow
+        which); a controller change applies the jump map, a plant change alone does not.
+    """
+    if not isinstance(plant, control.StateSpace):
+        raise ModelError(f"plant must be a StateSpace, got {type(plant).__name__}")
+    if scenario not in SCENARIOS:
+        raise ModelError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
+    if controller_init not in CONTROLLER_INIT:
+        raise ModelError(f"controller_init must be one of {CONTROLLER_INIT}, got "
+                         f"{controller_init!r}")
+    iu, iy = input_indices(plant, "u"), output_indices(plant, "y")
+    if not iu or not iy:
+        raise ModelError("plant needs actuator inputs 'u1..' and sensor outputs 'y1..'")
+    mu, my = len(iu), len(iy)
+    modes = _library_modes(library)
+    if monitored is not None:
+        mon = {int(a) for a in monitored}
+        modes = [m for m in modes if set(m.failed) <= mon]
+    for m in modes:
+        if any(a >= mu for a in m.failed):
+            raise ModelError(f"fault mode {m} names an actuator the plant does not have "
+                             f"({mu} actuators)")
+    ctrls = {}
+    dts = set()
+    for m in modes:
+        K = library[m]
+        if not isinstance(K, control.StateSpace):
+            raise ModelError(f"controller for mode {m} is not a StateSpace")
+        if K.ninputs != my or K.noutputs != mu:
+            raise ModelError(f"controller for mode {m} maps {K.ninputs} -> {K.noutputs} "
+                             f"signals; expected all {my} sensors -> all {mu} actuators")
+        if is_discrete(K):
+            if K.dt is True:
+                raise ModelError(f"controller for mode {m} is discrete with dt=True")
+            dts.add(float(K.dt))
+        ctrls[m] = _mats(K)
+    if is_discrete(plant):
+        if plant.dt is True:
+            raise ModelError("plant is discrete with unspecified dt=True")
+        dts.add(float(plant.dt))
+    if dt is not None:
+        check_positive(dt, "dt")
+        if dts and any(abs(d - dt) > 1e-12 * dt for d in dts):
+            raise ModelError(f"dt={dt} differs from the controllers'/plant's sample time {dts}")
+        dts.add(float(dt))
+    if len(dts) > 1:
+        raise ModelError(f"controllers and plant have different sample times {sorted(dts)}")
+    sampled = bool(dts)
+    Ap, Bp, Cp, Dp = _mats(plant)
+    Bpu, Cpy, Dpu = Bp[:, iu], Cp[iy], Dp[np.ix_(iy, iu)]
+    h = dts.pop() if sampled else None
+    if sampled and not is_discrete(plant):
+        n = Ap.shape[0]
+        M = np.zeros((n + mu, n + mu))
+        M[:n, :n], M[:n, n:] = Ap * h, Bpu * h
+        E = sla.expm(M)
+        Ap, Bpu = E[:n, :n], E[:n, n:]
+    for m, K in ctrls.items():
+        if K[0].shape[0] and not sampled and is_discrete(library[m]):
+            raise ModelError(f"controller for mode {m} is in the wrong time domain")
+    loops: list[LoopMode] = []
+    for pl, ctrl in _pairs(modes, scenario):
+        g = np.ones(mu)
+        g[list(pl.failed)] = 0.0
+        A, S = _interconnect(Ap, Bpu, Cpy, Dpu, ctrls[ctrl], g)
+        loops.append(LoopMode(f"plant {pl.name} / ctrl {ctrl.name}", A, pl, ctrl,
+                              Ap.shape[0], ctrls[ctrl][0].shape[0], S))
+    jumps = {}
+    for i, li in enumerate(loops):
+        for j, lj in enumerate(loops):
+            if i != j and li.controller_mode != lj.controller_mode:
+                jumps[(i, j)] = _jump(li, lj, ctrls[lj.controller_mode], controller_init, my)
+    info = {"scenario": scenario, "controller_init": controller_init,
+            "time_domain": "discrete (sampled-data, plant ZOH)" if sampled else "continuous",
+            "plant_states": int(Ap.shape[0]), "modes": [m.name for m in modes],
+            "excluded": "residual generator (cascade; marginal fixed eigenvalues at s=0)"}
+    return SwitchedSystem(loops, h, jumps, None, info)
+
+
+def _jump(li: LoopMode, lj: LoopMode, Kj, rule: str, my: int) -> np.ndarray:
+    """State map at a controller switch from loop ``li`` to ``lj`` (simulator's rule)."""
+    npl, nk_i, nk_j = li.n_plant, li.n_controller, lj.n_controller
+    J = np.zeros((npl + nk_j, npl + nk_i))
+    J[:npl, :npl] = np.eye(npl)
+    if nk_j == 0:
+        return J
+    if rule == "keep" and nk_i == nk_j:
+        J[npl:, npl:] = np.eye(nk_j)
+    elif rule == "bumpless":
+        _, _, Ck, Dk = Kj
+        S = li.S  # [y; u_cmd] of the old loop as a function of its state
+        target = S[my:] - Dk @ S[:my]
+        J[npl:, :] = np.linalg.pinv(Ck) @ target
+    return J
+
+
+# =========================================================================== records
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, (np.floating, float)):
+        f = float(v)
+        return f if math.isfinite(f) else (None if math.isnan(f) else ("inf" if f > 0 else "-inf"))
+    if isinstance(v, (np.integer, int)) and not isinstance(v, bool):
+        return int(v)
+    if isinstance(v, (np.bool_, bool)):
+        return bool(v)
+    if isinstance(v, FaultMode):
+        return v.name
+    return v if v is None or isinstance(v, str) else str(v)
+
+
+@dataclass
+class CheckRecord:
+    """Result of one check: ``verdict`` in {"proven", "not proven", "unstable"} (or
+    ``"not checked: ..."``), a one-line ``message`` and the numbers in ``details``.
+    Matrices (e.g. the Lyapunov matrices) are kept in ``data``, outside the summary."""
+
+    name: str
+    verdict: str
+    message: str
+    details: dict = field(default_factory=dict)
+    data: dict = field(default_factory=dict, repr=False)
+
+    def summary(self) -> dict:
+        return _jsonable({"check": self.name, "verdict": self.verdict,
+                          "message": self.message, **self.details})
+
+
+# =========================================================================== (a)
+def mode_stability(system: SwitchedSystem, tol: float = 1e-9) -> CheckRecord:
+    """(a) Every loop stable: spectral abscissa < 0 (radius < 1 if discrete), margins.
+
+    Continuous margin: decay rate ``-max Re(lambda)`` [1/s] and minimum damping ratio;
+    discrete: ``1 - rho``.
+    """
+    rows = []
+    worst = None
+    for m in system.modes:
+        ev = np.linalg.eigvals(m.A) if m.n else np.zeros(0)
+        if system.discrete:
+            rho = float(np.max(np.abs(ev), initial=0.0))
+            margin = 1.0 - rho
+            row = {"mode": m.name, "spectral_radius": rho, "margin": margin}
+        else:
+            absc = float(np.max(ev.real, initial=-np.inf))
+            margin = -absc
+            wn = np.abs(ev)
+            zeta = float(np.min(np.where(wn > 0, -ev.real / np.where(wn > 0, wn, 1), 1.0),
+                                initial=1.0))
+            row = {"mode": m.name, "abscissa": absc, "margin": margin,
+                   "min_damping_ratio": zeta}
+        rows.append(row)
+        if worst is None or margin < worst["margin"]:
+            worst = row
+    unstable = [r["mode"] for r in rows if r["margin"] <= tol]
+    if unstable:
+        return CheckRecord("mode_stability", UNSTABLE,
+                           f"{len(unstable)} of {len(rows)} loops unstable: {unstable}",
+                           {"modes": rows, "unstable": unstable})
+    unit = "" if system.discrete else " 1/s"
+    return CheckRecord("mode_stability", PROVEN,
+                       f"all {len(rows)} loops stable; smallest margin {worst['margin']:.4g}"
+                       f"{unit} ({worst['mode']})", {"modes": rows, "unstable": []})
+
+
+# =========================================================================== coordinates
+def _real_modal_basis(A: np.ndarray, max_cond: float = 1e8) -> np.ndarray:
+    """Real modal basis of ``A`` (blocks ``[[s, w], [-w, s]]``); balancing as fallback."""
+    n = A.shape[0]
+    if n == 0:
+        return np.eye(0)
+    w, V = np.linalg.eig(A)
+    cols = []
+    for k in range(n):
+        tol = 1e-12 * max(1.0, abs(w[k]))
+        if w[k].imag > tol:
+            cols += [V[:, k].real, V[:, k].imag]
+        elif w[k].imag >= -tol:
+            cols.append(V[:, k].real)
+    T = np.column_stack(cols) if len(cols) == n else None
+    if T is not None:
+        T = T / np.linalg.norm(T, axis=0)
+    if T is None or not np.all(np.isfinite(T)) or np.linalg.cond(T) > max_cond:
+        _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
+        T = np.diag(sc)
+    return T
+
+
+@dataclass
+class _Coords:
+    """Well-conditioned coordinates ``x = T_i z`` and time scale for the LMIs."""
+
+    A: list  # transformed (and time-scaled if continuous) matrices
+    T: list
+    scale: float  # continuous: A_tilde = T^-1 A T / scale
+
+
+def _coordinates(system: SwitchedSystem, common: bool) -> _Coords:
+    mats = [m.A for m in system.modes]
+    if common:
+        T0 = _real_modal_basis(mats[0])
+        Ts = [T0] * len(mats)
+    else:
+        Ts = [_real_modal_basis(a) for a in mats]
+    At = [np.linalg.solve(T, a @ T) for a, T in zip(mats, Ts)]
+    scale = 1.0
+    if not system.discrete:
+        scale = max(max(float(np.max(np.abs(np.linalg.eigvals(a))) if a.size else 0.0)
+                         for a in mats), 1e-300)
+        At = [a / scale for a in At]
+    return _Coords(At, Ts, scale)
+
+
+def _lyap_margin(A: np.ndarray, P: np.ndarray, discrete: bool) -> float:
+    """Largest eigenvalue of ``A'P + PA`` (``A'PA - P``) relative to ``lambda_max(P)``."""
+    M = A.T @ P @ A - P if discrete else A.T @ P + P @ A
+    return float(np.max(np.linalg.eigvalsh((M + M.T) / 2)) / np.max(np.linalg.eigvalsh(P)))
+
+
+# =========================================================================== (b)
+def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
+                    include_jumps: bool = True, rel_margin: float = 1e-7,
+                    max_states: int = 80) -> CheckRecord:
+    """(b) Common quadratic Lyapunov function: ``A_i' P + P A_i < 0`` for all i.
+
+    Discrete: ``A_i' P A_i - P < 0``. With non-identity jump maps the condition
+    ``J' P J <= P`` is added (``V`` must not increase at a switch). Solved as an LMI
+    with cvxpy (Clarabel, else SCS) in a common real modal basis of the first loop,
+    time-scaled (both leave feasibility unchanged): ``I <= P <= kappa I``,
+    ``A_i' P + P A_i <= -eps I``, minimise ``kappa``. Any returned ``P`` is validated
+    independently (numpy eigenvalues of ``P`` and of every Lyapunov matrix, in the
+    original coordinates too); the solver's status alone is never trusted.
+
+    Verdict: "proven" (validated CQLF: stable under arbitrary switching, jumps
+    included), "unstable" (a loop itself is unstable), "not proven" (infeasible, or a P
+    that fails validation), "not checked: ..." (cvxpy missing, dimensions differ).
+    """
+    name = "common_lyapunov"
+    a = mode_stability(system)
+    if a.verdict == UNSTABLE:
+        return CheckRecord(name, UNSTABLE, "no CQLF: " + a.message,
+                           {"unstable": a.details["unstable"]})
+    dims = {m.n for m in system.modes}
+    if len(dims) != 1:
+        return CheckRecord(name, "not checked: loops have different state dimensions",
+                           f"state dimensions {sorted(dims)}; a common P needs one state space",
+                           {})
+    n = dims.pop()
+    if n > max_states:
+        return CheckRecord(name, f"not checked: {n} states > max_states={max_states}",
+                           "LMI too large for this setting", {"n": n})
+    if not cvxpy_available():
+        return CheckRecord(name, "not checked: cvxpy missing",
+                           "install the optional dependency cvxpy for the LMI checks", {})
+    import cvxpy as cp
+
+    co = _coordinates(system, common=True)
+    T = co.T[0]
+    Tinv = np.linalg.inv(T)
+    jumps = []
+    if include_jumps:
+        for (i, j) in system.allowed():
+            J = system.jump(i, j)
+            if not np.allclose(J, np.eye(n)):
+                jumps.append(((i, j), Tinv @ J @ T))
+    t0 = time.perf_counter()
+    P = cp.Variable((n, n), symmetric=True)
+    kappa = cp.Variable()
+    eps = 1e-6 if system.discrete else 1e-6
+    I = np.eye(n)
+    cons = [P >> I, P << kappa * I]
+    for At in co.A:
+        M = At.T @ P @ At - P if system.discrete else At.T @ P + P @ At
+        cons.append((M + M.T) / 2 << -eps * I)
+    for _, Jt in jumps:
+        M = Jt.T @ P @ Jt - P
+        cons.append((M + M.T) / 2 << 0)
+    prob = cp.Problem(cp.Minimize(kappa), cons)
+    status, used = _solve(prob, solver)
+    t_solve = time.perf_counter() - t0
+    det = {"n": n, "n_loops": len(system), "n_jump_constraints": len(jumps), "solver": used,
+           "solver_status": status, "solve_time_s": t_solve}
+    if P.value is None:
+        return CheckRecord(name, NOT_PROVEN, f"no CQLF found (solver {used}: {status})", det)
+    Pt = (P.value + P.value.T) / 2
+    ok, val = _validate_common(system, co, Pt, jumps, rel_margin)
+    det.update(val)
+    if ok:
+        Porig = Tinv.T @ Pt @ Tinv
+        Porig = (Porig + Porig.T) / 2
+        return CheckRecord(name, PROVEN,
+                           f"CQLF found and validated (worst relative Lyapunov margin "
+                           f"{val['worst_lyapunov_margin']:.3g}, cond(P) {val['cond_P']:.3g})",
+                           det, {"P": Porig, "P_scaled": Pt, "T": T})
+    return CheckRecord(name, NOT_PROVEN,
+                       f"solver returned P ({status}) but it fails validation: "
+                       f"worst margin {val['worst_lyapunov_margin']:.3g}", det, {"P_scaled": Pt})
+
+
+def _solve(prob, solver: str | None) -> tuple[str, str]:
+    import cvxpy as cp
+
+    order = [solver] if solver else ["CLARABEL", "SCS"]
+    last = "no solver"
+    for s in order:
+        if s not in cp.installed_solvers():
+            last = f"{s} not installed"
+            continue
+        try:
+            prob.solve(solver=s)
+            return str(prob.status), s
+        except cp.error.SolverError as exc:  # try the next solver
+            last = f"{s} failed: {exc}"
+    return last, "none"
+
+
+def _validate_common(system, co, Pt, jumps, rel_margin):
+    evP = np.linalg.eigvalsh(Pt)
+    margins = [_lyap_margin(a, Pt, system.discrete) for a in co.A]
+    jm = [float(np.max(np.linalg.eigvalsh(Jt.T @ Pt @ Jt - Pt)) / evP[-1]) for _, Jt in jumps]
+    # original coordinates (independent of the transformation)
+    Tinv = np.linalg.inv(co.T[0])
+    Po = Tinv.T @ Pt @ Tinv
+    Po = (Po + Po.T) / 2
+    orig = [_lyap_margin(m.A, Po, system.discrete) for m in system.modes]
+    ok = (evP[0] > 0 and max(margins) < -rel_margin * (1 if system.discrete else 1)
+          and all(x <= 1e-9 for x in jm) and np.linalg.eigvalsh(Po)[0] > 0
+          and max(orig) < 0)
+    return bool(ok), {"min_eig_P": float(evP[0]), "cond_P": float(evP[-1] / evP[0]),
+                      "worst_lyapunov_margin": float(max(margins)),
+                      "lyapunov_margins": margins,
+                      "worst_margin_original_coordinates": float(max(orig)),
+                      "worst_jump_margin": float(max(jm)) if jm else None}
+
+
+# =========================================================================== (c)
+def _per_mode_lyapunov(A: np.ndarray, frac: float, discrete: bool):
+    """``P`` with ``V' <= -lam V`` (``V+ <= r V``) for a fraction of the best rate."""
+    n = A.shape[0]
+    ev = np.linalg.eigvals(A)
+    if discrete:
+        rho = max(float(np.max(np.abs(ev))), 1e-300)
+        gamma = rho ** frac  # in (rho, 1): A / gamma is Schur
+        P = sla.solve_discrete_lyapunov((A / gamma).T, np.eye(n))
+        # A'PA = gamma^2 (P - I) <= gamma^2 P: V decays by exp(-lam) per sample
+        return (P + P.T) / 2, -2.0 * frac * math.log(rho)
+    absc = float(np.max(ev.real))
+    lam = -2.0 * frac * absc  # V decay rate
+    P = sla.solve_continuous_lyapunov((A + lam / 2 * np.eye(n)).T, -np.eye(n))
+    return (P + P.T) / 2, lam
+
+
+def _mu(Ps, jumps_t, edges):
+    worst, arg = 1.0, None
+    for (i, j), Jt in zip(edges, jumps_t):
+        # sup V_j(J x) / V_i(x) = lambda_max(J' P_j J, P_i)
+        M = Jt.T @ Ps[j] @ Jt
+        val = float(np.max(sla.eigh((M + M.T) / 2, Ps[i], eigvals_only=True)))
+        if val > worst:
+            worst, arg = val, (i, j)
+    return worst, arg
+
+
+def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | None = None,
+                     common_P: np.ndarray | None = None, use_lmi: bool | None = None,
+                     lmi_max_states: int = 12) -> CheckRecord:
+    """(c) Guaranteed minimum dwell time (Hespanha-Morse / Liberzon, jumps included).
+
+    Per loop ``i`` a quadratic ``V_i = x' P_i x`` with ``V_i' <= -lambda_i V_i``
+    (discrete: ``V_i(x+) <= e^{-lambda_i} V_i(x)`` per sample); at a switch ``i -> j``
+    with jump map ``J``: ``V_j(J x) <= mu V_i(x)``, ``mu = max lambda_max(J' P_j J, P_i)``
+    over the allowed transitions. Every switching signal whose dwell between switches
+    is at least ``tau* = ln(mu) / lambda0`` (``lambda0 = min lambda_i``) is stable
+    (``tau*`` in seconds; discrete: samples times ``dt``).
+
+    ``P_i`` is chosen to make the bound small: a family of shifted Lyapunov equations
+    ``(A_i + lam/2 I)' P + P (A_i + lam/2 I) = -I`` in a common real modal basis, over
+    a grid of decay fractions ``lam / (2 alpha_i)``; the CQLF (if given) as a
+    candidate; and, when cvxpy is available and the loops are small, an LMI
+    (bisection on ``mu`` for each decay rate: ``A_i' P_i + P_i A_i <= -lam P_i``,
+    ``J' P_j J <= mu P_i``). The smallest bound wins; the method is reported.
+    """
+    name = "dwell_time_bound"
+    a = mode_stability(system)
+    if a.verdict == UNSTABLE:
+        return CheckRecord(name, UNSTABLE, "no dwell time stabilises: " + a.message,
+                           {"tau_seconds": None})
+    edges = system.allowed()
+    dims = {m.n for m in system.modes}
+    co = _coordinates(system, common=len(dims) == 1)
+    jumps_t = [np.linalg.solve(co.T[j], system.jump(i, j) @ co.T[i]) for (i, j) in edges]
+    fr = list(fractions) if fractions is not None else list(np.r_[np.linspace(0.05, 0.95, 19), 0.98])
+    best = {"tau": math.inf}
+    t0 = time.perf_counter()
+    for f in fr:
+        Ps, lams = [], []
+        for At in co.A:
+            P, lam = _per_mode_lyapunov(At, f, system.discrete)
+            Ps.append(P)
+            lams.append(lam)
+        lam0 = min(lams)
+        mu, arg = _mu(Ps, jumps_t, edges) if edges else (1.0, None)
+        tau = math.log(mu) / lam0 if mu > 1 else 0.0
+        if (tau, -lam0) < (best["tau"], -best.get("lambda0", 0.0)):
+            best = {"tau": tau, "mu": mu, "lambda0": lam0, "fraction": f, "arg": arg,
+                    "method": "shifted Lyapunov equations", "P": Ps}
+    if common_P is not None and len(dims) == 1:
+        T = co.T[0]
+        Pt = T.T @ common_P @ T
+        Ps = [Pt] * len(system)
+        rates = []
+        for At in co.A:
+            if system.discrete:
+                gev = sla.eigh(At.T @ Pt @ At, Pt, eigvals_only=True)
+                rates.append(-math.log(max(float(np.max(gev)), 1e-300)))
+            else:
+                M = At.T @ Pt + Pt @ At
+                rates.append(-float(np.max(sla.eigh((M + M.T) / 2, Pt, eigvals_only=True))))
+        lam0 = min(rates)
+        if lam0 > 0:
+            mu, arg = _mu(Ps, jumps_t, edges) if edges else (1.0, None)
+            tau = math.log(mu) / lam0 if mu > 1 else 0.0
+            if tau < best["tau"]:
+                best = {"tau": tau, "mu": mu, "lambda0": lam0, "fraction": None, "arg": arg,
+                        "method": "common Lyapunov function", "P": Ps}
+    lmi_note = None
+    n_max = max(dims)
+    if use_lmi is None:
+        use_lmi = cvxpy_available() and n_max <= lmi_max_states
+    if use_lmi:
+        if not cvxpy_available():
+            lmi_note = "not checked: cvxpy missing"
+        else:
+            res = _dwell_lmi(system, co, jumps_t, edges, best)
+            if res is not None and res["tau"] < best["tau"]:
+                best = res
+            lmi_note = "run"
+    elapsed = time.perf_counter() - t0
+    scale = co.scale
+    tau = best["tau"]
+    if system.discrete:
+        samples = tau
+        tau_s = samples * system.dt
+        lam_si = best["lambda0"] / system.dt
+    else:
+        tau_s = tau / scale
+        samples = None
+        lam_si = best["lambda0"] * scale
+    Pi = [np.linalg.solve(T.T, np.linalg.solve(T.T, P.T).T) for P, T in zip(best["P"], co.T)]
+    arg = best["arg"]
+    det = {"tau_seconds": tau_s, "tau_samples": samples, "mu": best["mu"],
+           "lambda0_per_s": lam_si, "method": best["method"],
+           "decay_fraction": best["fraction"],
+           "worst_transition": None if arg is None else
+           [system.modes[arg[0]].name, system.modes[arg[1]].name],
+           "lmi": lmi_note, "time_s": elapsed}
+    msg = (f"any switching with dwell >= {tau_s * 1e3:.4g} ms is stable "
+           f"(mu = {best['mu']:.4g}, lambda0 = {lam_si:.4g} 1/s, {best['method']})")
+    return CheckRecord(name, PROVEN, msg, det, {"P": Pi})
+
+
+def _dwell_lmi(system, co, jumps_t, edges, best, n_rates: int = 5, n_bisect: int = 12):
+    """LMI refinement: for a few decay rates, the smallest ``mu`` by bisection."""
+    import cvxpy as cp
+
+    n_loops = len(co.A)
+    if system.discrete:
+        rates = [float(np.max(np.abs(np.linalg.eigvals(a)))) for a in co.A]
+        top = -2 * math.log(max(rates))  # V rate per sample
+    else:
+        top = 2 * min(-float(np.max(np.linalg.eigvals(a).real)) for a in co.A)
+    out = None
+    for f in np.linspace(0.2, 0.95, n_rates):
+        lam = f * top
+        lo, hi = 0.0, math.log(max(best["mu"], 1.0 + 1e-9)) * 1.05 + 1e-3
+        found = None
+        for _ in range(n_bisect):
+            mid = (lo + hi) / 2
+            Ps = _dwell_feasible(cp, system, co, jumps_t, edges, lam, math.exp(mid), n_loops)
+            if Ps is not None:
+                hi, found = mid, (Ps, math.exp(mid))
+            else:
+                lo = mid
+            if hi - lo < 1e-3 * max(hi, 1e-3):
+                break
+        if found is None:
+            continue
+        Ps, _ = found
+        # validate and recompute mu and the rates from the returned matrices
+        okrates = []
+        for At, P in zip(co.A, Ps):
+            if np.linalg.eigvalsh(P)[0] <= 0:
+                okrates = None
+                break
+            if system.discrete:
+                g = float(np.max(sla.eigh(At.T @ P @ At, P, eigvals_only=True)))
+                okrates.append(-math.log(g) if g > 0 else math.inf)
+            else:
+                M = At.T @ P + P @ At
+                okrates.append(-float(np.max(sla.eigh((M + M.T) / 2, P, eigvals_only=True))))
+        if okrates is None or min(okrates) <= 0:
+            continue
+        lam0 = min(okrates)
+        mu, arg = _mu(Ps, jumps_t, edges)
+        tau = math.log(mu) / lam0 if mu > 1 else 0.0
+        if out is None or tau < out["tau"]:
+            out = {"tau": tau, "mu": mu, "lambda0": lam0, "fraction": float(f), "arg": arg,
+                   "method": "LMI (validated)", "P": Ps}
+    return out
+
+
+def _dwell_feasible(cp, system, co, jumps_t, edges, lam, mu, n_loops):
+    Pv = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True) for a in co.A]
+    cons = []
+    for At, P in zip(co.A, Pv):
+        I = np.eye(At.shape[0])
+        cons.append(P >> I)
+        if system.discrete:
+            M = At.T @ P @ At - math.exp(-lam) * P
+        else:
+            M = At.T @ P + P @ At + lam * P
+        cons.append((M + M.T) / 2 << 0)
+    for (i, j), Jt in zip(edges, jumps_t):
+        M = Jt.T @ Pv[j] @ Jt - mu * Pv[i]
+        cons.append((M + M.T) / 2 << 0)
+    prob = cp.Problem(cp.Minimize(sum(cp.trace(P) for P in Pv)), cons)
+    status, _ = _solve(prob, None)
+    if status not in ("optimal", "optimal_inaccurate") or any(P.value is None for P in Pv):
+        return None
+    Ps = [(P.value + P.value.T) / 2 for P in Pv]
+    # accept only what the numbers confirm (small tolerance for the solver)
+    for At, P in zip(co.A, Ps):
+        M = At.T @ P @ At - math.exp(-lam) * P if system.discrete else At.T @ P + P @ At + lam * P
+        if np.max(np.linalg.eigvalsh((M + M.T) / 2)) > 1e-7 * np.max(np.linalg.eigvalsh(P)):
+            return None
+    return Ps
+
+
+# =========================================================================== (d)
+def _cycles(n_modes: int, edges: set, max_len: int):
+    """Cycles (i1..ik) along allowed edges, one representative per rotation."""
+    for k in range(2, max_len + 1):
+        for seq in itertools.product(range(n_modes), repeat=k):
+            if seq[0] != min(seq):
+                continue
+            if any((seq[t], seq[(t + 1) % k]) not in edges for t in range(k)):
+                continue
+            rots = [seq[t:] + seq[:t] for t in range(k)]
+            if seq != min(rots) or any(seq == rots[t] for t in range(1, k)):
+                continue  # not canonical, or a repetition of a shorter cycle
+            yield seq
+
+
+def falsify_switching(system: SwitchedSystem, min_dwell: float, *, max_length: int = 4,
+                      dwell_multiples: Sequence[float] = (1.0, 1.5, 2.0, 3.0),
+                      tol: float = 1e-9) -> CheckRecord:
+    """(d) Search for a destabilising dwell-constrained periodic switching sequence.
+
+    For every cycle of allowed transitions ``i1 -> i2 -> ... -> ik -> i1`` (k = 2 ..
+    ``max_length``) and every hold ``h = c * min_dwell`` (``c`` in ``dwell_multiples``;
+    same hold in every mode of the cycle, and independent holds for 2-cycles), the
+    monodromy matrix ``M = J_{k1} Phi_k(h) ... J_{21} Phi_1(h)`` is formed
+    (``Phi = expm(A h)``, or ``A^N`` for discrete loops with ``N = round(h / dt)``,
+    at least 1 sample). ``rho(M) > 1`` means that periodic switching grows without
+    bound: an *unstable switching sequence*, reported with the sequence and holds.
+
+    Verdict "unstable" if one is found, else "not proven" (a search is not a proof).
+    """
+    name = "falsify_switching"
+    check_positive(min_dwell, "min_dwell")
+    edges = set(system.allowed())
+    if system.discrete:
+        base = max(1, int(round(min_dwell / system.dt)))
+        holds = sorted({max(base, int(round(c * base))) for c in dwell_multiples})
+        to_s = system.dt
+    else:
+        holds = sorted({float(c * min_dwell) for c in dwell_multiples})
+        to_s = 1.0
+    a = mode_stability(system)
+    t0 = time.perf_counter()
+    phis = {(i, h): system.transition(i, h) for i in range(len(system)) for h in holds}
+    worst = {"rho": -1.0}
+    n_checked = 0
+    unstable = None
+    for seq in _cycles(len(system), edges, max_length):
+        k = len(seq)
+        hold_sets = [tuple([h] * k) for h in holds]
+        if k == 2:
+            hold_sets = [hs for hs in itertools.product(holds, repeat=2)]
+        for hs in hold_sets:
+            M = np.eye(system.modes[seq[0]].n)
+            for t in range(k):
+                i, j = seq[t], seq[(t + 1) % k]
+                M = system.jump(i, j) @ (phis[(i, hs[t])] @ M)
+            rho = float(np.max(np.abs(np.linalg.eigvals(M))))
+            n_checked += 1
+            period = sum(hs) * to_s
+            growth = math.log(max(rho, 1e-300)) / period
+            if rho > worst["rho"]:
+                worst = {"rho": rho, "sequence": [system.modes[i].name for i in seq],
+                         "holds_s": [h * to_s for h in hs], "growth_per_s": growth}
+            if rho > 1 + tol and (unstable is None or growth > unstable["growth_per_s"]):
+                unstable = {"rho": rho, "sequence": [system.modes[i].name for i in seq],
+                            "holds_s": [h * to_s for h in hs], "growth_per_s": growth}
+    det = {"min_dwell_s": float(min_dwell), "holds_s": [h * to_s for h in holds],
+           "max_length": max_length, "n_products": n_checked, "worst": worst,
+           "time_s": time.perf_counter() - t0}
+    if a.verdict == UNSTABLE:
+        det["unstable_sequence"] = {"sequence": a.details["unstable"][:1], "rho": None}
+        return CheckRecord(name, UNSTABLE, "a loop is unstable by itself: " + a.message, det)
+    if unstable is not None:
+        det["unstable_sequence"] = unstable
+        seq = " -> ".join(unstable["sequence"])
+        return CheckRecord(name, UNSTABLE,
+                           f"unstable switching sequence found: {seq} (holds "
+                           f"{[round(h * 1e3, 4) for h in unstable['holds_s']]} ms, "
+                           f"rho = {unstable['rho']:.6g})", det)
+    return CheckRecord(name, NOT_PROVEN,
+                       f"no unstable sequence among {n_checked} dwell-constrained cycles "
+                       f"(worst rho = {worst['rho']:.6g}: "
+                       f"{' -> '.join(worst.get('sequence', []))})",
+                       det)
+
+
+# =========================================================================== report
+@dataclass
+class SwitchingReport:
+    """All four checks for one controller library and supervisor dwell."""
+
+    system: SwitchedSystem
+    min_dwell: float
+    checks: dict
+    verdict: str
+    message: str
+
+    def summary(self) -> dict:
+        """JSON-safe dictionary (``json.dumps`` works on it)."""
+        out = {"verdict": self.verdict, "message": self.message,
+               "min_dwell_s": self.min_dwell, "system": _jsonable(self.system.info),
+               "loops": self.system.names,
+               "checks": {k: v.summary() for k, v in self.checks.items()}}
+        return _jsonable(out)
+
+    def to_json(self, **kw) -> str:
+        return json.dumps(self.summary(), **kw)
+
+    def report(self) -> str:
+        """Short printable report."""
+        info = self.system.info
+        dom = info.get("time_domain", "discrete" if self.system.discrete else "continuous")
+        lines = [f"switching stability: {self.verdict}", f"  {self.message}",
+                 f"  {len(self.system)} loops ({info.get('scenario', '-')}, {dom})"]
+        for k, c in self.checks.items():
+            lines.append(f"  ({k}) {c.name:<18} {c.verdict:<14} {c.message}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.report()
+
+
+def check_switching_stability(plant, library=None, min_dwell: float | None = None, *,
+                              scenario: str = "reconfiguration", dt: float | None = None,
+                              controller_init: str = "reset", supervisor=None,
+                              monitored: Sequence[int] | None = None, max_length: int = 4,
+                              solver: str | None = None,
+                              lmi_max_states: int = 80) -> SwitchingReport:
+    """Run checks (a)-(d) and compare the configured minimum dwell with the bound.
+
+    Parameters
+    ----------
+    plant : StateSpace or SwitchedSystem
+        The plant (with ``library``), or an already built :class:`SwitchedSystem`.
+    library : mapping FaultMode -> StateSpace
+    min_dwell : float, optional
+        Minimum time [s] between switches the supervisor guarantees. Default: the
+        ``supervisor``'s ``debounce`` (``ftavc.supervisor.Supervisor``).
+    scenario, dt, controller_init, monitored
+        See :func:`closed_loop_modes`.
+    max_length : int
+        Longest cycle of the falsification search.
+    lmi_max_states : int
+        Largest loop for the CQLF LMI (the dwell LMI refinement is limited to 12).
+
+    Returns
+    -------
+    SwitchingReport
+        ``verdict``: "proven" (CQLF, or ``min_dwell >= tau*``), "unstable" (a loop or a
+        dwell-constrained sequence is unstable), "not proven" otherwise.
+    """
+    if isinstance(plant, SwitchedSystem):
+        system = plant
+    else:
+        if library is None:
+            raise ModelError("give the controller library")
+        system = closed_loop_modes(plant, library, scenario, dt=dt,
+                                   controller_init=controller_init, monitored=monitored)
+    if min_dwell is None:
+        if supervisor is None:
+            raise ModelError("give min_dwell or a supervisor (its debounce is used)")
+        min_dwell = float(supervisor.debounce)
+    check_positive(min_dwell, "min_dwell")
+    a = mode_stability(system)
+    b = common_lyapunov(system, solver=solver, max_states=lmi_max_states)
+    c = dwell_time_bound(system, common_P=b.data.get("P") if b.verdict == PROVEN else None)
+    d = falsify_switching(system, min_dwell, max_length=max_length)
+    checks = {"a": a, "b": b, "c": c, "d": d}
+    tau = c.details.get("tau_seconds")
+    if UNSTABLE in (a.verdict, d.verdict):
+        verdict = UNSTABLE
+        msg = (a.message if a.verdict == UNSTABLE else d.message)
+    elif b.verdict == PROVEN:
+        verdict = PROVEN
+        msg = "common quadratic Lyapunov function: stable under arbitrary switching"
+    elif tau is not None and min_dwell >= tau:
+        verdict = PROVEN
+        msg = (f"configured minimum dwell {min_dwell * 1e3:.4g} ms >= guaranteed bound "
+               f"{tau * 1e3:.4g} ms")
+    else:
+        verdict = NOT_PROVEN
+        msg = (f"configured minimum dwell {min_dwell * 1e3:.4g} ms < guaranteed bound "
+               f"{tau * 1e3:.4g} ms; no CQLF ({b.verdict}); falsification found no "
+               "unstable sequence")
+    return SwitchingReport(system, float(min_dwell), checks, verdict, msg)

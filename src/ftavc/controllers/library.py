@@ -1,0 +1,527 @@
+"""Controller library: one controller per fault mode (Ch. II, III, V).
+
+"Each possible actuator failure leads to a different configuration of the MIMO
+system. When a particular actuator fails it is removed from the feedback loop and
+only the remaining actuators are used" -- one compensator is designed per fault
+case and kept in a library that the supervisor switches between (Figure 2-2, 3-3,
+5-11 show the disturbance -> sensor transfer functions of every case).
+
+Every controller is a StateSpace from **all** sensors ``y1..yp`` to **all** actuator
+commands ``u1..um`` with zero rows for the failed actuators (a static gain is a
+0-state StateSpace with ``D = -K``); discrete controllers carry the control ``dt``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+
+from .._validation import check_statespace, is_discrete
+from ..exceptions import DesignError, ModelError
+from ..models.frequency import frequency_response
+from ..models.signals import input_indices, output_indices
+from ..modes import FaultMode, all_modes, mode_from_code, mode_from_name
+from .h2 import closed_loop_lft, generalized_plant, h2_design, h2_norm
+from .output_feedback import output_feedback, static_controller
+from .weights import check_weight, state_weight
+
+__all__ = ["ControllerLibrary", "closed_loop", "loop_poles"]
+
+
+def _exogenous(plant: control.StateSpace) -> list[int]:
+    iu = set(input_indices(plant, "u"))
+    return [i for i in range(plant.ninputs) if i not in iu]
+
+
+def closed_loop(plant: control.StateSpace, controller: control.StateSpace) -> control.StateSpace:
+    """Closed loop of ``plant`` with ``u = controller(y)``.
+
+    Inputs: the plant's non-actuator inputs (``d``, ``n1``...); outputs: the sensors
+    ``y1..yp`` followed by the actuator commands ``u1..um``. ``controller`` maps all
+    sensors to all actuators (library convention); continuous with continuous, or
+    both discrete with the same ``dt``.
+    """
+    plant = check_statespace(plant, "plant")
+    iu = input_indices(plant, "u")
+    iw = _exogenous(plant)
+    if controller.ninputs != plant.noutputs or controller.noutputs != len(iu):
+        raise ModelError(
+            f"controller maps {controller.ninputs} -> {controller.noutputs} signals but the "
+            f"plant has {plant.noutputs} sensors and {len(iu)} actuators"
+        )
+    pd, kd = is_discrete(plant), is_discrete(controller)
+    if pd != kd or (pd and not np.isclose(float(plant.dt), float(controller.dt))):
+        raise ModelError(f"plant dt={plant.dt} and controller dt={controller.dt} differ: "
+                         "discretise the plant at the controller's dt first")
+    A, B, C, D = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C, plant.D))
+    p, m = C.shape[0], len(iu)
+    Bw, Bu, Dw, Du = B[:, iw], B[:, iu], D[:, iw], D[:, iu]
+    C1 = np.vstack([C, np.zeros((m, A.shape[0]))])
+    D11 = np.vstack([Dw, np.zeros((m, len(iw)))])
+    D12 = np.vstack([Du, np.eye(m)])
+    Pbig = np.block([[D11, D12], [Dw, Du]])
+    args = (A, np.hstack([Bw, Bu]), np.vstack([C1, C]), Pbig)
+    P = control.ss(*args, plant.dt) if pd else control.ss(*args)
+    cl = closed_loop_lft(P, controller, p, m)
+    kw = {"inputs": [plant.input_labels[i] for i in iw],
+          "outputs": list(plant.output_labels) + [plant.input_labels[i] for i in iu]}
+    return (control.ss(cl.A, cl.B, cl.C, cl.D, plant.dt, **kw) if pd
+            else control.ss(cl.A, cl.B, cl.C, cl.D, **kw))
+
+
+def loop_poles(plant: control.StateSpace, controller: control.StateSpace) -> dict[str, Any]:
+    """Closed-loop poles and the stability margin (max Re(s) or max |z|)."""
+    cl = closed_loop(plant, controller)
+    poles = np.linalg.eigvals(np.asarray(cl.A)) if cl.nstates else np.zeros(0, complex)
+    if is_discrete(cl):
+        rad = float(np.max(np.abs(poles))) if poles.size else 0.0
+        return {"poles": poles, "spectral_radius": rad, "stable": rad < 1.0}
+    mre = float(np.max(poles.real)) if poles.size else -np.inf
+    return {"poles": poles, "max_real_part": mre, "stable": mre < 0.0}
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        if np.iscomplexobj(obj):
+            return [[float(v.real), float(v.imag)] for v in obj.ravel()]
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return str(obj)
+    return obj
+
+
+class ControllerLibrary(Mapping):
+    """One controller per fault mode of the monitored actuators.
+
+    A read-only ``Mapping`` ``FaultMode -> StateSpace`` (``lib[mode]``, ``lib.items()``,
+    ``lib.get(...)``); keys may also be given as codes (``1``) or names (``"u1"``).
+
+    Parameters
+    ----------
+    plant : StateSpace
+        Design model with inputs ``[d..., u1..um]`` and outputs ``y1..yp``,
+        continuous (static SOF / continuous H2) or discrete (ZOH model, e.g. with the
+        anti-aliasing filters, :func:`ftavc.models.add_antialiasing` then
+        :func:`ftavc.models.discretize`).
+    monitored : sequence of int
+        0-based actuators that can fail; one controller per subset
+        (:func:`ftavc.modes.all_modes`), failed actuators removed from the loop.
+    method : {"sof", "h2"}
+        Levine-Athans static output feedback (:func:`output_feedback`) or H2 dynamic
+        output feedback (:func:`h2_controller`).
+    Ws, Wm, R : weights
+        Sensor penalty, modal penalty (on ``q``; optional) and control penalty (scalar
+        or one entry per actuator; the working actuators' block is used), held
+        constant across modes as in the dissertation. The default ``Ws = 1, R = 1e-2``
+        gives 10-20 dB at the 26/59 Hz resonances of the 3-mode m1 beam with gains
+        below 10 V/V, and stays stable on 20 modes (``R <= 1e-3`` makes the single-
+        actuator u1+u2 controller spill over on 20 modes).
+    X0 : "disturbance", "identity" or array
+        SOF initial-state covariance. ``"disturbance"`` (default) is ``B_d B_d^T``: the
+        cost is then the H2 norm (squared) from an impulsive disturbance to the
+        weighted outputs, which is physically scaled also for models with filter
+        states (``X0 = I`` weighs the filters' internal states by their arbitrary
+        realisation scale).
+    noise : float
+        Sensor-noise RMS of the H2 generalized plant (:func:`generalized_plant`).
+    evaluation : StateSpace, optional
+        Higher-order *evaluation* plant with the same inputs/outputs (e.g. 20 modes
+        for a 3-mode design). Continuous evaluation plants are discretised at the
+        controller ``dt`` for discrete controllers. Every controller is checked on it
+        and the spillover (in)stability is reported in the record under
+        ``"evaluation"``.
+    strict : bool
+        Raise :class:`DesignError` when a controller destabilises the evaluation plant
+        (default: flag it in the record and in :meth:`summary`).
+    sof_options : dict, optional
+        Passed to :func:`output_feedback` (``tol``, ``max_iter``...).
+
+    Examples
+    --------
+    >>> from ftavc.models import preset
+    >>> from ftavc.modes import FaultMode
+    >>> lib = ControllerLibrary(preset("m1", n_modes=3).statespace(), monitored=(0, 1))
+    >>> [m.name for m in lib.modes]
+    ['none', 'u1', 'u2', 'u1+u2']
+    >>> lib["u1"].noutputs, float(lib[FaultMode((0,))].D[0, 0])
+    (3, 0.0)
+    """
+
+    def __init__(
+        self,
+        plant: control.StateSpace,
+        monitored: Sequence[int] = (0, 1),
+        method: str = "sof",
+        *,
+        Ws: object = 1.0,
+        Wm: object | None = None,
+        R: object = 1e-2,
+        X0: object = "disturbance",
+        noise: float = 1e-2,
+        evaluation: control.StateSpace | None = None,
+        strict: bool = False,
+        sof_options: dict[str, Any] | None = None,
+    ) -> None:
+        t0 = time.perf_counter()
+        self.plant = check_statespace(plant, "plant")
+        if method not in ("sof", "h2"):
+            raise ModelError(f"method must be 'sof' or 'h2', got {method!r}")
+        self.method = method
+        self.iu = input_indices(self.plant, "u")
+        self.idist = input_indices(self.plant, "d")
+        self.iy = output_indices(self.plant, "y")
+        m = len(self.iu)
+        if m == 0:
+            raise ModelError("plant has no actuator inputs labelled u1..um")
+        if not self.idist:
+            raise ModelError("plant has no disturbance input labelled d (or d1..)")
+        mon = [int(a) for a in monitored]
+        bad = [a for a in mon if not 0 <= a < m]
+        if bad:
+            names = ", ".join(f"u{a + 1}" if a >= 0 else str(a) for a in bad)
+            raise ModelError(
+                f"monitored actuator(s) {names} unknown: the plant has {m} actuators "
+                f"(u1..u{m})"
+            )
+        self.monitored = sorted(set(mon))
+        self.dt = self.plant.dt if is_discrete(self.plant) else None
+        self.strict = bool(strict)
+        self.options = {"Ws": Ws, "Wm": Wm, "R": R, "X0": X0, "noise": noise}
+        p = self.plant.noutputs
+        self._Rfull = check_weight(R, "R", m, positive=True)
+        self._Q = state_weight(self.plant, Ws, Wm) if method == "sof" else None
+        self._X0 = self._initial_covariance(X0)
+        self.evaluation = self._prepare_evaluation(evaluation)
+        self._modes = all_modes(self.monitored)
+        self._ctrl: dict[FaultMode, control.StateSpace] = {}
+        self._rec: dict[FaultMode, dict[str, Any]] = {}
+        for mode in self._modes:
+            working = mode.working(m)
+            if method == "sof":
+                K, rec = self._design_sof(working, sof_options or {})
+            else:
+                K, rec = self._design_h2(working)
+            rec["mode"] = mode.name
+            rec["failed"] = [f"u{i + 1}" for i in mode.failed]
+            rec["working"] = [f"u{i + 1}" for i in working]
+            own = loop_poles(self.plant, K)
+            rec["design_loop"] = {k: v for k, v in own.items() if k != "poles"}
+            if not own["stable"]:  # pragma: no cover - designs verify stability
+                raise DesignError(f"controller for mode {mode.name} does not stabilise its "
+                                  "own design plant")
+            if self.evaluation is not None:
+                ev = loop_poles(self.evaluation, K)
+                rec["evaluation"] = {k: v for k, v in ev.items() if k != "poles"}
+                rec["evaluation"]["nstates"] = int(self.evaluation.nstates)
+                rec["evaluation"]["spillover_unstable"] = not ev["stable"]
+                if self.strict and not ev["stable"]:
+                    raise DesignError(
+                        f"controller for mode {mode.name} destabilises the "
+                        f"{self.evaluation.nstates}-state evaluation plant (spillover): "
+                        + ", ".join(f"{k} = {v:.6g}" for k, v in ev.items()
+                                    if k in ("max_real_part", "spectral_radius"))
+                    )
+            self._ctrl[mode] = K
+            self._rec[mode] = rec
+        self.design_time_s = time.perf_counter() - t0
+        del p
+
+    # ------------------------------------------------------------------ design
+    def _initial_covariance(self, X0: object) -> np.ndarray | None:
+        n = self.plant.nstates
+        if isinstance(X0, str):
+            if X0 == "identity":
+                return None
+            if X0 == "disturbance":
+                Bd = np.asarray(self.plant.B, float)[:, self.idist]
+                return Bd @ Bd.T
+            raise ModelError(f"X0 must be 'disturbance', 'identity' or a matrix, got {X0!r}")
+        return check_weight(X0, "X0", n)
+
+    def _prepare_evaluation(self, ev: control.StateSpace | None) -> control.StateSpace | None:
+        if ev is None:
+            return None
+        ev = check_statespace(ev, "evaluation")
+        if len(input_indices(ev, "u")) != len(self.iu) or ev.noutputs != self.plant.noutputs:
+            raise ModelError(
+                f"evaluation plant has {len(input_indices(ev, 'u'))} actuators and "
+                f"{ev.noutputs} sensors; the design plant has {len(self.iu)} and "
+                f"{self.plant.noutputs}"
+            )
+        if self.dt is not None and not is_discrete(ev):
+            from ..models.signals import discretize
+
+            ev = discretize(ev, float(self.dt))
+        elif self.dt is None and is_discrete(ev):
+            raise ModelError("a discrete evaluation plant cannot check continuous controllers")
+        elif self.dt is not None and not np.isclose(float(ev.dt), float(self.dt)):
+            raise ModelError(f"evaluation dt={ev.dt} differs from the design dt={self.dt}")
+        return ev
+
+    def _labels(self) -> tuple[list[str], list[str]]:
+        return ([self.plant.output_labels[i] for i in range(self.plant.noutputs)],
+                [self.plant.input_labels[i] for i in self.iu])
+
+    def _design_sof(self, working: list[int], opts: dict[str, Any]):
+        ins, outs = self._labels()
+        m, p = len(self.iu), self.plant.noutputs
+        if not working:
+            return static_controller(np.zeros((m, p)), self.dt, ins, outs), {
+                "method": "none (no actuator left)", "converged": True}
+        A, B, C = (np.asarray(x, float) for x in (self.plant.A, self.plant.B, self.plant.C))
+        D = np.asarray(self.plant.D, float)
+        cols = [self.iu[w] for w in working]
+        args = (A, B[:, cols], C, D[:, cols])
+        kw = {"inputs": [self.plant.input_labels[c] for c in cols],
+              "outputs": list(self.plant.output_labels),
+              "states": list(self.plant.state_labels)}
+        sub = control.ss(*args, self.dt, **kw) if self.dt else control.ss(*args, **kw)
+        Rw = self._Rfull[np.ix_(working, working)]
+        res = output_feedback(sub, self._Q, Rw, X0=self._X0, **opts)
+        Kf = np.zeros((m, p))
+        Kf[working] = res.gain
+        rec = dict(res.record)
+        rec["gain"] = res.gain
+        return static_controller(Kf, self.dt, ins, outs, name="sof"), rec
+
+    def _design_h2(self, working: list[int]):
+        ins, outs = self._labels()
+        m, p = len(self.iu), self.plant.noutputs
+        if not working:
+            return static_controller(np.zeros((m, p)), self.dt, ins, outs), {
+                "method": "none (no actuator left)"}
+        o = self.options
+        Rw = self._Rfull[np.ix_(working, working)]
+        P, nmeas, ncon = generalized_plant(self.plant, Ws=o["Ws"], Wm=o["Wm"], R=Rw,
+                                           noise=o["noise"], actuators=working)
+        t0 = time.perf_counter()
+        K, rec = h2_design(P, nmeas, ncon)
+        rec["time_s"] = time.perf_counter() - t0
+        nk = K.nstates
+        Ck = np.zeros((m, nk))
+        Dk = np.zeros((m, p))
+        Ck[working] = np.asarray(K.C)
+        Dk[working] = np.asarray(K.D)
+        args = (K.A, K.B, Ck, Dk)
+        kw = {"inputs": ins, "outputs": outs, "name": "h2"}
+        Kf = control.ss(*args, self.dt, **kw) if self.dt else control.ss(*args, **kw)
+        return Kf, rec
+
+    # ------------------------------------------------------------------ access
+    def _key(self, key: FaultMode | int | str) -> FaultMode:
+        if isinstance(key, FaultMode):
+            mode = key
+        elif isinstance(key, bool):
+            raise ModelError(f"fault mode key must be a FaultMode, code or name, got {key!r}")
+        elif isinstance(key, int | np.integer):
+            mode = mode_from_code(int(key))
+        elif isinstance(key, str):
+            mode = mode_from_name(key)
+        else:
+            raise ModelError(f"fault mode key must be a FaultMode, code or name, got {key!r}")
+        if mode not in self._ctrl:
+            unknown = [f"u{i + 1}" for i in mode.failed if i not in self.monitored]
+            why = (f"actuator(s) {', '.join(unknown)} not monitored" if unknown
+                   else "not in the library")
+            raise ModelError(f"fault mode {mode.name!r}: {why} (modes: "
+                             f"{[m.name for m in self._modes]})")
+        return mode
+
+    def __getitem__(self, key: FaultMode | int | str) -> control.StateSpace:
+        return self._ctrl[self._key(key)]
+
+    __hash__ = object.__hash__
+
+    def __eq__(self, other: object) -> bool:
+        return self is other
+
+    def __contains__(self, key: object) -> bool:
+        try:
+            self._key(key)  # type: ignore[arg-type]
+        except ModelError:
+            return False
+        return True
+
+    def __iter__(self) -> Iterator[FaultMode]:
+        return iter(self._modes)
+
+    def __len__(self) -> int:
+        return len(self._modes)
+
+    @property
+    def modes(self) -> list[FaultMode]:
+        return list(self._modes)
+
+    @property
+    def controllers(self) -> dict[FaultMode, control.StateSpace]:
+        return dict(self._ctrl)
+
+    @property
+    def records(self) -> dict[FaultMode, dict[str, Any]]:
+        return dict(self._rec)
+
+    def record(self, key: FaultMode | int | str) -> dict[str, Any]:
+        return self._rec[self._key(key)]
+
+    @property
+    def spillover(self) -> dict[str, bool]:
+        """Mode name -> True when the controller destabilises the evaluation plant."""
+        return {m.name: bool(self._rec[m].get("evaluation", {}).get("spillover_unstable",
+                                                                      False))
+                for m in self._modes}
+
+    # ------------------------------------------------------------------ analysis
+    def closed_loop(self, key: FaultMode | int | str,
+                    plant: control.StateSpace | None = None) -> control.StateSpace:
+        """Closed loop of ``plant`` (default: the design plant) in the given mode.
+
+        The failed actuators are disconnected (their rows of the controller are zero).
+        """
+        plant = self.plant if plant is None else self._prepare_evaluation(plant)
+        return closed_loop(plant, self[key])
+
+    def _siso(self, sys: control.StateSpace, sensor: str, disturbance: str):
+        if sensor not in sys.output_labels:
+            raise ModelError(f"unknown sensor {sensor!r}; outputs are {list(sys.output_labels)}")
+        if disturbance not in sys.input_labels:
+            raise ModelError(f"unknown disturbance {disturbance!r}; inputs are "
+                             f"{list(sys.input_labels)}")
+        return list(sys.input_labels).index(disturbance), list(sys.output_labels).index(sensor)
+
+    def frf(self, freqs_hz: Sequence[float] | np.ndarray | None = None, sensor: str = "y1",
+            disturbance: str = "d", plant: control.StateSpace | None = None) -> dict[str, Any]:
+        """Disturbance -> sensor frequency response, open loop and every mode.
+
+        Returns ``{"freqs_hz": f, "open_loop": H, "modes": {name: H}}`` with complex
+        arrays ``H`` of shape ``(n_freq,)`` (Figures 2-2, 3-3, 5-11).
+        """
+        base = self.plant if plant is None else self._prepare_evaluation(plant)
+        if freqs_hz is None:
+            top = 800.0 if self.dt is None else min(800.0, 0.5 / float(self.dt) * 0.999)
+            freqs_hz = np.logspace(0, np.log10(top), 1200)
+        f = np.asarray(freqs_hz, float)
+        i, o = self._siso(base, sensor, disturbance)
+        out: dict[str, Any] = {"freqs_hz": f, "sensor": sensor, "disturbance": disturbance}
+        out["open_loop"] = frequency_response(base, f, [i], [o])[:, 0, 0]
+        modes = {}
+        for mode in self._modes:
+            cl = closed_loop(base, self._ctrl[mode])
+            ii, oo = self._siso(cl, sensor, disturbance)
+            modes[mode.name] = frequency_response(cl, f, [ii], [oo])[:, 0, 0]
+        out["modes"] = modes
+        return out
+
+    def h2_norms(self, sensor: str = "y1", disturbance: str = "d",
+                 plant: control.StateSpace | None = None) -> dict[str, float]:
+        """H2 norm of disturbance -> sensor, open loop and every mode (ct or dt)."""
+        base = self.plant if plant is None else self._prepare_evaluation(plant)
+        i, o = self._siso(base, sensor, disturbance)
+        out = {"open_loop": h2_norm(base[o, i])}
+        for mode in self._modes:
+            cl = closed_loop(base, self._ctrl[mode])
+            ii, oo = self._siso(cl, sensor, disturbance)
+            out[mode.name] = h2_norm(cl[oo, ii])
+        return out
+
+    def plot_frf(self, path: str | Path, freqs_hz: Sequence[float] | None = None,
+                 sensor: str = "y1", disturbance: str = "d",
+                 plant: control.StateSpace | None = None,
+                 formats: Sequence[str] = ("png",)) -> list[Path]:
+        """Figure of :meth:`frf` (magnitude in dB over frequency), saved to ``path``."""
+        from .. import plotting
+
+        data = self.frf(freqs_hz, sensor, disturbance, plant)
+        fig, ax = plotting.figure(figsize=(6.4, 3.8))
+        f = data["freqs_hz"]
+        ax.semilogx(f, plotting.frf_db(data["open_loop"]), color="0.5", lw=1.0,
+                    label="open loop")
+        for name, H in data["modes"].items():
+            ax.semilogx(f, plotting.frf_db(H), lw=1.0,
+                        label="no fault" if name == "none" else f"{name} failed")
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel(f"|{sensor}/{disturbance}| (dB)")
+        ax.set_title(f"{self.method.upper()} library: disturbance to {sensor}")
+        ax.legend()
+        return plotting.save(fig, path, formats)
+
+    def switching_stability(self, plant: control.StateSpace | None = None) -> dict[str, Any]:
+        """Dwell-time bound and common-Lyapunov test (:func:`switching_stability`)."""
+        from .switching import switching_stability
+
+        return _jsonable(switching_stability(self, plant))
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe description: method, weights, and per mode the design diagnostics."""
+        keys = ("method", "converged", "iterations", "rel_gradient", "cost", "stop_reason",
+                "start", "time_s", "norm", "optimal_norm", "nstates", "max_real_part",
+                "spectral_radius", "design_loop", "evaluation", "failed", "working")
+        modes = []
+        for mode in self._modes:
+            rec = self._rec[mode]
+            entry = {"code": mode.code, "name": mode.name,
+                     "controller_states": int(self._ctrl[mode].nstates)}
+            entry.update({k: rec[k] for k in keys if k in rec})
+            modes.append(entry)
+        try:
+            norms = self.h2_norms()
+        except (DesignError, ModelError) as exc:  # pragma: no cover
+            norms = {"error": str(exc)}
+        out = {
+            "method": self.method,
+            "monitored": [f"u{i + 1}" for i in self.monitored],
+            "dt": None if self.dt is None else float(self.dt),
+            "plant_states": int(self.plant.nstates),
+            "evaluation_states": None if self.evaluation is None else int(
+                self.evaluation.nstates),
+            "weights": {k: (v if isinstance(v, str | float | int) or v is None else
+                            np.asarray(v).tolist()) for k, v in self.options.items()},
+            "design_time_s": self.design_time_s,
+            "spillover_unstable": [m for m, v in self.spillover.items() if v],
+            "h2_norm_d_to_y1": norms,
+            "modes": modes,
+        }
+        return _jsonable(out)
+
+    # ------------------------------------------------------------------ helpers
+    @classmethod
+    def from_preset(
+        cls,
+        name: str = "m1",
+        n_modes: int = 3,
+        monitored: Sequence[int] = (0, 1),
+        method: str = "sof",
+        *,
+        dt: float | None = None,
+        antialias: tuple[float, int] | None = None,
+        eval_modes: int | None = None,
+        **kwargs: Any,
+    ) -> ControllerLibrary:
+        """Library for a preset beam: continuous, or sampled (``dt``) with optional
+        anti-aliasing filters ``antialias=(cutoff_hz, order)``; ``eval_modes`` builds
+        the evaluation plant the same way with more modes."""
+        from ..models import add_antialiasing, discretize, preset
+
+        def build(nm: int) -> control.StateSpace:
+            s = preset(name, n_modes=nm).statespace()
+            if antialias is not None:
+                s = add_antialiasing(s, float(antialias[0]), int(antialias[1]))
+            return discretize(s, dt) if dt else s
+
+        ev = build(eval_modes) if eval_modes else None
+        return cls(build(n_modes), monitored, method, evaluation=ev, **kwargs)
+
+    def __repr__(self) -> str:
+        return (f"ControllerLibrary(method={self.method!r}, modes="
+                f"{[m.name for m in self._modes]}, plant_states={self.plant.nstates}, "
+                f"dt={self.dt})")

@@ -1,0 +1,33 @@
+"""Switching stability: dwell-time bound and common quadratic Lyapunov function."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftavc.controllers import ControllerLibrary, dwell_time
+from ftavc.controllers.switching import _cqlf
+
+
+def test_cqlf_known_cases():
+    # classic pair: each stable, but switching between them can diverge -> no CQLF
+    A1 = np.array([[-0.1, 1.0], [-10.0, -0.1]])
+    A2 = np.array([[-0.1, 10.0], [-1.0, -0.1]])
+    assert _cqlf([A1, A2], False, [])["status"] == "not proven"
+    dw = dwell_time([A1, A2], False)
+    assert dw["stable_modes"] and 0 < dw["dwell"] < np.inf
+    # symmetric negative definite pair: P = I works
+    B1, B2 = -np.eye(2), -np.diag([1.0, 3.0])
+    assert _cqlf([B1, B2], False, [])["status"] == "proven"
+    assert dwell_time([B1], False)["dwell"] == 0.0  # one mode: mu = 1
+
+
+def test_library_switching_report():
+    lib = ControllerLibrary.from_preset("m1", n_modes=3, monitored=(0, 1))
+    rep = lib.switching_stability()
+    assert rep["modes"] == ["none", "u1", "u2", "u1+u2"]
+    assert rep["cqlf"]["status"] in ("proven", "not proven")
+    assert rep["dwell_time"]["dwell"] > 0
+    libd = ControllerLibrary.from_preset("m1", n_modes=3, dt=1 / 2000, antialias=(600.0, 4))
+    repd = libd.switching_stability()
+    assert repd["dwell_time"]["unit"] == "samples"
+    assert repd["dwell_time"]["dwell_s"] == repd["dwell_time"]["dwell"] / 2000
