@@ -327,6 +327,14 @@ def calibrate_thresholds(
     -------
     ThresholdCalibration
         ``thresholds``, the empirical checks and a ``statement`` of the confidence.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> runs = [np.random.default_rng(s).standard_normal((60_000, 1)) for s in range(10)]
+    >>> cal = calibrate_thresholds(runs, 1e-3, false_alarm_rate_per_hour=36.0, n_bootstrap=0)
+    >>> bool(4.0 < cal.thresholds[0] < 5.0), cal.resolved
+    (True, False)
     """
     if (false_alarm_rate_per_hour is None) == (false_alarm_probability is None):
         raise ModelError("give exactly one of false_alarm_rate_per_hour, false_alarm_probability")

@@ -19,6 +19,8 @@ _EXPORTS = {
     "design_parity": "parity",
     "ParityGenerator": "parity",
     "ObserverLibrary": "parity",
+    "design_parity_space": "parity",
+    "ParitySpaceGenerator": "parity",
     # recursive least squares and parametric faults (issue 8)
     "ContinuousRLS": "rls",
     "DiscreteRLS": "rls",

@@ -475,6 +475,15 @@ def design_parity(
         ``dc_zeros="error"``; or the closed loop is unstable.
     ModelError
         Malformed arguments.
+
+    Examples
+    --------
+    >>> from ftavc.models import preset
+    >>> g = design_parity(preset("m1", n_modes=3).statespace(), [0, 1])
+    >>> g.monitor.input_labels, g.monitor.output_labels, g.decoupled
+    (['u1', 'u2', 'u3', 'd', 'y1', 'y2', 'y3'], ['f1', 'f2'], ['u3'])
+    >>> g.is_stable, g.zeros.size, bool(g.info["property_error"] < 1e-8)
+    (True, 3, True)
     """
     check_statespace(sys)
     if dc_zeros not in DC_ZERO_POLICIES:

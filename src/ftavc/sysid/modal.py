@@ -34,16 +34,21 @@ from .validation import h1_estimate
 __all__ = ["add_modes", "find_modes"]
 
 
-def _lscf(data: Dataset, band: tuple[float, float], na: int, nperseg: int) -> np.ndarray:
+def _h1_all(data: Dataset, nperseg: int) -> list[tuple[np.ndarray, ...]]:
+    out = []
+    for e in data.experiments:
+        if e.excited in data.input_labels:
+            j = list(data.input_labels).index(e.excited)
+            out.append(h1_estimate(e, j, data.rate_hz, nperseg))
+    return out
+
+
+def _lscf(h1s: list[tuple[np.ndarray, ...]], band: tuple[float, float], na: int) -> np.ndarray:
     """Continuous poles (rad/s) of the common denominator fitted on ``band`` (Hz)."""
     lo, hi = band
     D = np.zeros((na + 1, na + 1))
     nb = na + 1
-    for e in data.experiments:
-        if e.excited not in data.input_labels:
-            continue
-        j = list(data.input_labels).index(e.excited)
-        f, H, coh = h1_estimate(e, j, data.rate_hz, nperseg)
+    for f, H, coh in h1s:
         sel = (f >= lo) & (f <= hi)
         if sel.sum() < 2 * nb + 2:
             continue
@@ -84,10 +89,11 @@ def find_modes(data: Dataset, band: tuple[float, float] = (3.0, 40.0), ratio: fl
         nperseg = int(2 ** np.ceil(np.log2(data.rate_hz / (0.1 * lo * 0.05 * 2))))
         nperseg = min(nperseg, min(e.n_samples for e in data.experiments) // 2)
     found: list[dict[str, float]] = []
+    h1s = _h1_all(data, nperseg)
     f1 = lo
     while f1 < hi:
         f2 = min(f1 * ratio, hi * 1.2)
-        poles = _lscf(data, (f1, f2), 4, nperseg)
+        poles = _lscf(h1s, (f1, f2), 4)
         for p in poles:
             if p.imag <= 0:
                 continue
@@ -140,15 +146,15 @@ def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Da
             # fit the residues in the low band only (the simulation error elsewhere is
             # the main model's, not these modes')
             sos = sig.butter(4, lowpass_hz, fs=1 / dt, output="sos")
-            Phi = sig.sosfiltfilt(sos, Phi, axis=0)
-            err = sig.sosfiltfilt(sos, err, axis=0)
+            Phi = sig.sosfilt(sos, Phi, axis=0)  # the same causal filter on both sides
+            err = sig.sosfilt(sos, err, axis=0)
         cols.append(Phi)
         errs.append(err)
-    Phi = np.vstack(cols)
-    E = np.vstack(errs)
-    used = np.any(Phi != 0, axis=0)
+    used = np.zeros(2 * k * nu, bool)
+    for Phi in cols:
+        used |= np.any(Phi != 0, axis=0)
     theta = np.zeros((2 * k * nu, ny))
-    theta[used] = np.linalg.lstsq(Phi[:, used], E, rcond=None)[0]
+    theta[used] = _tsqr_lstsq([(Phi[:, used], E) for Phi, E in zip(cols, errs)])
     A = [np.asarray(sys.A)]
     Bs = [np.asarray(sys.B)]
     Cs = [np.asarray(sys.C)]

@@ -68,7 +68,7 @@ def _r(v, nd: int = 3):
 def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16, 20),
              select: str = "fit", val_fraction: float = 0.3, weighted: bool = True,
              method: str = "truncate", solver: str = "auto",
-             low_band: tuple[float, float] | None = None, refine: bool | None = None,
+             low_band: tuple[float, float] | None = (3.0, 70.0), refine: bool | None = None,
              arx_fit: ArxFit | None = None, progress: bool = False) -> IdentificationResult:
     """Identify a discrete state-space model of ``order`` states from ``data``.
 
@@ -93,10 +93,10 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
     low_band : (f_lo, f_hi) or None
         Band (Hz) searched for weak, lightly damped modes in the H1 estimates
         (:func:`ftavc.sysid.modal.find_modes`); those the reduced model lacks are added
-        as modal blocks (the main model then gets ``order - 2 k`` states). ``None``
-        switches this off (default). ``(3, 70)`` recovers the 6.5 / 26 / 58.6 Hz modes
-        of the laboratory beam at the price of fit % on the other paths (the main model
-        has fewer states): see ``docs/sysid.md``.
+        as modal blocks (the main model then gets ``order - 2 k`` states, and its
+        ``B, D, C`` are refitted, see ``refine``). Default ``(3, 70)``: recovers the
+        6.5 / 26 / 58.6 Hz modes of the laboratory beam. ``None`` switches it off
+        (faster; the 6.5 and 26 Hz modes are then missing): see ``docs/sysid.md``.
     refine : bool, optional
         Output-error refit of ``(B, D)`` and ``(C, D)`` of the selected model for fixed
         poles (:func:`ftavc.sysid.modal.refine_io`) on the estimation data. Default
@@ -313,7 +313,7 @@ def virtual_lab_model(pairs: Sequence[int] = (0, 2, 4), order: int = 36, seed: i
     setup = LabSetup(rate_hz=rate_hz)
     if quick:
         ds = run_experiment(seed=seed, duration=6.0, setup=setup)
-        res = identify(ds, order=order, arx_orders=(10,))
+        res = identify(ds, order=order, arx_orders=(10,), low_band=None)
     else:
         ds = run_experiment(seed=seed, duration=60.0, setup=setup)
         res = identify(ds, order=order)
