@@ -25,14 +25,14 @@ from ftavc.sysid import (
 def full():
     """The default laboratory (60 s x 7 experiments, 1 % sensor noise), order 36.
 
-    ``default``: the standard chain (ARX orders 12/16/20 by validation fit, input-weighted
-    balanced truncation); ``low``: the same ARX factorisation with the low-band mode
-    search (``low_band=(3, 70)``).
+    ``default``: ``identify`` with its defaults (ARX orders 12/16/20 by validation fit,
+    input-weighted balanced truncation, low-band mode search and refit); ``plain``: the
+    same ARX factorisation without the low-band search.
     """
     ds = run_experiment(seed=0, duration=60.0)
     default = identify(ds, order=36)
-    low = identify(ds, order=36, low_band=(3.0, 70.0), arx_fit=default.arx_fit)
-    return ds, default, low
+    plain = identify(ds, order=36, low_band=None, arx_fit=default.arx_fit)
+    return ds, default, plain
 
 
 def _true_first_nine():
@@ -52,8 +52,8 @@ def _peak_errors(res):
 
 @pytest.mark.slow
 def test_model_is_36_state_discrete_stable_with_feedthrough(full):
-    ds, default, low = full
-    for res in (default, low):
+    ds, default, plain = full
+    for res in (default, plain):
         m = res.model
         assert m.nstates == 36 and m.dt == pytest.approx(1 / 2500)
         assert list(m.input_labels) == ["d", "u1", "u2", "u3", "u4", "u5", "u6"]
@@ -64,49 +64,42 @@ def test_model_is_36_state_discrete_stable_with_feedthrough(full):
 
 
 @pytest.mark.slow
-def test_default_chain_fits_over_90_percent_on_every_disturbance_channel(full):
-    _, default, _ = full
-    assert np.all(_d_fit(default) >= 90.0), _d_fit(default)
-    assert np.all(default.validation["fit"] >= 90.0)  # every path, every experiment
+def test_fit_over_90_percent_on_every_disturbance_channel(full):
+    _, default, plain = full
+    for res in (default, plain):
+        assert np.all(_d_fit(res) >= 90.0), _d_fit(res)
+        assert np.all(res.validation["fit"] >= 90.0)  # every path, every experiment
 
 
 @pytest.mark.slow
-def test_default_chain_resonances_3_to_9_within_2_percent(full):
+def test_first_nine_resonances_within_2_percent(full):
     _, default, _ = full
     err = _peak_errors(default)
-    assert np.all(np.abs(err[2:]) < 2.0), err
-
-
-@pytest.mark.slow
-def test_low_band_search_puts_all_nine_resonances_within_2_percent(full):
-    _, _, low = full
-    err = _peak_errors(low)
     assert np.all(np.abs(err) < 2.0), err
-    assert {round(m["f_hz"]) for m in low.info["added_modes"]} >= {6, 26}
-    assert np.all(_d_fit(low) >= 80.0)  # the price: fewer states for the other dynamics
+    assert {round(m["f_hz"]) for m in default.info["added_modes"]} >= {6, 26}
+    assert default.info["refined"]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured trade-off: with 36 states either all nine "
-                   "peaks are within 2 % (low-band modes added, d-path fit 85-93 %) or every "
-                   "d-path fits >= 90 % (6.5/26 Hz modes dropped); see docs/notes/issue-7.md")
-def test_one_model_meets_both_peak_and_fit_targets(full):
-    _, default, low = full
-    ok = [np.all(np.abs(_peak_errors(r)) < 2.0) and np.all(_d_fit(r) >= 90.0)
-          for r in (default, low)]
-    assert any(ok)
+def test_without_low_band_search_the_weak_modes_are_lost(full):
+    # why the low-band search is the default: the plain chain keeps modes 3-9 (< 2 %)
+    # but its 36 states hold no resonance near 6.5 or 26 Hz
+    _, _, plain = full
+    err = _peak_errors(plain)
+    assert np.all(np.abs(err[2:]) < 2.0), err
+    assert np.all(np.abs(err[:2]) > 10.0), err
 
 
 @pytest.mark.slow
 def test_weighting_matters_plain_truncation_is_worse(full):
     ds, default, _ = full
     # the 120-state ARX (order 20) reduced to 36 states with and without the weight
-    kw = dict(order=36, arx_orders=(20,), arx_fit=default.arx_fit)
+    kw = dict(order=36, arx_orders=(20,), arx_fit=default.arx_fit, low_band=None)
     weighted = identify(ds, **kw)
-    plain = identify(ds, weighted=False, **kw)
-    assert weighted.info["weighted"] and not plain.info["weighted"]
+    unweighted = identify(ds, weighted=False, **kw)
+    assert weighted.info["weighted"] and not unweighted.info["weighted"]
     assert np.mean(weighted.validation["fit"]) > 95.0
-    assert np.mean(weighted.validation["fit"]) > np.mean(plain.validation["fit"]) + 10.0
+    assert np.mean(weighted.validation["fit"]) > np.mean(unweighted.validation["fit"]) + 10.0
 
 
 def test_quick_model_feeds_beard_jones_feedthrough_path():
@@ -149,7 +142,7 @@ def test_cli_experiment_and_identify(tmp_path):
     assert ds.n_inputs == 7 and ds.rate_hz == 2500.0 and ds.meta["seed"] == 5
     out = tmp_path / "id"
     assert main(["identify", str(data), "--order", "36", "--arx-orders", "10", "--out",
-                 str(out), "--no-progress"]) == 0
+                 str(out), "--no-progress", "--no-low-band"]) == 0
     fit = json.loads((out / "fit.json").read_text())
     assert fit["order"] == 36 and fit["stable"]
     assert len(fit["validation"]) == 7 and len(fit["resonances"]) == 9

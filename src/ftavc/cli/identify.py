@@ -25,8 +25,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--unweighted", action="store_true",
                    help="plain balanced truncation (no excitation weighting)")
     p.add_argument("--low-band", type=float, nargs=2, metavar=("F_LO", "F_HI"),
-                   help="search this band (Hz) for weak modes missing from the model and add "
-                   "them (e.g. 3 70; costs fit %% elsewhere, see docs/sysid.md)")
+                   default=[3.0, 70.0],
+                   help="band (Hz) searched for weak modes missing from the reduced model; "
+                   "found ones are added as modal blocks (default 3 70; see docs/sysid.md)")
+    p.add_argument("--no-low-band", action="store_true",
+                   help="skip the low-band mode search (faster; 6.5/26 Hz modes missing)")
     p.add_argument("--val-fraction", type=float, default=0.3, help="held-out tail fraction")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--no-figures", action="store_true")
@@ -42,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     print(ds.summary())
     res = identify(ds, order=args.order, arx_orders=args.arx_orders, select=args.select,
                    val_fraction=args.val_fraction, weighted=not args.unweighted,
-                   method=args.method, low_band=tuple(args.low_band) if args.low_band else None,
+                   method=args.method, low_band=None if args.no_low_band else tuple(args.low_band),
                    progress=not args.no_progress)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)

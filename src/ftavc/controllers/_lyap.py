@@ -64,6 +64,7 @@ class LyapunovPair:
         if discrete:
             T, Z = sla.schur(self.Ac, output="complex", check_finite=False)
             self.eigs = np.diag(T).copy()
+            self._Zr, self._Zi = Z.real.copy(), Z.imag.copy()
         else:
             T, Z = sla.schur(self.Ac, output="real", check_finite=False)
             self.eigs = schur_eigenvalues(T)
@@ -84,9 +85,16 @@ class LyapunovPair:
         Z, T = self.Z, self.T
         C = np.asarray(rhs, float)
         if self.discrete:
-            C = Z.conj().T @ C @ Z
-            Y = _stein_dual(T, C) if dual else _stein(T, C)
-            X = (Z @ Y @ Z.conj().T).real
+            # complex transforms done in real arithmetic (complex GEMM is ~10x slower
+            # here): Z^H C Z and Re(Z Y Z^H) with Z = Zr + i Zi
+            Zr, Zi = self._Zr, self._Zi
+            CZr, CZi = C @ Zr, C @ Zi
+            Cc = (Zr.T @ CZr + Zi.T @ CZi) + 1j * (Zr.T @ CZi - Zi.T @ CZr)
+            Y = _stein_dual(T, Cc) if dual else _stein(T, Cc)
+            Yr, Yi = Y.real, Y.imag
+            Wr = Zr @ Yr - Zi @ Yi
+            Wi = Zr @ Yi + Zi @ Yr
+            X = Wr @ Zr.T + Wi @ Zi.T
         else:
             C = Z.T @ C @ Z
             if dual:  # T^T Y + Y T = -C

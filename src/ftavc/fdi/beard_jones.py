@@ -764,6 +764,11 @@ def _analyze_model(
             "the DC gain G_F (the pencil's rank test missed them)"
         )
         near = np.abs(zeros - origin) <= max(mtol, 1e-6)
+    # the structural origin zeros are exact (G_F(origin) has the rank deficiency); snap
+    # their computed values (errors ~1e-6 on 38-state models, BLAS-thread dependent) so
+    # that the comparison with the single-fault zeros below cannot flip on rounding
+    if n_origin:
+        zeros = np.where(near, origin, zeros)
     fixed_cls = classify(zeros, discrete, mtol)
     fixed_cls = ["marginal" if (nr and c == "stable") else c for nr, c in zip(near, fixed_cls)]
     # zeros of each single fault, for Beard's mutual detectability; when the set has only
@@ -774,7 +779,10 @@ def _analyze_model(
         zeros_i = [invariant_zeros(As, Fs[:, [i]], Cs) for i in range(k)]
     for i in range(k):
         n_o = 0 if dc is None else _origin_zero_count(dc[0][:, [i]], dc[1][:, [i]], Cs)
-        have = int(np.sum(np.abs(zeros_i[i] - origin) <= max(mtol, 1e-6)))
+        near_i = np.abs(zeros_i[i] - origin) <= max(mtol, 1e-6)
+        if n_o:
+            zeros_i[i] = np.where(near_i, origin, zeros_i[i])
+        have = int(np.sum(near_i))
         if have < n_o:
             zeros_i[i] = np.sort_complex(
                 np.concatenate([zeros_i[i], np.full(n_o - have, origin, complex)])
