@@ -8,7 +8,8 @@ Data: the virtual laboratory with the six actuators excited in turn (``u1..u6``,
 * ``fit_arx`` (default solver: lag-correlation Gram + iterative refinement), and the
   QR solver (chunked CholeskyQR2 of the explicit regressor);
 * the whole ``identify`` chain (ARX, realisation, weighted reduction to 36 states,
-  validation simulation of every experiment);
+  validation simulation of every experiment), without and with the low-band mode
+  search + refit (the default);
 * the obvious alternatives, measured on a slice and extrapolated linearly in the number
   of samples (both are O(N)): a per-sample Python loop building the regressor followed
   by ``np.linalg.lstsq`` (what a popular ARX implementation does), and
@@ -70,12 +71,17 @@ def main() -> None:
         print(f"fit_arx (solver=qr, CholeskyQR2): {t_qr:.2f} s "
               f"(x{t_qr / t_fit:.1f}); max relative parameter difference {dif:.1e}")
 
-    t = time.perf_counter()
-    res = identify(ds, order=36, arx_orders=(n,))
-    t_id = time.perf_counter() - t
-    print(f"identify (ARX {n} -> 36 states, weighted BT, validation): {t_id:.2f} s; "
-          f"mean validation fit {np.mean(res.validation['fit']):.1f} %, "
-          f"min {np.min(res.validation['fit']):.1f} %")
+    for low in (None, (3.0, 70.0)):
+        t = time.perf_counter()
+        res = identify(ds, order=36, arx_orders=(n,), low_band=low)
+        t_run = time.perf_counter() - t
+        if low is None:
+            t_id = t_run
+        peaks = res.info.get("identified_resonances_hz", [])
+        print(f"identify (ARX {n} -> 36 states, weighted BT, validation, low_band={low}): "
+              f"{t_run:.2f} s; mean validation fit {np.mean(res.validation['fit']):.1f} %, "
+              f"min {np.min(res.validation['fit']):.1f} %; lowest peaks "
+              f"{', '.join(f'{f:.2f}' for f in peaks[:3])} Hz")
 
     # alternatives on a slice, extrapolated
     e = ds.experiments[0]
@@ -96,7 +102,8 @@ def main() -> None:
           f"x{t_lstsq / t_fit:.1f}")
     target = 10.0
     print(f"target <= {target:g} s for the identification: fit_arx {t_fit:.1f} s, "
-          f"identify {t_id:.1f} s -> {'met' if t_id <= target else 'NOT met'}")
+          f"identify (no low-band search) {t_id:.1f} s -> "
+          f"{'met' if t_id <= target else 'NOT met'}")
 
 
 if __name__ == "__main__":

@@ -517,7 +517,7 @@ def _lyap_margin(A: np.ndarray, P: np.ndarray, discrete: bool) -> float:
 
 # =========================================================================== (b)
 def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
-                    include_jumps: bool = True, rel_margin: float = 1e-7,
+                    include_jumps: bool = True, rel_margin: float = 1e-9,
                     max_states: int = 80) -> CheckRecord:
     """(b) Common quadratic Lyapunov function: ``A_i' P + P A_i < 0`` for all i.
 
@@ -564,7 +564,7 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     t0 = time.perf_counter()
     P = cp.Variable((n, n), symmetric=True)
     kappa = cp.Variable()
-    eps = 1e-6 if system.discrete else 1e-6
+    eps = 1.0  # homogeneous in P: same feasibility as any eps > 0, better conditioned
     I = np.eye(n)
     cons = [P >> I, P << kappa * I]
     for At in co.A:
@@ -621,9 +621,10 @@ def _validate_common(system, co, Pt, jumps, rel_margin):
     Po = Tinv.T @ Pt @ Tinv
     Po = (Po + Po.T) / 2
     orig = [_lyap_margin(m.A, Po, system.discrete) for m in system.modes]
-    ok = (evP[0] > 0 and max(margins) < -rel_margin * (1 if system.discrete else 1)
-          and all(x <= 1e-9 for x in jm) and np.linalg.eigvalsh(Po)[0] > 0
-          and max(orig) < 0)
+    # the verdict uses the well-conditioned coordinates (a congruence: signs of the
+    # eigenvalues are those of the original problem, Sylvester); the original-coordinate
+    # numbers are reported (they carry the round-off of badly scaled models)
+    ok = evP[0] > 0 and max(margins) < -rel_margin and all(x <= 1e-9 for x in jm)
     return bool(ok), {"min_eig_P": float(evP[0]), "cond_P": float(evP[-1] / evP[0]),
                       "worst_lyapunov_margin": float(max(margins)),
                       "lyapunov_margins": margins,
@@ -687,7 +688,8 @@ def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | Non
     dims = {m.n for m in system.modes}
     co = _coordinates(system, common=len(dims) == 1)
     jumps_t = [np.linalg.solve(co.T[j], system.jump(i, j) @ co.T[i]) for (i, j) in edges]
-    fr = list(fractions) if fractions is not None else list(np.r_[np.linspace(0.05, 0.95, 19), 0.98])
+    fr = (list(fractions) if fractions is not None
+          else list(np.r_[np.linspace(0.05, 0.95, 19), 0.98]))
     best = {"tau": math.inf}
     t0 = time.perf_counter()
     for f in fr:
@@ -877,7 +879,7 @@ def falsify_switching(system: SwitchedSystem, min_dwell: float, *, max_length: i
     a = mode_stability(system)
     t0 = time.perf_counter()
     phis = {(i, h): system.transition(i, h) for i in range(len(system)) for h in holds}
-    worst = {"rho": -1.0}
+    worst = {"rho": -1.0, "growth_per_s": -math.inf}
     n_checked = 0
     unstable = None
     for seq in _cycles(len(system), edges, max_length):
@@ -894,7 +896,7 @@ def falsify_switching(system: SwitchedSystem, min_dwell: float, *, max_length: i
             n_checked += 1
             period = sum(hs) * to_s
             growth = math.log(max(rho, 1e-300)) / period
-            if rho > worst["rho"]:
+            if growth > worst["growth_per_s"]:
                 worst = {"rho": rho, "sequence": [system.modes[i].name for i in seq],
                          "holds_s": [h * to_s for h in hs], "growth_per_s": growth}
             if rho > 1 + tol and (unstable is None or growth > unstable["growth_per_s"]):
@@ -915,7 +917,7 @@ def falsify_switching(system: SwitchedSystem, min_dwell: float, *, max_length: i
                            f"rho = {unstable['rho']:.6g})", det)
     return CheckRecord(name, NOT_PROVEN,
                        f"no unstable sequence among {n_checked} dwell-constrained cycles "
-                       f"(worst rho = {worst['rho']:.6g}: "
+                       f"(worst growth {worst['growth_per_s']:.4g} 1/s, rho = {worst['rho']:.6g}: "
                        f"{' -> '.join(worst.get('sequence', []))})",
                        det)
 

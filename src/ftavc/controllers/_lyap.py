@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.linalg.lapack import dtrsyl
+from scipy.linalg.lapack import dtrsyl, ztrtrs
 
 __all__ = ["LyapunovPair", "is_stable", "lyap_residual", "lyapunov", "schur_eigenvalues"]
 
@@ -121,7 +121,9 @@ def _stein(T: np.ndarray, C: np.ndarray) -> np.ndarray:
         rhs = -C[:, j]
         if j + 1 < n:
             rhs = rhs - W[:, j + 1:] @ Tc[j, j + 1:]
-        y = sla.solve_triangular(Tc[j, j] * T - eye, rhs, lower=False, check_finite=False)
+        y, info = ztrtrs(Tc[j, j] * T - eye, rhs, lower=0)
+        if info:
+            raise np.linalg.LinAlgError("singular Stein equation (eigenvalues with |z_i z_j| = 1)")
         Y[:, j] = y
         W[:, j] = T @ y
     return Y
@@ -138,7 +140,9 @@ def _stein_dual(T: np.ndarray, C: np.ndarray) -> np.ndarray:
         rhs = -C[:, j]
         if j:
             rhs = rhs - W[:, :j] @ T[:j, j]
-        y = sla.solve_triangular(T[j, j] * TH - eye, rhs, lower=True, check_finite=False)
+        y, info = ztrtrs(T[j, j] * TH - eye, rhs, lower=1)
+        if info:
+            raise np.linalg.LinAlgError("singular Stein equation (eigenvalues with |z_i z_j| = 1)")
         Y[:, j] = y
         W[:, j] = TH @ y
     return Y

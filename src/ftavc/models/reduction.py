@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import control
 import numpy as np
+import scipy.linalg as sla
 import slycot
 
 from .._validation import check_statespace, is_discrete
@@ -179,13 +180,22 @@ def balanced_reduction(
         )
     if method not in ("truncate", "residualize"):
         raise ModelError(f"method must be 'truncate' or 'residualize', got {method!r}")
+    # diagonal pre-scaling of the states (a similarity: Hankel singular values are
+    # unchanged in exact arithmetic); raw beam models have |C| ~ 1e14 with anti-aliasing
+    # filters and SLICOT's Gramians lose ~2 digits without it
+    _, (scale, _) = sla.matrix_balance(np.asarray(sys.A, float), permute=False, separate=True)
+    scaled = control.ss(
+        np.asarray(sys.A) * (1 / scale)[:, None] * scale[None, :],
+        np.asarray(sys.B) / scale[:, None], np.asarray(sys.C) * scale[None, :], sys.D, sys.dt,
+    )
     for eq in (("S", "N") if equilibrate else ("N",)):
-        A, B, C, D = (np.array(mat, dtype=float, order="F") for mat in (sys.A, sys.B, sys.C, sys.D))
+        A, B, C, D = (np.array(mat, dtype=float, order="F")
+                      for mat in (scaled.A, scaled.B, scaled.C, scaled.D))
         if method == "truncate":
             nr, Ar, Br, Cr, hsv = slycot.ab09ad(dico, "B", eq, n, m, p, A, B, C, nr=order)
             Dr = np.asarray(sys.D, float)
         else:
-            nr, Ar, Br, Cr, Dr, hsv = _spa(sys, order, eq, dico)
+            nr, Ar, Br, Cr, Dr, hsv = _spa(scaled, order, eq, dico)
         pr = np.linalg.eigvals(Ar[:nr, :nr])
         if np.all(np.abs(pr) < 1) if dico == "D" else np.all(pr.real < 0):
             break

@@ -11,6 +11,7 @@ See ``docs/sysid.md`` for a walk-through.
 from .arx import ArxFit, ArxModel, arx_regressor, fit_arx, order_table
 from .dataset import Dataset, Experiment, load_dataset, save_dataset
 from .lab import LabSetup, excitation_filter, run_experiment, true_plant
+from .modal import add_modes, find_modes, refine_io
 from .pipeline import IdentificationResult, identify, save_model, virtual_lab_model
 from .reduction import excitation_weight, weighted_balanced_reduction
 from .simulate import simulate
@@ -31,10 +32,12 @@ __all__ = [
     "Experiment",
     "IdentificationResult",
     "LabSetup",
+    "add_modes",
     "arx_regressor",
     "compare_resonances",
     "excitation_filter",
     "excitation_weight",
+    "find_modes",
     "fit_arx",
     "fit_percent",
     "frf_figure",
@@ -42,6 +45,7 @@ __all__ = [
     "identify",
     "load_dataset",
     "order_table",
+    "refine_io",
     "resonances",
     "run_experiment",
     "save_dataset",
