@@ -112,17 +112,18 @@ def identified(s: dict, ctx) -> SimpleNamespace:
     ``dataset`` and ``setup``.
     """
     idn = s["identification"]
-    key = design_key("identified", idn)
+    if idn["quick"]:
+        seconds, orders = idn["quick_seconds"], idn["quick_arx_orders"]
+    else:
+        seconds, orders = idn["seconds"] or 60.0, idn["arx_orders"] or [12, 16, 20]
+    effective = {k: v for k, v in idn.items() if not k.startswith("quick")}
+    key = design_key("identified", effective, seconds, orders)
 
     def make():
         sysid = need("ftavc.sysid", what="system identification (issue 7)")
         pipeline = need("ftavc.sysid.pipeline", what="system identification (issue 7)")
         setup = sysid.LabSetup(rate_hz=idn["rate_hz"], n_modes=idn["lab_modes"],
                                noise=idn["noise_fraction"])
-        if idn["quick"]:
-            seconds, orders = idn["quick_seconds"], idn["quick_arx_orders"]
-        else:
-            seconds, orders = idn["seconds"] or 60.0, idn["arx_orders"] or [12, 16, 20]
         ds = sysid.run_experiment(seed=idn["seed"], duration=seconds, setup=setup,
                                   progress=ctx.progress)
         res = sysid.identify(ds, order=idn["order"], arx_orders=orders, progress=ctx.progress)
