@@ -649,6 +649,24 @@ def _per_mode_lyapunov(A: np.ndarray, frac: float, discrete: bool):
     return (P + P.T) / 2, lam
 
 
+def _rates(mats, Ps, discrete: bool) -> list[float] | None:
+    """Exact decay rate of each ``V_i = x' P_i x`` along loop i (generalised eigenvalues):
+    continuous ``-lambda_max(A'P + PA, P)``; discrete ``-ln lambda_max(A'PA, P)``."""
+    out = []
+    for A, P in zip(mats, Ps):
+        P = (P + P.T) / 2
+        if np.linalg.eigvalsh(P)[0] <= 0:
+            return None
+        if discrete:
+            M = A.T @ P @ A
+            g = float(np.max(sla.eigh((M + M.T) / 2, P, eigvals_only=True)))
+            out.append(-math.log(g) if g > 0 else math.inf)
+        else:
+            M = A.T @ P + P @ A
+            out.append(-float(np.max(sla.eigh((M + M.T) / 2, P, eigvals_only=True))))
+    return out
+
+
 def _mu(Ps, jumps_t, edges):
     worst, arg = 1.0, None
     for (i, j), Jt in zip(edges, jumps_t):
@@ -662,7 +680,7 @@ def _mu(Ps, jumps_t, edges):
 
 def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | None = None,
                      common_P: np.ndarray | None = None, use_lmi: bool | None = None,
-                     lmi_max_states: int = 12) -> CheckRecord:
+                     lmi_max_vars: int = 60) -> CheckRecord:
     """(c) Guaranteed minimum dwell time (Hespanha-Morse / Liberzon, jumps included).
 
     Per loop ``i`` a quadratic ``V_i = x' P_i x`` with ``V_i' <= -lambda_i V_i``
@@ -675,9 +693,11 @@ def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | Non
     ``P_i`` is chosen to make the bound small: a family of shifted Lyapunov equations
     ``(A_i + lam/2 I)' P + P (A_i + lam/2 I) = -I`` in a common real modal basis, over
     a grid of decay fractions ``lam / (2 alpha_i)``; the CQLF (if given) as a
-    candidate; and, when cvxpy is available and the loops are small, an LMI
-    (bisection on ``mu`` for each decay rate: ``A_i' P_i + P_i A_i <= -lam P_i``,
-    ``J' P_j J <= mu P_i``). The smallest bound wins; the method is reported.
+    candidate; and, when cvxpy is available and ``use_lmi`` (default: only when the
+    loops have at most ``lmi_max_vars`` Lyapunov unknowns in all, sum of n(n+1)/2), an
+    LMI (bisection on ``mu`` for each of 5 decay rates: ``A_i' P_i + P_i A_i <= -lam
+    P_i``, ``J' P_j J <= mu P_i``; about 60 solves). The smallest validated bound wins;
+    the method is reported.
     """
     name = "dwell_time_bound"
     a = mode_stability(system)
@@ -692,41 +712,37 @@ def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | Non
           else list(np.r_[np.linspace(0.05, 0.95, 19), 0.98]))
     best = {"tau": math.inf}
     t0 = time.perf_counter()
-    for f in fr:
-        Ps, lams = [], []
-        for At in co.A:
-            P, lam = _per_mode_lyapunov(At, f, system.discrete)
-            Ps.append(P)
-            lams.append(lam)
-        lam0 = min(lams)
+    def consider(Ps, method, frac=None):
+        nonlocal best
+        rates = _rates(co.A, Ps, system.discrete)
+        if rates is None or min(rates) <= 0:
+            return
+        lam0 = min(rates)
         mu, arg = _mu(Ps, jumps_t, edges) if edges else (1.0, None)
         tau = math.log(mu) / lam0 if mu > 1 else 0.0
         if (tau, -lam0) < (best["tau"], -best.get("lambda0", 0.0)):
-            best = {"tau": tau, "mu": mu, "lambda0": lam0, "fraction": f, "arg": arg,
-                    "method": "shifted Lyapunov equations", "P": Ps}
+            best = {"tau": tau, "mu": mu, "lambda0": lam0, "fraction": frac, "arg": arg,
+                    "method": method, "P": Ps}
+
+    for f in fr:
+        consider([_per_mode_lyapunov(At, f, system.discrete)[0] for At in co.A],
+                 "shifted Lyapunov equations", f)
+    # modal energy: P_i = T_i^-T T_i^-1 (identity in loop i's own real modal basis, where
+    # A_i is block diagonal [[s, w], [-w, s]]: decays at the loop's full rate)
+    modal = []
+    for At in co.A:
+        Ti = _real_modal_basis(At)
+        Tinv = np.linalg.inv(Ti)
+        modal.append(Tinv.T @ Tinv)
+    consider(modal, "modal Lyapunov functions")
     if common_P is not None and len(dims) == 1:
         T = co.T[0]
         Pt = T.T @ common_P @ T
-        Ps = [Pt] * len(system)
-        rates = []
-        for At in co.A:
-            if system.discrete:
-                gev = sla.eigh(At.T @ Pt @ At, Pt, eigvals_only=True)
-                rates.append(-math.log(max(float(np.max(gev)), 1e-300)))
-            else:
-                M = At.T @ Pt + Pt @ At
-                rates.append(-float(np.max(sla.eigh((M + M.T) / 2, Pt, eigvals_only=True))))
-        lam0 = min(rates)
-        if lam0 > 0:
-            mu, arg = _mu(Ps, jumps_t, edges) if edges else (1.0, None)
-            tau = math.log(mu) / lam0 if mu > 1 else 0.0
-            if tau < best["tau"]:
-                best = {"tau": tau, "mu": mu, "lambda0": lam0, "fraction": None, "arg": arg,
-                        "method": "common Lyapunov function", "P": Ps}
+        consider([Pt] * len(system), "common Lyapunov function")
     lmi_note = None
-    n_max = max(dims)
+    n_vars = sum(m.n * (m.n + 1) // 2 for m in system.modes)
     if use_lmi is None:
-        use_lmi = cvxpy_available() and n_max <= lmi_max_states
+        use_lmi = cvxpy_available() and n_vars <= lmi_max_vars
     if use_lmi:
         if not cvxpy_available():
             lmi_note = "not checked: cvxpy missing"
@@ -787,17 +803,7 @@ def _dwell_lmi(system, co, jumps_t, edges, best, n_rates: int = 5, n_bisect: int
             continue
         Ps, _ = found
         # validate and recompute mu and the rates from the returned matrices
-        okrates = []
-        for At, P in zip(co.A, Ps):
-            if np.linalg.eigvalsh(P)[0] <= 0:
-                okrates = None
-                break
-            if system.discrete:
-                g = float(np.max(sla.eigh(At.T @ P @ At, P, eigvals_only=True)))
-                okrates.append(-math.log(g) if g > 0 else math.inf)
-            else:
-                M = At.T @ P + P @ At
-                okrates.append(-float(np.max(sla.eigh((M + M.T) / 2, P, eigvals_only=True))))
+        okrates = _rates(co.A, Ps, system.discrete)
         if okrates is None or min(okrates) <= 0:
             continue
         lam0 = min(okrates)
@@ -962,8 +968,8 @@ def check_switching_stability(plant, library=None, min_dwell: float | None = Non
                               scenario: str = "reconfiguration", dt: float | None = None,
                               controller_init: str = "reset", supervisor=None,
                               monitored: Sequence[int] | None = None, max_length: int = 4,
-                              solver: str | None = None,
-                              lmi_max_states: int = 80) -> SwitchingReport:
+                              solver: str | None = None, lmi_max_states: int = 80,
+                              dwell_lmi: bool | None = None) -> SwitchingReport:
     """Run checks (a)-(d) and compare the configured minimum dwell with the bound.
 
     Parameters
@@ -979,7 +985,10 @@ def check_switching_stability(plant, library=None, min_dwell: float | None = Non
     max_length : int
         Longest cycle of the falsification search.
     lmi_max_states : int
-        Largest loop for the CQLF LMI (the dwell LMI refinement is limited to 12).
+        Largest loop for the CQLF LMI (a 40-state beam takes minutes with Clarabel).
+    dwell_lmi : bool, optional
+        LMI refinement of the dwell bound (default: small problems only, see
+        :func:`dwell_time_bound`).
 
     Returns
     -------
@@ -1001,7 +1010,8 @@ def check_switching_stability(plant, library=None, min_dwell: float | None = Non
     check_positive(min_dwell, "min_dwell")
     a = mode_stability(system)
     b = common_lyapunov(system, solver=solver, max_states=lmi_max_states)
-    c = dwell_time_bound(system, common_P=b.data.get("P") if b.verdict == PROVEN else None)
+    c = dwell_time_bound(system, common_P=b.data.get("P") if b.verdict == PROVEN else None,
+                         use_lmi=dwell_lmi)
     d = falsify_switching(system, min_dwell, max_length=max_length)
     checks = {"a": a, "b": b, "c": c, "d": d}
     tau = c.details.get("tau_seconds")

@@ -219,6 +219,18 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
                                                    dt, inputs=y_labels, outputs=u_labels,
                                                    name=f"open_{m.name}")
         return lib, records
+    Lib = getattr(controllers, "ControllerLibrary", None)
+    iu0 = input_indices(model, "u")
+    has_du = bool(np.any(np.asarray(model.D, float)[:, iu0] != 0))
+    if Lib is not None and not (c["type"] == "sof" and has_du):
+        built = Lib(model, monitored, c["type"], Ws=c["sensor_weight"],
+                    Wm=c["modal_weight"] or None, R=c["control_weight"], X0=c["x0"],
+                    noise=c["noise_weight"])
+        for m in all_modes(monitored):
+            lib[m] = built[m]
+            records[m.name] = _short_record(built.record(m))
+        records["library"] = "ftavc.controllers.ControllerLibrary"
+        return lib, records
     if c["type"] == "h2":
         h2 = need("ftavc.controllers", "h2_controller", "H2 controller design (issue 3)")
         for m in all_modes(monitored):
@@ -248,7 +260,12 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
         sub = select_io(design_model, working, y_labels)
         Q = controllers.state_weight(sub, Ws=c["sensor_weight"],
                                      Wm=c["modal_weight"] or None)
-        res = controllers.output_feedback(sub, Q, c["control_weight"])
+        X0 = None
+        if c["x0"] == "disturbance":
+            Bd = np.asarray(design_model.B, float)[
+                :, input_indices(design_model, "d")]
+            X0 = Bd @ Bd.T
+        res = controllers.output_feedback(sub, Q, c["control_weight"], X0=X0)
         K = np.zeros((len(u_labels), len(y_labels)))
         for r, lab in enumerate(working):
             K[u_labels.index(lab)] = res.gain[r]
@@ -313,7 +330,7 @@ def _short_record(rec: Any) -> dict:
     if not isinstance(rec, dict):
         return {}
     keep = ("iterations", "converged", "rel_gradient", "cost", "stop_reason", "max_real_part",
-            "spectral_radius", "time_s", "h2_norm")
+            "spectral_radius", "time_s", "h2_norm", "method", "working")
     return {k: rec[k] for k in keep if k in rec}
 
 

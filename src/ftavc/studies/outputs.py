@@ -133,10 +133,15 @@ def run_figure(arrays: Mapping[str, Any], title: str, path: str | Path,
         if j < thr.size:
             ax[2].axhline(thr[j], color=colors[j % 6], ls="--", lw=0.8)
     ax[2].set_ylabel("continuous residual")
-    if r.size and np.all(np.isfinite(r)):
-        top = max(float(np.max(np.abs(r))), float(np.max(thr)) if thr.size else 0.0)
-        if top > 0 and top / max(float(np.max(thr)), 1e-300) > 50:
-            ax[2].set_yscale("symlog", linthresh=float(np.max(thr)))
+    if r.size and thr.size and np.all(np.isfinite(r)) and np.all(np.isfinite(thr)):
+        top = float(np.max(np.abs(r)))
+        low = float(np.min(thr))
+        if low > 0 and top / low > 10:  # keep every threshold crossing visible
+            if float(np.min(r)) >= 0:
+                ax[2].set_yscale("log")
+                ax[2].set_ylim(bottom=low / 30)
+            else:
+                ax[2].set_yscale("symlog", linthresh=low)
     ax[2].legend(ncol=max(1, len(names)), loc="upper left")
     pos = {c: i for i, c in enumerate(codes)}
     ax[3].step(t[sl], [pos.get(int(c), -1) for c in mode[sl]], where="post", color="k")

@@ -115,6 +115,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "modal_weight": Key("float", 0.0, "W_m of eq. 2-5", min=0.0),
         "control_weight": Key("float", 1.0, "R of eq. 2-5 / 3-6", min=0.0,
                               min_exclusive=True),
+        "x0": Key("str", "identity", "SOF initial-state covariance of the cost: identity "
+                  "(Levine-Athans) or the disturbance input's B_d B_d^T",
+                  choices=("identity", "disturbance")),
         "noise_weight": Key("float", 0.01, "H2: sensor-noise level in the generalized plant",
                             min=0.0),
         "sample_rate_hz": Key("float", 0.0, "sampled-data control rate (0 = continuous)",

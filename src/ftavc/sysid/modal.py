@@ -28,6 +28,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.signal as sig
 
+from ..exceptions import ModelError
 from .dataset import Dataset
 from .validation import h1_estimate
 
@@ -127,34 +128,38 @@ def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Da
     nu, ny = sys.ninputs, sys.noutputs
     if lowpass_hz is None:
         lowpass_hz = 1.5 * max(float(m["f_hz"]) for m in modes)
-    cols = []  # per experiment: regressors (N, 2 k nu)
-    errs = []
+    p = 2 * k * nu
+    blocks = []  # per experiment: (regressors of the excited inputs' columns, error, cols)
+    sos = None if lowpass_hz is None else sig.butter(4, lowpass_hz, fs=1 / dt, output="sos")
     for i, e in enumerate(data.experiments):
         n = e.n_samples if starts is None else int(starts[i])
         u = e.u[:n]
         err = e.y[:n] - simulate(sys, u)
-        Phi = np.zeros((n, 2 * k * nu))
-        for r, z in enumerate(zs):
-            for j in range(nu):
-                if not np.any(u[:, j]):
-                    continue
+        exc = [j for j in range(nu) if np.any(u[:, j])]
+        if not exc:
+            continue
+        idx = [2 * (r * nu + j) + q for r in range(k) for j in exc for q in (0, 1)]
+        Phi = np.empty((n, len(idx)))
+        c = 0
+        for z in zs:
+            for j in exc:
                 xi = sig.lfilter([0.0, 1.0], [1.0, -z], u[:, j].astype(complex))
-                c = 2 * (r * nu + j)
                 Phi[:, c] = xi.real
                 Phi[:, c + 1] = xi.imag
-        if lowpass_hz is not None:
+                c += 2
+        if sos is not None:
             # fit the residues in the low band only (the simulation error elsewhere is
-            # the main model's, not these modes')
-            sos = sig.butter(4, lowpass_hz, fs=1 / dt, output="sos")
-            Phi = sig.sosfilt(sos, Phi, axis=0)  # the same causal filter on both sides
+            # the main model's, not these modes'): the same causal filter on both sides
+            Phi = sig.sosfilt(sos, Phi, axis=0)
             err = sig.sosfilt(sos, err, axis=0)
-        cols.append(Phi)
-        errs.append(err)
-    used = np.zeros(2 * k * nu, bool)
-    for Phi in cols:
-        used |= np.any(Phi != 0, axis=0)
-    theta = np.zeros((2 * k * nu, ny))
-    theta[used] = _tsqr_lstsq([(Phi[:, used], E) for Phi, E in zip(cols, errs)])
+        blocks.append((Phi, err, np.array(idx)))
+    used = np.zeros(p, bool)
+    for Phi, _, idx in blocks:
+        used[idx[np.any(Phi != 0, axis=0)]] = True
+    theta = np.zeros((p, ny))
+    pos = np.cumsum(used) - 1  # column index among the used ones
+    theta[used] = _tsqr_lstsq([(Phi[:, used[idx]], E, pos[idx[used[idx]]])
+                               for Phi, E, idx in blocks], p=int(used.sum()))
     A = [np.asarray(sys.A)]
     Bs = [np.asarray(sys.B)]
     Cs = [np.asarray(sys.C)]
@@ -180,18 +185,31 @@ def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Da
     return out, {"added": added}
 
 
-def _tsqr_lstsq(blocks) -> np.ndarray:
+def _tsqr_lstsq(blocks, p: int | None = None) -> np.ndarray:
     """Least squares ``min ||R x - y||`` over row blocks ``(R_k, Y_k)``.
 
+    A block may be ``(R_k, Y_k, cols_k)``: ``R_k`` then holds only the columns
+    ``cols_k`` of the full ``p``-column regressor (the others are zero in those rows,
+    e.g. inputs not excited in that experiment).
     Column-equilibrated normal equations (BLAS-3 Gram matrix) with iterative
     refinement on explicitly computed residuals ``R^T (Y - R x)``, which converges to
     the least-squares solution while ``cond(R)^2 eps < 1``; otherwise a tall-skinny
     Householder QR of ``[R_k Y_k]`` blocks is used.
     """
-    blocks = [(R, Y.reshape(R.shape[0], -1)) for R, Y in blocks]
-    p = blocks[0][0].shape[1]
-    G = sum(R.T @ R for R, _ in blocks)
-    b = sum(R.T @ Y for R, Y in blocks)
+    full = []
+    for blk in blocks:
+        R, Y = blk[0], blk[1]
+        cols = blk[2] if len(blk) > 2 else np.arange(R.shape[1])
+        full.append((R, Y.reshape(R.shape[0], -1), np.asarray(cols, int)))
+    blocks = full
+    if p is None:
+        p = max(int(c.max()) + 1 for _, _, c in blocks)
+    nrhs = blocks[0][1].shape[1]
+    G = np.zeros((p, p))
+    b = np.zeros((p, nrhs))
+    for R, Y, c in blocks:
+        G[np.ix_(c, c)] += R.T @ R
+        b[c] += R.T @ Y
     d = np.sqrt(np.diag(G))
     d[d == 0] = 1.0
     try:
@@ -200,7 +218,11 @@ def _tsqr_lstsq(blocks) -> np.ndarray:
         if (sv[0] / sv[-1]) ** 2 * np.finfo(float).eps > 1e-3:
             raise np.linalg.LinAlgError
     except np.linalg.LinAlgError:
-        facs = [np.linalg.qr(np.hstack([R, Y]), mode="r") for R, Y in blocks]
+        facs = []
+        for R, Y, c in blocks:
+            Rf = np.zeros((R.shape[0], p))
+            Rf[:, c] = R
+            facs.append(np.linalg.qr(np.hstack([Rf, Y]), mode="r"))
         F = np.linalg.qr(np.vstack(facs), mode="r")
         return sla.solve_triangular(F[:p, :p], F[:p, p:], lower=False)
 
@@ -209,7 +231,9 @@ def _tsqr_lstsq(blocks) -> np.ndarray:
 
     x = solve(b)
     for _ in range(3):
-        r = sum(R.T @ (Y - R @ x) for R, Y in blocks)
+        r = np.zeros_like(b)
+        for R, Y, c in blocks:
+            r[c] += R.T @ (Y - R @ x[c])
         dx = solve(r)
         x = x + dx
         if np.linalg.norm(dx) <= 1e-13 * np.linalg.norm(x):
@@ -218,25 +242,41 @@ def _tsqr_lstsq(blocks) -> np.ndarray:
 
 
 def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | None = None,
-              input_labels: Sequence[str] | None = None) -> tuple[control.StateSpace,
-                                                                  dict[str, Any]]:
+              input_labels: Sequence[str] | None = None, method: str = "auto"
+              ) -> tuple[control.StateSpace, dict[str, Any]]:
     """Output-error refit of ``B, D`` then ``C, D`` for fixed poles (``A`` kept).
 
     For fixed ``A`` the simulated output is linear in ``(B, D)`` given ``C`` and in
     ``(C, D)`` given ``B``: each is one linear least-squares problem on the
     simulation error over the first ``starts[i]`` samples of every experiment (the
-    estimation data), solved by QR. The column ``j`` of ``B`` and ``D`` is fitted on
-    the experiments exciting input ``j``. Poles, hence resonance frequencies and
-    stability, are unchanged; the fit % (a simulation criterion) can only improve on
-    the data used.
-    """
-    from .simulate import simulate
+    estimation data). The column ``j`` of ``B`` and ``D`` is fitted on the experiments
+    exciting input ``j``. Poles, hence resonance frequencies and stability, are
+    unchanged; the fit % (a simulation criterion) can only improve on the data used.
 
+    The regressors are the responses to every state direction. ``method="modal"``
+    (used by ``"auto"`` when ``A`` has a well-conditioned eigenvector basis) computes
+    them as a filtering problem: in the real modal form ``A T = T A_r`` the responses
+    of all ``n`` directions to one input are the ``n / 2`` complex first-order
+    recursions ``eta+ = lambda eta + u_j`` (one pass over the data), the regressor
+    for ``B`` is then parametrised as ``B = T B_r`` (a bijection, so the least-squares
+    solution is the same), and the states for the ``C, D`` step are again one pass.
+    ``method="simulate"`` simulates the ``n`` state directions one by one (reference,
+    ``n`` times the cost). Both then solve the stacked problems by the
+    equilibrated normal equations with iterative refinement (QR fallback).
+    """
+    from .simulate import modal_input_gains, modal_responses, real_modal_form, simulate
+
+    if method not in ("auto", "modal", "simulate"):
+        raise ModelError(f"method must be 'auto', 'modal' or 'simulate', got {method!r}")
     A = np.asarray(sys.A, float)
     B = np.asarray(sys.B, float).copy()
     C = np.asarray(sys.C, float).copy()
     D = np.asarray(sys.D, float).copy()
     n, ny = A.shape[0], C.shape[0]
+    form = None if method == "simulate" else real_modal_form(A)
+    if method == "modal" and form is None:
+        raise ModelError("refine_io(method='modal'): A has no well-conditioned eigenvector "
+                         "basis (use method='simulate')")
     labels = list(input_labels or sys.input_labels)
     segs = []
     for i, e in enumerate(data.experiments):
@@ -244,42 +284,156 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
         segs.append((e.excited, e.u[:k], e.y[:k]))
     # (B, D) given (A, C), per excited input
     refit_cols = []
+    paths = []
     for j, lab in enumerate(labels):
-        blocks = []
+        parts = []  # (u_j (N, 1), target y - rest (N, ny))
         for exc, u, y in segs:
             if exc != lab or not np.any(u[:, j]):
                 continue
-            uj = u[:, j:j + 1]
-            N = u.shape[0]
-            R = np.empty((N, ny, n + ny))
-            # response of every state direction: (A, e_i, C, 0) driven by u_j
-            for i in range(n):
-                ei = np.zeros((n, 1))
-                ei[i] = 1.0
-                R[:, :, i] = simulate(control.ss(A, ei, C, np.zeros((ny, 1)), sys.dt), uj)
-            R[:, :, n:] = uj[:, :, None] * np.eye(ny)[None]
             others = np.delete(np.arange(B.shape[1]), j)
             rest = 0.0
             if others.size and np.any(u[:, others]):
                 rest = simulate(control.ss(A, B[:, others], C, D[:, others], sys.dt),
                                 u[:, others])
-            blocks.append((R.reshape(N * ny, n + ny), (y - rest).reshape(-1)))
-        if blocks:
-            th = _tsqr_lstsq(blocks)[:, 0]
+            parts.append((u[:, j:j + 1], y - rest))
+        if not parts:
+            continue
+        th = None
+        if form is not None:
+            th = _bd_modal(form, C, parts)
+        if th is not None:
+            B[:, j] = form.T @ th[:n]
+            paths.append("modal")
+        else:
+            th = _tsqr_lstsq([(_bd_regressor(A, C, uj, sys.dt), Y.reshape(-1))
+                              for uj, Y in parts])[:, 0]
             B[:, j] = th[:n]
-            D[:, j] = th[n:]
-            refit_cols.append(lab)
+            paths.append("simulate")
+        D[:, j] = th[n:]
+        refit_cols.append(lab)
     # (C, D) given (A, B): states by simulation
-    sx = control.ss(A, B, np.eye(n), np.zeros((n, B.shape[1])), sys.dt)
     used = np.zeros(n + B.shape[1], bool)
     used[:n] = True
     for _, u, _ in segs:
         used[n:] |= np.any(u != 0, axis=0)
-    blocks = [(np.hstack([simulate(sx, u), u])[:, used], y) for _, u, y in segs]
+    if form is not None:
+        G = modal_input_gains(form, B)
+    else:
+        sx = control.ss(A, B, np.eye(n), np.zeros((n, B.shape[1])), sys.dt)
+    blocks = []
+    for _, u, y in segs:
+        nz = np.flatnonzero(np.any(u != 0, axis=0))
+        if form is not None:
+            # modal states xi (x = T xi): regress on xi, C = C_xi T^-1 (a bijection)
+            Z = modal_responses(form, u, G, extra=nz.size)
+        else:
+            Z = np.empty((u.shape[0], n + nz.size))
+            Z[:, :n] = simulate(sx, u)
+        Z[:, n:] = u[:, nz]
+        blocks.append((Z, y, np.concatenate([np.arange(n), n + nz])))
+    pos = np.cumsum(used) - 1
     th = np.zeros((n + B.shape[1], ny))
-    th[used] = _tsqr_lstsq(blocks)
-    C = th[:n].T
+    th[used] = _tsqr_lstsq([(Z, y, pos[c]) for Z, y, c in blocks], p=int(used.sum()))
+    C = th[:n].T if form is None else th[:n].T @ form.Tinv
     D = th[n:].T
     out = control.ss(A, B, C, D, sys.dt, inputs=list(sys.input_labels),
                      outputs=list(sys.output_labels), name=sys.name)
-    return out, {"refit_inputs": refit_cols}
+    return out, {"refit_inputs": refit_cols, "bd_path": paths,
+                 "modal_cond": None if form is None else form.cond}
+
+
+def _bd_regressor(A, C, uj, dt) -> np.ndarray:
+    """Explicit (B, D) regressor (N ny, n + ny): one simulation per state direction."""
+    from .simulate import simulate
+
+    n, ny, N = A.shape[0], C.shape[0], uj.shape[0]
+    RT = np.zeros((n + ny, N, ny))  # transposed: contiguous rows
+    for i in range(n):
+        ei = np.zeros((n, 1))
+        ei[i] = 1.0
+        RT[i] = simulate(control.ss(A, ei, C, np.zeros((ny, 1)), dt), uj)
+    for a in range(ny):
+        RT[n + a, :, a] = uj[:, 0]
+    return RT.reshape(n + ny, N * ny).T
+
+
+def _bd_modal(form, C: np.ndarray, parts) -> np.ndarray | None:
+    """(B, D) column refit in modal coordinates without forming the regressor.
+
+    Parameters ``p`` (``B_j = T p``) and ``d`` (``D_j``). With ``xi`` (N, n) the modal
+    states driven by ``u_j`` through unit gains, the response to ``p`` is
+    ``y = (xi P(p)) (C T)^T`` where ``P(p)`` is block diagonal (``[[p_c, p_c+1],
+    [-p_c+1, p_c]]`` per pair, ``p_c`` per real pole). The normal equations
+    ``R^T R``, ``R^T Y`` of the (N ny)-row regressor are assembled exactly from the
+    small correlations ``xi^T xi``, ``xi^T u``, ``xi^T Y``, ``u^T u``, ``u^T Y``
+    (``O(N n^2)``, no ``N ny x n`` array), and solved like :func:`_tsqr_lstsq`:
+    equilibrated Cholesky with iterative refinement on explicit residuals
+    ``R^T (Y - R x)``. Returns ``None`` when ``cond^2 eps`` is too large (the caller
+    then forms the regressor and uses QR).
+    """
+    from .simulate import modal_responses
+
+    n = form.T.shape[0]
+    ny = C.shape[0]
+    CT = C @ form.T
+    # P(e_c) as (state s, output-state q, sign) entries, at most two per column c
+    S = np.zeros((n, 2), int)
+    Q = np.zeros((n, 2), int)
+    SG = np.zeros((n, 2))
+    for k, c in enumerate(form.cols):
+        if form.pair[k]:
+            S[c], Q[c], SG[c] = (c, c + 1), (c, c + 1), (1, 1)
+            S[c + 1], Q[c + 1], SG[c + 1] = (c, c + 1), (c + 1, c), (1, -1)
+        else:
+            S[c], Q[c], SG[c] = (c, c), (c, c), (1, 0)
+    W = CT.T @ CT
+    xis = [(modal_responses(form, uj), uj[:, 0], Y) for uj, Y in parts]
+    K = sum(x.T @ x for x, _, _ in xis)
+    ku = sum(x.T @ u for x, u, _ in xis)
+    uu = sum(u @ u for _, u, _ in xis)
+    G = np.zeros((n + ny, n + ny))
+    Wq = W[Q[:, :, None, None], Q[None, None, :, :]]
+    Kq = K[S[:, :, None, None], S[None, None, :, :]]
+    G[:n, :n] = np.einsum("ci,dj,cidj->cd", SG, SG, Wq * Kq)
+    cross = np.einsum("ci,aci,ci->ca", SG, CT[:, Q], ku[S])  # (n, ny)
+    G[:n, n:] = cross
+    G[n:, :n] = cross.T
+    G[n:, n:] = uu * np.eye(ny)
+
+    def rhs(E_list):
+        r = np.zeros(n + ny)
+        for (x, u, _), E in zip(xis, E_list):
+            Ky = x.T @ E  # (n, ny)
+            r[:n] += np.einsum("ci,aci,cia->c", SG, CT[:, Q], Ky[S])
+            r[n:] += u @ E
+        return r
+
+    def predict(th, x, u):
+        p, d = th[:n], th[n:]
+        P = np.zeros((n, n))
+        for c in range(n):
+            for i in range(2):
+                if SG[c, i]:
+                    P[S[c, i], Q[c, i]] += SG[c, i] * p[c]
+        return (x @ P) @ CT.T + np.outer(u, d)
+
+    dsc = np.sqrt(np.diag(G))
+    dsc[dsc == 0] = 1.0
+    try:
+        L = np.linalg.cholesky(G / np.outer(dsc, dsc))
+        sv = np.linalg.svd(L, compute_uv=False)
+    except np.linalg.LinAlgError:
+        return None
+    if (sv[0] / sv[-1]) ** 2 * np.finfo(float).eps > 1e-3:
+        return None
+
+    def solve(r):
+        return sla.cho_solve((L, True), r / dsc) / dsc
+
+    th = solve(rhs([Y for _, _, Y in xis]))
+    for _ in range(3):
+        dth = solve(rhs([Y - predict(th, x, u) for x, u, Y in xis]))
+        th = th + dth
+        if np.linalg.norm(dth) <= 1e-13 * np.linalg.norm(th):
+            break
+    return th

@@ -9,11 +9,23 @@ matrix ``T`` of the Markov parameters ``D, CB, CAB, ...``, evaluated for all blo
 one matrix product each (BLAS-3). The result equals the per-sample recursion to
 rounding error (checked in the tests) at a fraction of the cost of a Python loop
 over samples (about 6x faster for the 84-state laboratory plant).
+
+``method="modal"`` diagonalises ``A`` instead (real modal form ``A T = T Lambda_r``,
+2 x 2 rotation blocks for complex pairs): every complex pair is one complex first-order
+recursion ``eta+ = lambda eta + g u`` (a numba loop over samples, all poles at once),
+``O(N n nu)``; it needs ``A`` diagonalisable with a well-conditioned eigenvector basis (identified
+36-state models; the lifted method is used otherwise). As a plain simulator it is slower
+than the BLAS-3 lifted method, but the same modal recursions give the state responses
+to *every* state direction at once, which is what the fixed-pole refits of ``B, D`` /
+``C, D`` (:func:`ftavc.sysid.refine_io`) need: one pass instead of ``n`` simulations.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import control
+import numba
 import numpy as np
 
 from .._validation import check_statespace, is_discrete
@@ -22,8 +34,137 @@ from ..exceptions import ModelError
 __all__ = ["simulate"]
 
 
+@dataclass(frozen=True)
+class RealModalForm:
+    """``A T = T A_r`` with ``A_r`` block diagonal: real poles and 2 x 2 rotation blocks.
+
+    ``lam`` (m,) holds one pole per block (the one with positive imaginary part for a
+    pair), ``cols`` (m,) the first state (column of ``T``) of every block and ``pair``
+    (m,) whether the block is a complex pair (two states ``cols[k], cols[k] + 1``). In
+    the modal coordinates ``xi = T^-1 x`` a pair's states are ``(Re eta, Im eta)`` of the
+    complex recursion ``eta+ = lam eta + (g_c + i g_{c+1}) u`` with ``g = T^-1 B``.
+    """
+
+    T: np.ndarray
+    Tinv: np.ndarray
+    lam: np.ndarray
+    cols: np.ndarray
+    pair: np.ndarray
+    cond: float
+
+
+def real_modal_form(A: np.ndarray, cond_max: float = 1e8) -> RealModalForm | None:
+    """Real modal form of ``A`` (see :class:`RealModalForm`), or ``None`` when ``A`` is
+    not diagonalisable with an eigenvector basis of condition below ``cond_max`` (or the
+    check ``||A T - T A_r|| <= 1e-10 ||A|| ||T||`` fails)."""
+    A = np.asarray(A, float)
+    n = A.shape[0]
+    if n == 0:
+        return None
+    lam, V = np.linalg.eig(A)
+    if not np.all(np.isfinite(lam)):
+        return None
+    T = np.empty((n, n))
+    Ar = np.zeros((n, n))
+    lams, cols, pair = [], [], []
+    i = 0
+    while i < n:
+        v = V[:, i] / np.linalg.norm(V[:, i])
+        if lam[i].imag == 0:
+            T[:, i] = v.real
+            Ar[i, i] = lam[i].real
+            lams.append(complex(lam[i].real))
+            cols.append(i)
+            pair.append(False)
+            i += 1
+            continue
+        if i + 1 >= n or lam[i].imag < 0 or lam[i + 1] != np.conj(lam[i]):
+            return None  # not LAPACK's pair layout (should not happen)
+        a, b = lam[i].real, lam[i].imag
+        T[:, i] = 2 * v.real
+        T[:, i + 1] = -2 * v.imag
+        Ar[i:i + 2, i:i + 2] = [[a, -b], [b, a]]
+        lams.append(complex(lam[i]))
+        cols.append(i)
+        pair.append(True)
+        i += 2
+    try:
+        sv = np.linalg.svd(T, compute_uv=False)
+    except np.linalg.LinAlgError:
+        return None
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
+    if not cond < cond_max:
+        return None
+    res = np.linalg.norm(A @ T - T @ Ar)
+    if res > 1e-10 * np.linalg.norm(A) * np.linalg.norm(T):
+        return None
+    return RealModalForm(T, np.linalg.inv(T), np.array(lams), np.array(cols, int),
+                         np.array(pair, bool), cond)
+
+
+@numba.njit(cache=True, nogil=True)
+def _modal_kernel(lr, li, cols, pair, u, Gr, Gi, out):  # pragma: no cover - compiled
+    """Modal states ``xi[t]`` (N, n) (before the update) from rest.
+
+    Block ``k``: ``eta+ = lam_k eta + u[t] @ G[:, k]``; a pair stores ``(Re eta, Im eta)``
+    in columns ``cols[k], cols[k] + 1``, a real pole ``eta`` in ``cols[k]``. Real
+    arithmetic (numba's complex product carries C99 inf/nan handling, several times
+    slower)."""
+    N, nu = u.shape
+    m = lr.shape[0]
+    xr = np.zeros(m)
+    xi = np.zeros(m)
+    for t in range(N):
+        for k in range(m):
+            a = xr[k]
+            b = xi[k]
+            c = cols[k]
+            out[t, c] = a
+            if pair[k]:
+                out[t, c + 1] = b
+            vr = 0.0
+            vi = 0.0
+            for j in range(nu):
+                vr += u[t, j] * Gr[j, k]
+                vi += u[t, j] * Gi[j, k]
+            xr[k] = lr[k] * a - li[k] * b + vr
+            xi[k] = lr[k] * b + li[k] * a + vi
+
+
+def modal_responses(form: RealModalForm, u: np.ndarray, G: np.ndarray | None = None,
+                    extra: int = 0) -> np.ndarray:
+    """Real modal states ``xi`` (N, n) driven by ``u`` (N, nu) through block gains ``G``.
+
+    ``G`` (nu, m) complex (:func:`modal_input_gains`); default ones: every block driven
+    by the single column of ``u`` (a pair's states are then ``Re, Im`` of
+    ``u / (z - lambda)``, the responses to the state direction ``T e_c``). With
+    ``extra > 0`` the array has ``extra`` more (uninitialised) columns for the caller."""
+    u = np.asarray(u, float)
+    if u.ndim == 1:
+        u = u.reshape(-1, 1)
+    m = form.lam.size
+    if G is None:
+        G = np.ones((u.shape[1], m), complex)
+    G = np.asarray(G, complex)
+    used = np.flatnonzero(np.any(u != 0, axis=0))  # experiments excite one input
+    u, G = np.ascontiguousarray(u[:, used]), G[used]
+    out = np.empty((u.shape[0], form.T.shape[0] + int(extra)))
+    _modal_kernel(form.lam.real.copy(), form.lam.imag.copy(), form.cols, form.pair, u,
+                  np.ascontiguousarray(G.real), np.ascontiguousarray(G.imag), out)
+    return out
+
+
+def modal_input_gains(form: RealModalForm, B: np.ndarray) -> np.ndarray:
+    """Complex block input gains ``G`` (nu, m) of ``B`` in the modal coordinates."""
+    g = form.Tinv @ np.asarray(B, float)  # (n, nu)
+    G = g[form.cols].astype(complex)
+    pc = form.cols[form.pair]
+    G[form.pair] += 1j * g[pc + 1]
+    return G.T
+
+
 def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = None,
-             method: str = "lifted", block: int = 64) -> np.ndarray:
+             method: str = "lifted", block: int = 32) -> np.ndarray:
     """Response ``y`` (N, ny) of a discrete model to inputs ``u`` (N, nu) from ``x0`` (zero).
 
     Parameters
@@ -32,9 +173,13 @@ def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = Non
         Discrete-time model.
     u : array (N, nu)
     x0 : array (n,), optional
-    method : {"lifted", "loop"}
-        ``lifted`` (default) is the block method of the module docstring; ``loop`` steps
-        the recursion sample by sample in Python (reference).
+    method : {"lifted", "modal", "loop"}
+        ``lifted`` (default) is the block method of the module docstring; ``modal`` the
+        diagonal recursions (falls back to ``lifted`` when ``A`` has no well-conditioned
+        eigenvector basis, or ``x0`` is given; about 2-3x slower than ``lifted`` for a
+        36-state model with 7 inputs, since ``lifted`` runs in BLAS-3, but it gives the
+        state responses per mode); ``loop`` steps the recursion sample by sample in
+        Python (reference).
     block : int
         Block length ``L`` of the lifted method.
     """
@@ -58,8 +203,15 @@ def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = Non
             X[k] = x
             x = A @ x + G[k]
         return X @ C.T + u @ D.T
-    if method != "lifted":
-        raise ModelError(f"method must be 'lifted' or 'loop', got {method!r}")
+    if method not in ("lifted", "modal"):
+        raise ModelError(f"method must be 'lifted', 'modal' or 'loop', got {method!r}")
+    if method == "modal" and x0 is not None and np.any(x0):
+        method = "lifted"
+    if method == "modal":
+        form = real_modal_form(A, cond_max=1e6)
+        if form is not None:
+            xi = modal_responses(form, u, modal_input_gains(form, B))
+            return xi @ (C @ form.T).T + u @ D.T
     L = int(max(1, min(block, N)))
     nb = -(-N // L)
     up = np.zeros((nb * L, nu))

@@ -82,9 +82,23 @@ def h1_estimate(exp: Experiment, input_index: int, rate_hz: float, nperseg: int 
     if np.allclose(u, 0):
         raise ModelError(f"input {input_index} is not excited in this experiment")
     nper = int(min(nperseg, exp.n_samples))
-    f, Suu = sig.welch(u, fs=rate_hz, nperseg=nper)
-    _, Syy = sig.welch(exp.y, fs=rate_hz, nperseg=nper, axis=0)
-    _, Suy = sig.csd(u[:, None], exp.y, fs=rate_hz, nperseg=nper, axis=0)
+    # Welch averaging as scipy.signal.welch / csd (Hann window, 50 % overlap, constant
+    # detrend per segment), but one FFT per channel and segment shared by S_uu, S_yy and
+    # S_uy (scipy's csd and welch would transform u and y three times). The density
+    # scaling cancels in H1 and the coherence.
+    step = nper - nper // 2
+    x = np.column_stack([u, exp.y])  # (N, 1 + ny)
+    frames = np.lib.stride_tricks.sliding_window_view(x, nper, axis=0)[::step]
+    win = sig.get_window("hann", nper)
+    f = np.fft.rfftfreq(nper, 1 / rate_hz)
+    X = np.empty((frames.shape[0], x.shape[1], f.size), complex)
+    for i in range(frames.shape[0]):  # per segment: bounded memory
+        seg = frames[i]
+        X[i] = np.fft.rfft((seg - seg.mean(axis=1, keepdims=True)) * win, axis=1)
+    U = X[:, 0]
+    Suu = np.mean(np.abs(U) ** 2, axis=0)  # (nf,)
+    Syy = np.mean(np.abs(X[:, 1:]) ** 2, axis=0).T  # (nf, ny)
+    Suy = np.mean(np.conj(U)[:, None, :] * X[:, 1:], axis=0).T
     H = Suy / Suu[:, None]
     coh = np.abs(Suy) ** 2 / (Suu[:, None] * Syy)
     return f, H, coh
