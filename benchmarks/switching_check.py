@@ -83,12 +83,13 @@ def main() -> None:
         for init in ("keep", "bumpless"):
             s2 = closed_loop_modes(P, lib, "reconfiguration", controller_init=init)
             c2 = dwell_time_bound(s2, use_lmi=False)
-            print(f"  controller_init={init!r}: bound {c2.details['tau_seconds'] * 1e3:.1f} ms "
-                  "(static gains: no controller state, same as reset)")
+            print(f"  controller_init={init!r}: per-mode bound (no CQLF) "
+                  f"{c2.details['tau_seconds'] * 1e3:.1f} ms (static gains: no controller "
+                  "state, same as reset)")
         s_all = closed_loop_modes(P, lib, "all")
         c_all = dwell_time_bound(s_all, use_lmi=False)
         d_all = falsify_switching(s_all, sup.debounce, max_length=3)
-        print(f"  scenario 'all' ({len(s_all)} loops, wrong isolation too): bound "
+        print(f"  scenario 'all' ({len(s_all)} loops, wrong isolation too): per-mode bound "
               f"{c_all.details['tau_seconds'] * 1e3:.1f} ms; falsification: {d_all.message}")
         bad = smallest_falsified_free_dwell(system, max(tau, 1e-3))
         print(f"  largest dwell with an unstable sequence found (grid to the bound): {bad}")

@@ -7,9 +7,15 @@ Data: the virtual laboratory with the six actuators excited in turn (``u1..u6``,
 
 * ``fit_arx`` (default solver: lag-correlation Gram + iterative refinement), and the
   QR solver (chunked CholeskyQR2 of the explicit regressor);
-* the whole ``identify`` chain (ARX, realisation, weighted reduction to 36 states,
-  validation simulation of every experiment), without and with the low-band mode
-  search + refit (the default);
+* the **full default** ``identify(ds, order=36)`` (ARX orders 12/16/20 from one
+  factorisation, realisation, weighted reduction to 36 states, low-band mode search,
+  modal blocks added, fixed-pole refit of ``B, D`` and ``C, D``, validation simulation
+  of every experiment for every candidate) - the number the <= 10 s target is about;
+* ``identify`` with one ARX order (12), with and without the low-band search + refit;
+* the fixed-pole refit ``refine_io`` as a filtering problem (default: modal
+  recursions, normal equations from small correlations) against the previous
+  implementation (one simulation per state direction, explicit ``N ny x (n + ny)``
+  regressor), on the same model;
 * the obvious alternatives, measured on a slice and extrapolated linearly in the number
   of samples (both are O(N)): a per-sample Python loop building the regressor followed
   by ``np.linalg.lstsq`` (what a popular ARX implementation does), and
@@ -27,7 +33,7 @@ import time
 
 import numpy as np
 
-from ftavc.sysid import arx_regressor, fit_arx, identify, run_experiment
+from ftavc.sysid import arx_regressor, fit_arx, identify, refine_io, run_experiment
 
 
 def loop_regressor(u, y, n):
@@ -71,17 +77,42 @@ def main() -> None:
         print(f"fit_arx (solver=qr, CholeskyQR2): {t_qr:.2f} s "
               f"(x{t_qr / t_fit:.1f}); max relative parameter difference {dif:.1e}")
 
+    t = time.perf_counter()
+    res = identify(ds, order=36)
+    t_full = time.perf_counter() - t
+    peaks = res.info.get("identified_resonances_hz", [])
+    print(f"identify(ds, order=36) FULL DEFAULT (ARX {'/'.join(map(str, (12, 16, 20)))}, "
+          f"low band + refit, ARX {res.info['arx_order']} chosen): {t_full:.2f} s "
+          f"(ARX fit {res.info['time_arx_s']:.2f} s); mean validation fit "
+          f"{np.mean(res.validation['fit']):.1f} %, min {np.min(res.validation['fit']):.1f} %; "
+          f"lowest peaks {', '.join(f'{f:.2f}' for f in peaks[:3])} Hz")
+    times = {}
     for low in (None, (3.0, 70.0)):
         t = time.perf_counter()
-        res = identify(ds, order=36, arx_orders=(n,), low_band=low)
-        t_run = time.perf_counter() - t
-        if low is None:
-            t_id = t_run
-        peaks = res.info.get("identified_resonances_hz", [])
-        print(f"identify (ARX {n} -> 36 states, weighted BT, validation, low_band={low}): "
-              f"{t_run:.2f} s; mean validation fit {np.mean(res.validation['fit']):.1f} %, "
-              f"min {np.min(res.validation['fit']):.1f} %; lowest peaks "
-              f"{', '.join(f'{f:.2f}' for f in peaks[:3])} Hz")
+        r1 = identify(ds, order=36, arx_orders=(n,), low_band=low)
+        times[low] = time.perf_counter() - t
+        peaks = r1.info.get("identified_resonances_hz", [])
+        print(f"identify (ARX {n} only, low_band={low}): {times[low]:.2f} s "
+              f"(x{times[low] / t_full:.2f} of the full default); mean validation fit "
+              f"{np.mean(r1.validation['fit']):.1f} %, min {np.min(r1.validation['fit']):.1f} %;"
+              f" lowest peaks {', '.join(f'{f:.2f}' for f in peaks[:3])} Hz")
+    t_id = times[None]
+
+    # the refit step: filtering formulation vs one simulation per state direction
+    pre = identify(ds, order=36, arx_orders=(n,), refine=False)
+    est, _ = ds.split(0.7)
+    t = time.perf_counter()
+    fast, finfo = refine_io(pre.model, est)
+    t_fast = time.perf_counter() - t
+    t = time.perf_counter()
+    slow, _ = refine_io(pre.model, est, method="simulate")
+    t_slow = time.perf_counter() - t
+    dif = max(float(np.abs(np.asarray(getattr(fast, M)) - np.asarray(getattr(slow, M))).max()
+                    / np.abs(np.asarray(getattr(slow, M))).max()) for M in "BCD")
+    print(f"refine_io (36 states, {est.n_samples} estimation samples): modal/filtering "
+          f"{t_fast:.2f} s vs per-direction simulation {t_slow:.2f} s (x{t_slow / t_fast:.1f}); "
+          f"max relative difference of B, C, D {dif:.1e}; path {finfo['bd_path'][0]}, "
+          f"eigenvector basis cond {finfo['modal_cond']:.3g}")
 
     # alternatives on a slice, extrapolated
     e = ds.experiments[0]
@@ -101,9 +132,10 @@ def main() -> None:
           f"~{t_lstsq:.1f} s (extrapolated; needs {ds.n_samples * p * 8 / 1e9:.1f} GB) -> "
           f"x{t_lstsq / t_fit:.1f}")
     target = 10.0
-    print(f"target <= {target:g} s for the identification: fit_arx {t_fit:.1f} s, "
-          f"identify (no low-band search) {t_id:.1f} s -> "
-          f"{'met' if t_id <= target else 'NOT met'}")
+    print(f"target <= {target:g} s for the identification: full default identify "
+          f"{t_full:.1f} s -> {'met' if t_full <= target else 'NOT met'} "
+          f"(fit_arx {t_fit:.1f} s, identify without the low-band search {t_id:.1f} s); "
+          f"load average now {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

@@ -289,9 +289,9 @@ def test_beam_sof_library(n_modes):
     a, b, c, d = (rep.checks[k] for k in "abcd")
     assert a.verdict == "proven"
     tau = c.details["tau_seconds"]
-    assert c.verdict == "proven" and 0 < tau < 10.0
+    assert c.verdict == "proven" and 0 <= tau < 10.0
     # consistency: no periodic sequence at the guaranteed dwell may be unstable
-    assert falsify_switching(rep.system, tau, max_length=3).verdict != "unstable"
+    assert falsify_switching(rep.system, max(tau, 1e-3), max_length=3).verdict != "unstable"
     assert d.verdict in ("not proven", "unstable")
     if b.verdict == "proven":  # validate the CQLF independently (original coordinates)
         Pm = b.data["P"]
@@ -300,6 +300,8 @@ def test_beam_sof_library(n_modes):
             L = m.A.T @ Pm + Pm @ m.A
             assert np.max(np.linalg.eigvalsh((L + L.T) / 2)) < 0
         assert rep.verdict == "proven"
+        assert b.details["common_decay_rate_per_s"] > 0
+        assert tau == 0.0  # CQLF and identity jumps (static gains)
     elif n_modes == 20:
         assert b.verdict.startswith("not checked")
         assert rep.verdict == ("proven" if sup.debounce >= tau else "not proven")
@@ -307,3 +309,31 @@ def test_beam_sof_library(n_modes):
     json.dumps(s)
     assert s["checks"]["c"]["tau_seconds"] == pytest.approx(tau)
     assert "switching stability" in rep.report()
+
+
+def test_sampled_data_loops_match_simulator_and_run_discrete_checks():
+    from ftavc.controllers import static_controller
+    from ftavc.simulation import Simulator
+
+    P = _beam(3)
+    dt = 2e-4
+    lib = {}
+    for m in all_modes((0, 1)):
+        K = 0.2 * np.eye(3)
+        K[list(m.failed)] = 0.0
+        lib[m] = static_controller(K, dt)
+    S = closed_loop_modes(P, lib)
+    assert S.discrete and S.dt == dt
+    sim = Simulator(P, lib, None, None)
+    for lm in S.modes:
+        g = tuple(0.0 if i in lm.plant_mode.failed else 1.0 for i in range(3))
+        cfg = sim.config(lm.controller_mode, 0, g, (1.0,) * 3, (0.0,) * 3, (0,))
+        assert np.allclose(cfg.Phi, lm.A, rtol=0, atol=1e-13)
+    rep = check_switching_stability(S, min_dwell=0.002)
+    assert rep.checks["a"].verdict == "proven"
+    c = rep.checks["c"]
+    # discrete bound: counted in samples of dt
+    assert c.details["tau_samples"] is not None
+    assert c.details["tau_seconds"] == pytest.approx(c.details["tau_samples"] * dt)
+    assert rep.checks["d"].details["holds_s"][0] == pytest.approx(0.002)
+    json.dumps(rep.summary())

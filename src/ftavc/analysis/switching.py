@@ -518,7 +518,7 @@ def _lyap_margin(A: np.ndarray, P: np.ndarray, discrete: bool) -> float:
 # =========================================================================== (b)
 def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
                     include_jumps: bool = True, rel_margin: float = 1e-9,
-                    max_states: int = 80) -> CheckRecord:
+                    max_states: int = 80, decay_max_states: int = 12) -> CheckRecord:
     """(b) Common quadratic Lyapunov function: ``A_i' P + P A_i < 0`` for all i.
 
     Discrete: ``A_i' P A_i - P < 0``. With non-identity jump maps the condition
@@ -528,6 +528,11 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     ``A_i' P + P A_i <= -eps I``, minimise ``kappa``. Any returned ``P`` is validated
     independently (numpy eigenvalues of ``P`` and of every Lyapunov matrix, in the
     original coordinates too); the solver's status alone is never trusted.
+
+    For continuous loops of at most ``decay_max_states`` states the found P is then
+    improved to (nearly) the largest common decay rate ``alpha`` (bisection on the GEVP
+    ``A_i' P + P A_i <= -2 alpha P``), reported as ``common_decay_rate_per_s`` (the
+    guaranteed decay of ``V`` under arbitrary switching).
 
     Verdict: "proven" (validated CQLF: stable under arbitrary switching, jumps
     included), "unstable" (a loop itself is unstable), "not proven" (infeasible, or a P
@@ -583,16 +588,60 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     Pt = (P.value + P.value.T) / 2
     ok, val = _validate_common(system, co, Pt, jumps, rel_margin)
     det.update(val)
+    if ok and n <= decay_max_states and not system.discrete:
+        Pd, alpha = _max_common_decay(co, jumps, Pt, solver, system.discrete)
+        if Pd is not None:
+            Pt = Pd
+            ok, val = _validate_common(system, co, Pt, jumps, rel_margin)
+            det.update(val)
     if ok:
+        rate = _rates(co.A, [Pt] * len(co.A), system.discrete)
+        det["common_decay_rate_per_s"] = min(rate) * (1.0 / system.dt if system.discrete
+                                                       else co.scale)
         Porig = Tinv.T @ Pt @ Tinv
         Porig = (Porig + Porig.T) / 2
         return CheckRecord(name, PROVEN,
-                           f"CQLF found and validated (worst relative Lyapunov margin "
-                           f"{val['worst_lyapunov_margin']:.3g}, cond(P) {val['cond_P']:.3g})",
+                           f"CQLF found and validated (V decays >= "
+                           f"{det['common_decay_rate_per_s']:.4g} 1/s under any switching; "
+                           f"cond(P) {val['cond_P']:.3g})",
                            det, {"P": Porig, "P_scaled": Pt, "T": T})
     return CheckRecord(name, NOT_PROVEN,
                        f"solver returned P ({status}) but it fails validation: "
                        f"worst margin {val['worst_lyapunov_margin']:.3g}", det, {"P_scaled": Pt})
+
+
+def _max_common_decay(co, jumps, P0, solver, discrete, n_bisect: int = 10):
+    """Bisection on the common decay rate of ``V = x'Px`` (continuous loops)."""
+    import cvxpy as cp
+
+    n = P0.shape[0]
+    rates = _rates(co.A, [P0] * len(co.A), discrete)
+    lo = min(rates) / 2  # V-rate of the feasible P0, as the GEVP's alpha
+    hi = min(-float(np.max(np.linalg.eigvals(a).real)) for a in co.A)
+    best = None
+    for _ in range(n_bisect):
+        mid = (lo + hi) / 2
+        P = cp.Variable((n, n), symmetric=True)
+        cons = [P >> np.eye(n)]
+        for At in co.A:
+            M = At.T @ P + P @ At + 2 * mid * P
+            cons.append((M + M.T) / 2 << 0)
+        for _, Jt in jumps:
+            M = Jt.T @ P @ Jt - P
+            cons.append((M + M.T) / 2 << 0)
+        prob = cp.Problem(cp.Minimize(cp.trace(P)), cons)
+        status, _ = _solve(prob, solver)
+        Pv = None if P.value is None else (P.value + P.value.T) / 2
+        r = None if Pv is None else _rates(co.A, [Pv] * len(co.A), discrete)
+        if status.startswith("optimal") and r is not None and min(r) > 0:
+            best, lo = (Pv, min(r) / 2), max(lo, min(min(r) / 2, mid))
+            if min(r) / 2 < mid * 0.9:  # solver tolerance: do not chase it
+                hi = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-3 * hi:
+            break
+    return (None, None) if best is None else best
 
 
 def _solve(prob, solver: str | None) -> tuple[str, str]:
@@ -719,7 +768,7 @@ def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | Non
             return
         lam0 = min(rates)
         mu, arg = _mu(Ps, jumps_t, edges) if edges else (1.0, None)
-        tau = math.log(mu) / lam0 if mu > 1 else 0.0
+        tau = math.log(mu) / lam0 if mu > 1 + 1e-9 else 0.0  # equal P's: round-off
         if (tau, -lam0) < (best["tau"], -best.get("lambda0", 0.0)):
             best = {"tau": tau, "mu": mu, "lambda0": lam0, "fraction": frac, "arg": arg,
                     "method": method, "P": Ps}

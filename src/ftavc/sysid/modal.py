@@ -158,6 +158,9 @@ def add_modes(sys: control.StateSpace, modes: Sequence[dict[str, Any]], data: Da
         used[idx[np.any(Phi != 0, axis=0)]] = True
     theta = np.zeros((p, ny))
     pos = np.cumsum(used) - 1  # column index among the used ones
+    if not used.any():
+        raise ModelError("add_modes: no experiment excites any input (nothing to fit the "
+                         "residues to)")
     theta[used] = _tsqr_lstsq([(Phi[:, used[idx]], E, pos[idx[used[idx]]])
                                for Phi, E, idx in blocks], p=int(used.sum()))
     A = [np.asarray(sys.A)]
@@ -415,7 +418,7 @@ def _bd_modal(form, C: np.ndarray, parts) -> np.ndarray | None:
             for i in range(2):
                 if SG[c, i]:
                     P[S[c, i], Q[c, i]] += SG[c, i] * p[c]
-        return (x @ P) @ CT.T + np.outer(u, d)
+        return x @ (P @ CT.T) + np.outer(u, d)
 
     dsc = np.sqrt(np.diag(G))
     dsc[dsc == 0] = 1.0

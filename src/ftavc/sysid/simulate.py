@@ -102,19 +102,30 @@ def real_modal_form(A: np.ndarray, cond_max: float = 1e8) -> RealModalForm | Non
                          np.array(pair, bool), cond)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=True)
 def _modal_kernel(lr, li, cols, pair, u, Gr, Gi, out):  # pragma: no cover - compiled
-    """Modal states ``xi[t]`` (N, n) (before the update) from rest.
+    """Modal states ``xi[t]`` (N, n) (before the update) from rest, written into ``out``.
 
     Block ``k``: ``eta+ = lam_k eta + u[t] @ G[:, k]``; a pair stores ``(Re eta, Im eta)``
     in columns ``cols[k], cols[k] + 1``, a real pole ``eta`` in ``cols[k]``. Real
     arithmetic (numba's complex product carries C99 inf/nan handling, several times
-    slower)."""
+    slower); the input term is formed per sample only for non-zero inputs."""
     N, nu = u.shape
     m = lr.shape[0]
     xr = np.zeros(m)
     xi = np.zeros(m)
+    vr = np.empty(m)
+    vi = np.empty(m)
     for t in range(N):
+        for k in range(m):
+            vr[k] = 0.0
+            vi[k] = 0.0
+        for j in range(nu):
+            uj = u[t, j]
+            if uj != 0.0:
+                for k in range(m):
+                    vr[k] += uj * Gr[j, k]
+                    vi[k] += uj * Gi[j, k]
         for k in range(m):
             a = xr[k]
             b = xi[k]
@@ -122,13 +133,8 @@ def _modal_kernel(lr, li, cols, pair, u, Gr, Gi, out):  # pragma: no cover - com
             out[t, c] = a
             if pair[k]:
                 out[t, c + 1] = b
-            vr = 0.0
-            vi = 0.0
-            for j in range(nu):
-                vr += u[t, j] * Gr[j, k]
-                vi += u[t, j] * Gi[j, k]
-            xr[k] = lr[k] * a - li[k] * b + vr
-            xi[k] = lr[k] * b + li[k] * a + vi
+            xr[k] = lr[k] * a - li[k] * b + vr[k]
+            xi[k] = lr[k] * b + li[k] * a + vi[k]
 
 
 def modal_responses(form: RealModalForm, u: np.ndarray, G: np.ndarray | None = None,
