@@ -68,6 +68,16 @@ def test_liberzon_pair_has_no_cqlf():
     b = common_lyapunov(S)
     assert b.verdict == "not proven"
     assert "P" not in b.data
+    # and it proves that none exists: theorem-of-alternatives certificate, checked here
+    assert b.details["no_cqlf_certificate"] is True
+    Z1, Z2 = b.data["Z"]
+    assert min(np.linalg.eigvalsh(Z1)[0], np.linalg.eigvalsh(Z2)[0]) >= -1e-12
+    S_ = A1 @ Z1 + Z1 @ A1.T + A2 @ Z2 + Z2 @ A2.T
+    assert np.linalg.eigvalsh((S_ + S_.T) / 2)[0] > 0
+    # <P, S_> = -sum <Q_i, Z_i> must then be > 0 for any P > 0: e.g. the per-mode Lyapunov P
+    for A in (A1, A2):
+        P = sla.solve_continuous_lyapunov(A.T, -np.eye(2))
+        assert np.trace(P @ S_) > 0
 
 
 @needs_cvxpy
@@ -337,3 +347,24 @@ def test_sampled_data_loops_match_simulator_and_run_discrete_checks():
     assert c.details["tau_seconds"] == pytest.approx(c.details["tau_samples"] * dt)
     assert rep.checks["d"].details["holds_s"][0] == pytest.approx(0.002)
     json.dumps(rep.summary())
+
+
+@needs_cvxpy
+@pytest.mark.slow
+def test_beam_20_modes_cqlf_lmi_on_two_loops():
+    """The LMI path on the real 40-state plant (nominal loop + undetected u1 fault):
+    a CQLF is found and validated here (~15-30 s with Clarabel)."""
+    P = _beam(20)
+    S = closed_loop_modes(P, _sof_library(P), "reconfiguration")
+    pair = SwitchedSystem([S.modes[S.names.index("plant none / ctrl none")],
+                           S.modes[S.names.index("plant u1 / ctrl none")]])
+    b = common_lyapunov(pair)
+    assert b.verdict == "proven", b.message
+    # independent validation in the record's scaled coordinates and the decay rate
+    Pt, T = b.data["P_scaled"], b.data["T"]
+    assert np.linalg.eigvalsh(Pt)[0] > 0
+    for m in pair.modes:
+        At = np.linalg.solve(T, m.A @ T)
+        L = At.T @ Pt + Pt @ At
+        assert np.max(sla.eigh((L + L.T) / 2, Pt, eigvals_only=True)) < 0
+    assert b.details["common_decay_rate_per_s"] > 0.5

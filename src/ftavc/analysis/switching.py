@@ -471,13 +471,13 @@ def _real_modal_basis(A: np.ndarray, max_cond: float = 1e8) -> np.ndarray:
     cols = []
     for k in range(n):
         tol = 1e-12 * max(1.0, abs(w[k]))
+        v = V[:, k] / np.linalg.norm(V[:, k])
         if w[k].imag > tol:
-            cols += [V[:, k].real, V[:, k].imag]
+            # Re and Im scaled together: the block stays [[s, w], [-w, s]] (normal)
+            cols += [math.sqrt(2) * v.real, math.sqrt(2) * v.imag]
         elif w[k].imag >= -tol:
-            cols.append(V[:, k].real)
+            cols.append(v.real / np.linalg.norm(v.real))
     T = np.column_stack(cols) if len(cols) == n else None
-    if T is not None:
-        T = T / np.linalg.norm(T, axis=0)
     if T is None or not np.all(np.isfinite(T)) or np.linalg.cond(T) > max_cond:
         _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
         T = np.diag(sc)
@@ -518,7 +518,8 @@ def _lyap_margin(A: np.ndarray, P: np.ndarray, discrete: bool) -> float:
 # =========================================================================== (b)
 def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
                     include_jumps: bool = True, rel_margin: float = 1e-9,
-                    max_states: int = 80, decay_max_states: int = 12) -> CheckRecord:
+                    max_states: int = 80, decay_max_states: int = 12,
+                    dual_max_states: int = 12) -> CheckRecord:
     """(b) Common quadratic Lyapunov function: ``A_i' P + P A_i < 0`` for all i.
 
     Discrete: ``A_i' P A_i - P < 0``. With non-identity jump maps the condition
@@ -533,6 +534,14 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     improved to (nearly) the largest common decay rate ``alpha`` (bisection on the GEVP
     ``A_i' P + P A_i <= -2 alpha P``), reported as ``common_decay_rate_per_s`` (the
     guaranteed decay of ``V`` under arbitrary switching).
+
+    When the LMI is infeasible (no jumps, at most ``dual_max_states`` states) the
+    theorem of alternatives is used to *prove* that no CQLF exists: matrices
+    ``Z_i >= 0`` with ``sum_i (A_i Z_i + Z_i A_i') > 0`` (discrete:
+    ``sum_i (A_i Z_i A_i' - Z_i) > 0``) contradict any ``P > 0`` (``<P, sum ...> > 0``).
+    The certificate is projected onto the PSD cone and checked with numpy
+    (``details["no_cqlf_certificate"]``). The switching verdict stays "not proven":
+    no CQLF does not mean unstable.
 
     Verdict: "proven" (validated CQLF: stable under arbitrary switching, jumps
     included), "unstable" (a loop itself is unstable), "not proven" (infeasible, or a P
@@ -569,12 +578,16 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     t0 = time.perf_counter()
     P = cp.Variable((n, n), symmetric=True)
     kappa = cp.Variable()
-    eps = 1.0  # homogeneous in P: same feasibility as any eps > 0, better conditioned
+    # right-hand side -W with W > 0: the LMI is homogeneous in P, so any W gives the same
+    # feasibility; W = the first loop's own decay in its modal basis (diag(-Re lambda_k),
+    # for which P = I solves it) balances slow and fast modes (a plain -I left the
+    # 40-state beam problem at the solver's precision, dual optimum ~ -3e-8)
+    W = _rhs_weight(co.A[0], system.discrete)
     I = np.eye(n)
     cons = [P >> I, P << kappa * I]
     for At in co.A:
         M = At.T @ P @ At - P if system.discrete else At.T @ P + P @ At
-        cons.append((M + M.T) / 2 << -eps * I)
+        cons.append((M + M.T) / 2 << -W)
     for _, Jt in jumps:
         M = Jt.T @ P @ Jt - P
         cons.append((M + M.T) / 2 << 0)
@@ -584,7 +597,19 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     det = {"n": n, "n_loops": len(system), "n_jump_constraints": len(jumps), "solver": used,
            "solver_status": status, "solve_time_s": t_solve}
     if P.value is None:
-        return CheckRecord(name, NOT_PROVEN, f"no CQLF found (solver {used}: {status})", det)
+        msg = f"no CQLF found (solver {used}: {status})"
+        if not jumps and n <= dual_max_states:
+            cert = _dual_certificate(co.A, system.discrete, solver)
+            det["no_cqlf_certificate"] = cert is not None
+            if cert is not None:
+                det["certificate_min_eig"] = cert["min_eig"]
+                T = co.T[0]
+                zdata = {"Z": [T @ Z @ T.T for Z in cert["Z"]]}  # original coordinates
+                msg = ("no CQLF exists: dual certificate Z_i >= 0 with sum of "
+                       f"{'A Z A^T - Z' if system.discrete else 'A Z + Z A^T'} > 0 "
+                       f"validated (min eigenvalue {cert['min_eig']:.3g})")
+                return CheckRecord(name, NOT_PROVEN, msg, det, zdata)
+        return CheckRecord(name, NOT_PROVEN, msg, det)
     Pt = (P.value + P.value.T) / 2
     ok, val = _validate_common(system, co, Pt, jumps, rel_margin)
     det.update(val)
@@ -608,6 +633,42 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     return CheckRecord(name, NOT_PROVEN,
                        f"solver returned P ({status}) but it fails validation: "
                        f"worst margin {val['worst_lyapunov_margin']:.3g}", det, {"P_scaled": Pt})
+
+
+def _rhs_weight(A0: np.ndarray, discrete: bool) -> np.ndarray:
+    """Positive diagonal weight from the first loop's symmetric part (modal basis)."""
+    M = -(A0.T @ A0 - np.eye(A0.shape[0])) if discrete else -(A0 + A0.T) / 2
+    d = np.diag(M).copy()
+    top = float(np.max(d)) if d.size and np.max(d) > 0 else 1.0
+    return np.diag(np.clip(d, 1e-3 * top, None) / top)
+
+
+def _dual_certificate(mats, discrete: bool, solver: str | None):
+    """Theorem-of-alternatives certificate that no common quadratic P exists."""
+    import cvxpy as cp
+
+    n = mats[0].shape[0]
+    Z = [cp.Variable((n, n), symmetric=True) for _ in mats]
+    t = cp.Variable()
+    tot = 0
+    for A, Zi in zip(mats, Z):
+        tot = tot + (A @ Zi @ A.T - Zi if discrete else A @ Zi + Zi @ A.T)
+    cons = [Zi >> 0 for Zi in Z] + [sum(cp.trace(Zi) for Zi in Z) == 1,
+                                     (tot + tot.T) / 2 >> t * np.eye(n), t <= 1.0]
+    status, _ = _solve(cp.Problem(cp.Maximize(t), cons), solver)
+    if not status.startswith("optimal") or any(Zi.value is None for Zi in Z):
+        return None
+    # exact check: project each Z_i onto the PSD cone, recompute the sum
+    S = np.zeros((n, n))
+    Zs = []
+    for A, Zi in zip(mats, Z):
+        w, V = np.linalg.eigh((Zi.value + Zi.value.T) / 2)
+        Zp = (V * np.clip(w, 0.0, None)) @ V.T
+        Zs.append(Zp)
+        S += A @ Zp @ A.T - Zp if discrete else A @ Zp + Zp @ A.T
+    lam = float(np.min(np.linalg.eigvalsh((S + S.T) / 2)))
+    ok = lam > 1e-12 * max(1.0, float(np.max(np.abs(S))))
+    return {"min_eig": lam, "Z": Zs} if ok else None
 
 
 def _max_common_decay(co, jumps, P0, solver, discrete, n_bisect: int = 10):
@@ -800,6 +861,20 @@ def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | Non
             if res is not None and res["tau"] < best["tau"]:
                 best = res
             lmi_note = "run"
+    # cross-check with the controller library's own bound (ftavc.controllers.switching,
+    # identity jumps only, shifted Lyapunov equations): reported, not used (no P_i to
+    # validate against the jump maps)
+    cross = None
+    if len(dims) == 1 and all(np.allclose(system.jump(i, j), np.eye(system.modes[i].n))
+                              for (i, j) in edges):
+        try:
+            from ..controllers.switching import dwell_time as _ctrl_dwell
+        except ImportError:  # pragma: no cover - the controllers package changed
+            _ctrl_dwell = None
+        if _ctrl_dwell is not None:
+            dw = _ctrl_dwell([m.A for m in system.modes], system.discrete)
+            val = float(dw.get("dwell", math.inf))
+            cross = val * system.dt if system.discrete else val
     elapsed = time.perf_counter() - t0
     scale = co.scale
     tau = best["tau"]
@@ -818,7 +893,8 @@ def dwell_time_bound(system: SwitchedSystem, *, fractions: Sequence[float] | Non
            "decay_fraction": best["fraction"],
            "worst_transition": None if arg is None else
            [system.modes[arg[0]].name, system.modes[arg[1]].name],
-           "lmi": lmi_note, "time_s": elapsed}
+           "lmi": lmi_note, "time_s": elapsed,
+           "controllers_switching_dwell_s": cross}
     msg = (f"any switching with dwell >= {tau_s * 1e3:.4g} ms is stable "
            f"(mu = {best['mu']:.4g}, lambda0 = {lam_si:.4g} 1/s, {best['method']})")
     return CheckRecord(name, PROVEN, msg, det, {"P": Pi})

@@ -13,6 +13,8 @@ _EXPORTS = {
     # Beard-Jones detection filters (issue 4)
     "design_beard_jones": "beard_jones",
     "BeardJonesFilter": "beard_jones",
+    "design_dedicated_bank": "beard_jones",
+    "DedicatedFilterBank": "beard_jones",
     "analyze_detectability": "beard_jones",
     "DetectabilityReport": "beard_jones",
     # parity relations and the observer library (issue 5)
