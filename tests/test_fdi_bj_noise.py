@@ -172,3 +172,15 @@ def test_unplugged_actuators_isolated_with_1pct_noise(lab):
     for j, t0 in enumerate((1.0, 2.0)):
         on = (res.t > t0) & (res.t < t0 + 0.05)
         assert np.max(res.residual[on, j]) > 3.0 * (3.0 * peak[j]), j
+    # the single mu-augmented filter in the same set-up: the unplugged actuator's residual
+    # stays below the calibrated threshold in the first 50 ms (measured 0.3x / 0.25x)
+    single = design_beard_jones(model, [0, 1], [0.5, 0.45])
+    cal1 = Simulator(model, lib, single, sup(1e30)).run(3.0, disturbance=dist,
+                                                        sensor_noise=noise, seed=7919)
+    peak1 = np.max(np.abs(cal1.residual[settle:]), axis=0)
+    res1 = Simulator(model, lib, single, sup(3.0 * peak1)).run(
+        3.0, [Disconnect(actuator=0, start=1.0), Disconnect(actuator=1, start=2.0)],
+        disturbance=dist, sensor_noise=noise, seed=0)
+    on = (res1.t > 1.0) & (res1.t < 1.05)
+    assert np.max(res1.residual[on, 0]) < 3.0 * peak1[0]
+    assert res1.mode_sequence() != ["none", "u1", "u1+u2"]

@@ -452,9 +452,21 @@ def mode_stability(system: SwitchedSystem, tol: float = 1e-9) -> CheckRecord:
             worst = row
     unstable = [r["mode"] for r in rows if r["margin"] <= tol]
     if unstable:
+        # how fast: e-folding time of the fastest-growing unstable loop (continuous
+        # [ms]; discrete: samples x dt) -- compare with the detection delay
+        efold = {}
+        for r in rows:
+            if r["margin"] <= tol:
+                if system.discrete:
+                    grow = math.log(max(r["spectral_radius"], 1.0)) / system.dt
+                else:
+                    grow = -r["margin"]
+                efold[r["mode"]] = 1e3 / grow if grow > 0 else math.inf
+        worst = min(efold, key=efold.get)
         return CheckRecord("mode_stability", UNSTABLE,
-                           f"{len(unstable)} of {len(rows)} loops unstable: {unstable}",
-                           {"modes": rows, "unstable": unstable})
+                           f"{len(unstable)} of {len(rows)} loops unstable: {unstable} "
+                           f"(fastest: {worst}, amplitude x e every {efold[worst]:.3g} ms)",
+                           {"modes": rows, "unstable": unstable, "e_folding_ms": efold})
     unit = "" if system.discrete else " 1/s"
     return CheckRecord("mode_stability", PROVEN,
                        f"all {len(rows)} loops stable; smallest margin {worst['margin']:.4g}"
