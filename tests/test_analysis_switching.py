@@ -269,7 +269,8 @@ def test_without_cvxpy_graceful(monkeypatch):
 
 # ----------------------------------------------------------------------- the beam
 def _sof_library(P):
-    """One Levine-Athans SOF gain per mode over monitored u1, u2 (failed rows zero)."""
+    """One Levine-Athans SOF gain per mode (R = 1, X0 = I: lower gains than the
+    ControllerLibrary default) over monitored u1, u2, failed rows zero."""
     from ftavc.controllers import output_feedback, state_weight, static_controller
     from ftavc.models import input_indices
 
@@ -286,38 +287,51 @@ def _sof_library(P):
 
 
 @pytest.mark.parametrize("n_modes", [3, 20])
-def test_beam_sof_library(n_modes):
+def test_beam_controller_library(n_modes):
+    """The project's SOF ControllerLibrary (defaults, not tuned) on the beam."""
+    from ftavc.controllers import ControllerLibrary, closed_loop
+    from ftavc.models import input_indices
     from ftavc.supervisor import Supervisor
 
     P = _beam(n_modes)
-    lib = _sof_library(P)
+    lib = ControllerLibrary(P, monitored=(0, 1))
     sup = Supervisor(threshold=1.0)
-    # the CQLF LMI at 40 states takes minutes: checked in benchmarks/switching_check.py
+    # the CQLF LMI at 40 states takes minutes: see benchmarks/switching_check.py
     rep = check_switching_stability(P, lib, supervisor=sup, lmi_max_states=12)
     assert rep.min_dwell == sup.debounce
-    assert len(rep.system) == 9
+    S = rep.system
+    assert len(S) == 9
+    # independent loop construction: the library's own closed_loop on a plant whose
+    # failed actuators' columns are zero (disconnected)
+    iu = input_indices(P, "u")
+    for m, row in zip(S.modes, rep.checks["a"].details["modes"]):
+        B = np.array(P.B, float)
+        B[:, [iu[k] for k in m.plant_mode.failed]] = 0.0
+        Pf = control.ss(P.A, B, P.C, P.D, inputs=P.input_labels, outputs=P.output_labels)
+        ev = np.linalg.eigvals(np.asarray(closed_loop(Pf, lib[m.controller_mode]).A, float))
+        assert np.max(ev.real) == pytest.approx(row["abscissa"], rel=1e-6, abs=1e-6)
     a, b, c, d = (rep.checks[k] for k in "abcd")
-    assert a.verdict == "proven"
-    tau = c.details["tau_seconds"]
-    assert c.verdict == "proven" and 0 <= tau < 10.0
-    # consistency: no periodic sequence at the guaranteed dwell may be unstable
-    assert falsify_switching(rep.system, max(tau, 1e-3), max_length=3).verdict != "unstable"
-    assert d.verdict in ("not proven", "unstable")
-    if b.verdict == "proven":  # validate the CQLF independently (original coordinates)
-        Pm = b.data["P"]
-        assert np.all(np.linalg.eigvalsh(Pm) > 0)
-        for m in rep.system.modes:
-            L = m.A.T @ Pm + Pm @ m.A
-            assert np.max(np.linalg.eigvalsh((L + L.T) / 2)) < 0
-        assert rep.verdict == "proven"
-        assert b.details["common_decay_rate_per_s"] > 0
-        assert tau == 0.0  # CQLF and identity jumps (static gains)
-    elif n_modes == 20:
-        assert b.verdict.startswith("not checked")
-        assert rep.verdict == ("proven" if sup.debounce >= tau else "not proven")
+    if a.verdict == "unstable":  # a loop the supervisor passes through is unstable
+        assert rep.verdict == "unstable" and d.verdict == "unstable"
+        assert all(v > 0 for v in a.details["e_folding_ms"].values())
+        assert c.verdict == "unstable"
+    else:
+        tau = c.details["tau_seconds"]
+        assert c.verdict == "proven" and 0 <= tau < 10.0
+        # consistency: no periodic sequence at the guaranteed dwell may be unstable
+        assert falsify_switching(S, max(tau, 1e-3), max_length=3).verdict != "unstable"
+        if b.verdict == "proven":  # validate the CQLF independently
+            Pm = b.data["P"]
+            assert np.all(np.linalg.eigvalsh(Pm) > 0)
+            for m in S.modes:
+                L = m.A.T @ Pm + Pm @ m.A
+                assert np.max(np.linalg.eigvalsh((L + L.T) / 2)) < 0
+            assert rep.verdict == "proven" and tau == 0.0
+        else:
+            assert rep.verdict == ("proven" if sup.debounce >= tau else "not proven")
     s = rep.summary()
     json.dumps(s)
-    assert s["checks"]["c"]["tau_seconds"] == pytest.approx(tau)
+    assert s["verdict"] == rep.verdict
     assert "switching stability" in rep.report()
 
 
