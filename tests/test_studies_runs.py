@@ -211,14 +211,13 @@ def _noise_swamps_fault(ts) -> bool:
 
 def test_m3_discrete(tmp_path_factory):
     out, s = _run("m3-discrete", tmp_path_factory)
-    ts = _load(out, "sim", s)
-    seq = _sequence(ts)
-    assert seq[:2] == ["none", "u1"]  # the first unplugged actuator is isolated noise-free
-    assert _delays(ts)[0] is not None and _delays(ts)[0] <= 0.5
-    for run in ("sim-noise", "lab"):
+    for run in ("sim", "sim-noise", "lab"):  # dedicated bank: noise-free, noisy, laboratory
         ts = _load(out, run, s)
-        if _sequence(ts) != ["none", "u1", "u1+u2"]:  # the known deviation, and its cause
-            assert _noise_swamps_fault(ts) or _sequence(ts) == ["none"]
+        assert _sequence(ts) == ["none", "u1", "u1+u2"], run
+        assert all(d is not None and d <= 0.5 for d in _delays(ts)), run
+    ts = _load(out, "lab-single", s)  # the dissertation's single filter: known deviation
+    if _sequence(ts) != ["none", "u1", "u1+u2"]:
+        assert _noise_swamps_fault(ts)  # ... and its documented cause
 
 
 def test_m4_h2_ftc(tmp_path_factory):
@@ -226,6 +225,8 @@ def test_m4_h2_ftc(tmp_path_factory):
     assert (out / "frf_modes.png").exists()
     assert s["metrics"]["frf_order_ok"] is True  # Figure 5-11 ordering
     ts = _load(out, "main", s)
+    assert _sequence(ts) == ["none", "u2", "u1+u2"]
+    ts = _load(out, "single", s)
     if _sequence(ts) != ["none", "u2", "u1+u2"]:  # the known deviation, and its cause
         assert _noise_swamps_fault(ts)
 

@@ -529,7 +529,7 @@ def _lyap_margin(A: np.ndarray, P: np.ndarray, discrete: bool) -> float:
 
 # =========================================================================== (b)
 def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
-                    include_jumps: bool = True, rel_margin: float = 1e-9,
+                    include_jumps: bool = True, rel_margin: float = 1e-11,
                     max_states: int = 80, decay_max_states: int = 12,
                     dual_max_states: int = 12) -> CheckRecord:
     """(b) Common quadratic Lyapunov function: ``A_i' P + P A_i < 0`` for all i.
@@ -554,6 +554,11 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     The certificate is projected onto the PSD cone and checked with numpy
     (``details["no_cqlf_certificate"]``). The switching verdict stays "not proven":
     no CQLF does not mean unstable.
+
+    Validation threshold: every ``lambda_max(A_i'P + PA_i) / lambda_max(P)`` must be
+    below ``-rel_margin`` (1e-11). By Weyl's inequality the round-off of forming and
+    diagonalising ``A'P + PA`` shifts it by at most ~``n eps ||A||`` (~1e-14 here, with
+    ``||A|| ~ 1`` after time scaling), so 1e-11 is a margin of ~1000x.
 
     Verdict: "proven" (validated CQLF: stable under arbitrary switching, jumps
     included), "unstable" (a loop itself is unstable), "not proven" (infeasible, or a P

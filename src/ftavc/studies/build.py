@@ -371,9 +371,13 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
     f = s["fdi"]
     monitored = [a - 1 for a in s["controller"]["monitored"]]
     info: dict[str, Any] = {"method": f["method"]}
-    if f["method"] == "beard_jones":
-        design = need("ftavc.fdi.beard_jones", "design_beard_jones",
-                      "Beard-Jones filter (issue 4)")
+    if f["method"] in ("beard_jones", "beard_jones_bank"):
+        if f["method"] == "beard_jones":
+            design = need("ftavc.fdi.beard_jones", "design_beard_jones",
+                          "Beard-Jones filter (issue 4)")
+        else:
+            design = need("ftavc.fdi.beard_jones", "design_dedicated_bank",
+                          "dedicated bank of Beard-Jones filters (issue 4)")
         kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else "ignore",
                               "q": f["completion_q"], "r": f["completion_r"]}
         kw["augment"] = {"auto": "auto", "always": True, "never": False}[f["augment"]]
@@ -386,8 +390,14 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
         bj = ctx.memo(key, lambda: design(_du(model), monitored, eig, **kw))
         mon = bj.monitor
         names = list(bj.fault_names)
-        A = np.asarray(bj.design_model.A) if hasattr(bj, "design_model") else None
-        info.update(_bj_info(bj, A))
+        if hasattr(bj, "design_model"):
+            info.update(_bj_info(bj, np.asarray(bj.design_model.A)))
+        else:  # dedicated bank: one filter per fault
+            info["filter_states"] = int(bj.monitor.nstates)
+            info["bank_filters"] = len(bj.filters)
+            for k in ("snr", "noise_h2", "fault_h2"):
+                if getattr(bj, k, None) is not None:
+                    info[f"bank_{k}"] = [float(x) for x in np.ravel(getattr(bj, k))]
     elif f["method"] == "parity":
         Lib = need("ftavc.fdi.parity", "ObserverLibrary", "parity observer library (issue 5)")
         kw = {"closed_loop": f["observer_library"]}
