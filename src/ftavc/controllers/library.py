@@ -101,6 +101,20 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+def _disconnect(plant: control.StateSpace, failed: Sequence[int]) -> control.StateSpace:
+    """``plant`` with the actuators ``failed`` (0-based among ``u1..um``) disconnected."""
+    iu = input_indices(plant, "u")
+    B = np.array(plant.B, float)
+    D = np.array(plant.D, float)
+    for a in failed:
+        B[:, iu[a]] = 0.0
+        D[:, iu[a]] = 0.0
+    kw = {"inputs": list(plant.input_labels), "outputs": list(plant.output_labels),
+          "states": list(plant.state_labels)}
+    args = (np.asarray(plant.A, float), B, np.asarray(plant.C, float), D)
+    return control.ss(*args, plant.dt, **kw) if is_discrete(plant) else control.ss(*args, **kw)
+
+
 class ControllerLibrary(Mapping):
     """One controller per fault mode of the monitored actuators.
 
@@ -146,6 +160,18 @@ class ControllerLibrary(Mapping):
         (default: flag it in the record and in :meth:`summary`).
     sof_options : dict, optional
         Passed to :func:`output_feedback` (``tol``, ``max_iter``...).
+    structure : None, "diagonal" or bool array (m x p), optional
+        SOF gain structure (:func:`output_feedback`); an array covers all ``m``
+        actuators (the working rows are used per mode). ``"diagonal"`` gives
+        decentralised collocated gains, which stay stable when monitored actuators
+        fail undetected (see ``"undetected_failures"`` below). Default: full gains.
+
+    Every mode's record holds ``"undetected_failures"``: for each non-empty set of
+    further monitored actuators that can fail while that mode's controller still runs
+    (the detection delay), the margin (``max_real_part`` / ``spectral_radius``) and
+    ``stable`` of that loop on the design plant (and on the evaluation plant, under
+    ``"evaluation"``). Unstable ones are flagged (:attr:`undetected_unstable`,
+    :meth:`summary`); ``strict=True`` raises instead.
 
     Examples
     --------
@@ -172,6 +198,7 @@ class ControllerLibrary(Mapping):
         evaluation: control.StateSpace | None = None,
         strict: bool = False,
         sof_options: dict[str, Any] | None = None,
+        structure: object = None,
     ) -> None:
         t0 = time.perf_counter()
         self.plant = check_statespace(plant, "plant")
@@ -198,6 +225,14 @@ class ControllerLibrary(Mapping):
         self.dt = self.plant.dt if is_discrete(self.plant) else None
         self.strict = bool(strict)
         self.options = {"Ws": Ws, "Wm": Wm, "R": R, "X0": X0, "noise": noise}
+        if structure is not None and method != "sof":
+            raise ModelError("structure applies to method='sof' only")
+        if structure is not None and not isinstance(structure, str):
+            structure = np.asarray(structure)
+            if structure.shape != (m, self.plant.noutputs):
+                raise ModelError(f"structure mask must be {m} x {self.plant.noutputs} "
+                                 f"(actuators x sensors), got shape {structure.shape}")
+        self.structure = structure
         p = self.plant.noutputs
         self._Rfull = check_weight(R, "R", m, positive=True)
         self._Q = state_weight(self.plant, Ws, Wm) if method == "sof" else None
@@ -209,7 +244,7 @@ class ControllerLibrary(Mapping):
         for mode in self._modes:
             working = mode.working(m)
             if method == "sof":
-                K, rec = self._design_sof(working, sof_options or {})
+                K, rec = self._design_sof(working, sof_options or {}, structure)
             else:
                 K, rec = self._design_h2(working)
             rec["mode"] = mode.name
@@ -234,6 +269,8 @@ class ControllerLibrary(Mapping):
                     )
             self._ctrl[mode] = K
             self._rec[mode] = rec
+        for mode in self._modes:
+            self._undetected(mode)
         self.design_time_s = time.perf_counter() - t0
         del p
 
@@ -273,7 +310,46 @@ class ControllerLibrary(Mapping):
         return ([self.plant.output_labels[i] for i in range(self.plant.noutputs)],
                 [self.plant.input_labels[i] for i in self.iu])
 
-    def _design_sof(self, working: list[int], opts: dict[str, Any]):
+    def _undetected(self, mode: FaultMode) -> None:
+        """Loops with further monitored actuators failed while ``mode``'s controller runs."""
+        rest = [a for a in self.monitored if a not in mode.failed]
+        K = self._ctrl[mode]
+        out: dict[str, dict[str, Any]] = {}
+        plants = [("design", self.plant)]
+        if self.evaluation is not None:
+            plants.append(("evaluation", self.evaluation))
+        for extra in all_modes(rest)[1:]:
+            true = FaultMode(tuple(sorted(set(mode.failed) | set(extra.failed))))
+            entry: dict[str, Any] = {"plant": true.name,
+                                     "additional_failed": [f"u{i + 1}" for i in extra.failed]}
+            for which, plant in plants:
+                lp = loop_poles(_disconnect(plant, extra.failed), K)
+                res = {k: v for k, v in lp.items() if k != "poles"}
+                if which == "design":
+                    entry.update(res)
+                else:
+                    entry["evaluation"] = res
+            entry["unstable"] = not entry["stable"] or not entry.get(
+                "evaluation", {"stable": True})["stable"]
+            out[extra.name] = entry
+            if self.strict and entry["unstable"]:
+                margin = ", ".join(f"{k} = {v:.6g}" for k, v in entry.items()
+                                   if k in ("max_real_part", "spectral_radius"))
+                raise DesignError(
+                    f"controller for mode {mode.name} does not keep the loop stable when "
+                    f"{extra.name} fail(s) undetected (plant {true.name}): {margin}"
+                    + (" (unstable on the evaluation plant)" if entry["stable"] else "")
+                )
+        self._rec[mode]["undetected_failures"] = out
+
+    @property
+    def undetected_unstable(self) -> list[str]:
+        """Loops ``"plant <F> / ctrl <M>"`` that go unstable during a detection delay."""
+        return [f"plant {e['plant']} / ctrl {m.name}" for m in self._modes
+                for e in self._rec[m].get("undetected_failures", {}).values() if e["unstable"]]
+
+    def _design_sof(self, working: list[int], opts: dict[str, Any],
+                    structure: object = None):
         ins, outs = self._labels()
         m, p = len(self.iu), self.plant.noutputs
         if not working:
@@ -288,7 +364,9 @@ class ControllerLibrary(Mapping):
               "states": list(self.plant.state_labels)}
         sub = control.ss(*args, self.dt, **kw) if self.dt else control.ss(*args, **kw)
         Rw = self._Rfull[np.ix_(working, working)]
-        res = output_feedback(sub, self._Q, Rw, X0=self._X0, **opts)
+        st = structure if structure is None or isinstance(structure, str) else (
+            np.asarray(structure)[working])
+        res = output_feedback(sub, self._Q, Rw, X0=self._X0, structure=st, **opts)
         Kf = np.zeros((m, p))
         Kf[working] = res.gain
         rec = dict(res.record)
@@ -465,7 +543,8 @@ class ControllerLibrary(Mapping):
         """JSON-safe description: method, weights, and per mode the design diagnostics."""
         keys = ("method", "converged", "iterations", "rel_gradient", "cost", "stop_reason",
                 "start", "time_s", "norm", "optimal_norm", "nstates", "max_real_part",
-                "spectral_radius", "design_loop", "evaluation", "failed", "working")
+                "spectral_radius", "design_loop", "evaluation", "failed", "working",
+                "structure", "undetected_failures")
         modes = []
         for mode in self._modes:
             rec = self._rec[mode]
@@ -488,6 +567,10 @@ class ControllerLibrary(Mapping):
                             np.asarray(v).tolist()) for k, v in self.options.items()},
             "design_time_s": self.design_time_s,
             "spillover_unstable": [m for m, v in self.spillover.items() if v],
+            "structure": (None if self.structure is None else self.structure
+                          if isinstance(self.structure, str) else
+                          np.asarray(self.structure).tolist()),
+            "undetected_failure_unstable": self.undetected_unstable,
             "h2_norm_d_to_y1": norms,
             "modes": modes,
         }

@@ -147,8 +147,11 @@ class _Eval:
 class _Problem:
     """The SOF cost in balanced coordinates: ``x = T xb`` with ``T = diag(s)``."""
 
-    def __init__(self, A, B, C, Q, R, X0, discrete: bool):
+    def __init__(self, A, B, C, Q, R, X0, discrete: bool, free: np.ndarray | None = None):
         _, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
+        # structural constraint: only the entries ``free`` of K are optimised (None: all)
+        self.free = None if free is None or bool(np.all(free)) else np.asarray(free, bool)
+        self.idx = (None if self.free is None else np.flatnonzero(self.free.ravel()))
         self.s = s
         ti = 1.0 / s
         self.A = ti[:, None] * A * s[None, :]
@@ -225,19 +228,36 @@ class _Problem:
         CK = ev.K @ C
         ev.err = abs(ev.J - float(np.sum((self.Q + CK.T @ self.R @ CK) * L)))
         ev.L, ev.M, ev.Re = L, M, (Re + Re.T) / 2
+        if self.free is not None:  # gradient projected onto the free entries
+            RKM, BPL = RKM * self.free, BPL * self.free
         ev.G = 2.0 * (RKM - BPL)
         den = max(np.linalg.norm(RKM), np.linalg.norm(BPL), np.finfo(float).tiny)
         ev.rel = float(np.linalg.norm(RKM - BPL) / den)
 
     def direction(self, ev: _Eval) -> np.ndarray:
-        """Anderson-Moore / Moerder-Calise direction ``Kbar - K = -R_e^{-1} G M^{-1} / 2``."""
+        """Anderson-Moore / Moerder-Calise direction ``Kbar - K = -R_e^{-1} G M^{-1} / 2``.
+
+        With a structure, ``Kbar`` solves the stationarity condition restricted to the
+        free entries, ``P(R_e Kbar M) = P(B^T P (A) L C^T)``: the free-entry block of
+        ``kron(R_e, M^T)`` (positive definite) is solved for ``D = Kbar - K``, which is
+        a descent direction (``<G, D> = -1/2 g_f^T W_ff^{-1} g_f < 0``).
+        """
         assert ev.G is not None and ev.M is not None and ev.Re is not None
+        if self.idx is not None:
+            f = self.idx
+            W = np.kron(ev.Re, ev.M.T)[np.ix_(f, f)]
+            D = np.zeros(ev.G.size)
+            D[f] = -0.5 * np.linalg.solve(W, ev.G.ravel()[f])
+            return D.reshape(ev.G.shape)
         X = np.linalg.solve(ev.Re, ev.G)
         return -0.5 * np.linalg.solve(ev.M, X.T).T
 
     def hessian(self, ev: _Eval) -> np.ndarray:
         """Exact Hessian of ``J`` in ``vec(K)`` (row-major), from the differentiated
-        Lyapunov equations (two extra solves per entry of ``K``, same Schur factor)."""
+        Lyapunov equations (two extra solves per entry of ``K``, same Schur factor).
+
+        With a structure: the block of the free entries only (rows and columns ``idx``).
+        """
         assert ev.pair is not None and ev.P is not None and ev.L is not None
         A, B, C, R = self.A, self.B, self.C, self.R
         K, P, L, M, Re = ev.K, ev.P, ev.L, ev.M, ev.Re
@@ -245,8 +265,9 @@ class _Problem:
         Ac = self.closed(K)
         RKC = R @ K @ C
         cols = []
-        for idx in range(m * p):
-            i, j = divmod(idx, p)
+        entries = range(m * p) if self.idx is None else self.idx
+        for idx in entries:
+            i, j = divmod(int(idx), p)
             dAc = -np.outer(B[:, i], C[j, :])
             dQ = np.outer(C[j, :], RKC[i, :])
             dQ = dQ + dQ.T
@@ -266,7 +287,8 @@ class _Problem:
                 dP = ev.pair.cost_matrix(Y + Y.T + dQ)
                 dG = (R @ (Delta @ M + K @ C @ dL @ C.T) - B.T @ dP @ L @ C.T
                       - B.T @ P @ dL @ C.T)
-            cols.append(2.0 * dG.ravel())
+            dG = dG.ravel()
+            cols.append(2.0 * (dG if self.idx is None else dG[self.idx]))
         H = np.column_stack(cols)
         return (H + H.T) / 2
 
@@ -322,6 +344,8 @@ def _stabilising_start(prob: _Problem, K0, E, record: dict) -> _Eval:
     m, p = prob.B.shape[1], prob.C.shape[0]
     if K0 is not None:
         K0 = as_matrix(K0, "K0", (m, p))
+        if prob.free is not None and np.any(K0[~prob.free] != 0):
+            raise ModelError("K0 has nonzero entries outside the gain structure")
         ev = prob.evaluate(K0)
         if ev is None:
             rad = _abscissa(prob, K0)
@@ -379,25 +403,31 @@ def _stabilise(prob: _Problem, E: np.ndarray | None) -> np.ndarray:
     m, p = prob.B.shape[1], prob.C.shape[0]
     target = 1.0 - 1e-6 if prob.discrete else -1e-9
     cb = float(np.linalg.norm(prob.C @ prob.B, 2)) or 1.0
-    starts = [np.zeros(m * p)]
+    idx = np.arange(m * p) if prob.idx is None else prob.idx  # free entries only
+    nf = idx.size
+    starts = [np.zeros(nf)]
     if E is not None:
-        starts += [(c / cb * E).ravel() for c in (1e-2, 1e-1, 1.0)]
+        starts += [(c / cb * E).ravel()[idx] for c in (1e-2, 1e-1, 1.0)]
     best_x, best_f = starts[0], np.inf
 
+    def full(x: np.ndarray) -> np.ndarray:
+        K = np.zeros(m * p)
+        K[idx] = x
+        return K.reshape(m, p)
+
     def f(x: np.ndarray) -> float:
-        return _abscissa(prob, x.reshape(m, p))
+        return _abscissa(prob, full(x))
 
     for x0 in starts:
         res = sopt.minimize(
             f, x0, method="Nelder-Mead",
-            options={"maxiter": 400 * m * p, "xatol": 1e-12, "fatol": 1e-14,
-                     "initial_simplex": x0 + np.vstack([np.zeros(m * p),
-                                                        np.eye(m * p) / cb])},
+            options={"maxiter": 400 * nf, "xatol": 1e-12, "fatol": 1e-14,
+                     "initial_simplex": x0 + np.vstack([np.zeros(nf), np.eye(nf) / cb])},
         )
         if res.fun < best_f:
             best_x, best_f = res.x, float(res.fun)
         if best_f < target:
-            return best_x.reshape(m, p)
+            return full(best_x)
     raise DesignError(
         "no stabilising static output feedback gain found: the best gain of the "
         f"stabilisation sub-problem leaves {_abscissa_text(prob, best_f)}; the plant may "
@@ -409,7 +439,7 @@ def _stabilise(prob: _Problem, E: np.ndarray | None) -> np.ndarray:
 def _newton_direction(prob: _Problem, ev: _Eval) -> np.ndarray | None:
     """Newton direction from the exact Hessian, if it is positive definite."""
     H = prob.hessian(ev)
-    g = ev.G.ravel()
+    g = ev.G.ravel() if prob.idx is None else ev.G.ravel()[prob.idx]
     try:
         c = sla.cho_factor(H, check_finite=False)
     except (np.linalg.LinAlgError, ValueError):
@@ -417,6 +447,10 @@ def _newton_direction(prob: _Problem, ev: _Eval) -> np.ndarray | None:
     d = -sla.cho_solve(c, g, check_finite=False)
     if not np.all(np.isfinite(d)) or float(g @ d) >= 0:
         return None
+    if prob.idx is not None:
+        full = np.zeros(ev.K.size)
+        full[prob.idx] = d
+        d = full
     return d.reshape(ev.K.shape)
 
 
@@ -465,12 +499,43 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
 
 
 # --------------------------------------------------------------------------- main
+def _structure_mask(structure: object, E: np.ndarray | None, m: int,
+                    p: int) -> tuple[np.ndarray | None, str]:
+    """Free-entry mask of ``K`` (``None``: full) and the structure's name."""
+    if structure is None or (isinstance(structure, str) and structure == "full"):
+        return None, "full"
+    if isinstance(structure, str):
+        if structure != "diagonal":
+            raise ModelError("structure must be None, 'full', 'diagonal' or a boolean "
+                             f"mask, got {structure!r}")
+        if E is not None:
+            mask = E > 0
+        elif m == p:
+            mask = np.eye(m, dtype=bool)
+        else:
+            raise ModelError(
+                f"structure='diagonal' needs collocated u<k>/y<k> labels or a square "
+                f"plant, got m={m} actuators and p={p} sensors"
+            )
+        return mask, "diagonal"
+    arr = np.asarray(structure)
+    if arr.shape != (m, p) or not (arr.dtype == bool or np.isin(arr, (0, 1)).all()):
+        raise ModelError(f"structure mask must be a boolean {m} x {p} array, got shape "
+                         f"{arr.shape} dtype {arr.dtype}")
+    mask = arr.astype(bool)
+    if not mask.any():
+        raise ModelError("structure mask has no free entry")
+    return (None, "full") if mask.all() else (mask, "mask")
+
+
 def output_feedback(
     sys: control.StateSpace,
     Q: object,
     R: object,
     X0: object | None = None,
     K0: object | None = None,
+    *,
+    structure: object = None,
     **options: Any,
 ) -> OutputFeedbackResult:
     """Levine-Athans optimal static output feedback ``u = -K y`` (eq. 2-4/2-5, 3-5/3-6).
@@ -493,7 +558,17 @@ def output_feedback(
         Stabilising start. Default: the lowest-cost stabilising gain among ``K = 0``
         (open loop stable) and collocated velocity feedback ``c E`` scaled down until
         stable; failing those, a stabilisation sub-problem; :class:`DesignError` if
-        none is found.
+        none is found. Must respect ``structure``.
+    structure : None, "diagonal" or bool array (m x p), optional
+        Structural constraint on ``K`` (default ``None``: full gain). ``"diagonal"``:
+        decentralised collocated feedback ``u_k = -k_k y_k`` (pairs by the labels
+        ``u<k>``/``y<k>``, else ``K[i, i]`` of a square plant); an array: ``True``
+        marks the free entries, the others are held at zero. Only the free entries
+        are optimised: gradient, Anderson-Moore and Newton steps are projected onto
+        them, and ``tol`` applies to the projected relative gradient (a constrained
+        stationary point). With collocated strain-rate pairs a diagonal gain with
+        ``k_k > 0`` is passive in continuous time: the loop stays stable when any
+        subset of the actuators is disconnected (undetected failures).
     **options
         ``tol`` (1e-7): stop when the relative gradient
         ``||R_e K M - B^T P (A) L C^T|| / max(||R_e K M||, ||B^T P (A) L C^T||) <= tol``;
@@ -558,13 +633,21 @@ def output_feedback(
         raise ModelError(f"C has rank {np.linalg.matrix_rank(C)} < {p} sensors: drop a "
                          "redundant sensor")
     check_stabilisable(A, B, C, discrete)
-    prob = _Problem(A, B, C, Qm, Rm, X0m, discrete)
     E = collocation_matrix([labels_in[i] for i in cols], list(sys.output_labels))
+    free, struct_name = _structure_mask(structure, E, m, p)
+    prob = _Problem(A, B, C, Qm, Rm, X0m, discrete, free)
+    if free is not None and E is not None:
+        E = E * free
+        E = E if E.any() else None
     record: dict[str, Any] = {"method": "levine-athans", "discrete": discrete,
                               "dt": float(sys.dt) if discrete and sys.dt is not True else None,
                               "step_rule": opts["step"], "tol": float(opts["tol"]),
                               "inputs": [labels_in[i] for i in cols],
-                              "outputs": list(sys.output_labels)}
+                              "outputs": list(sys.output_labels),
+                              "structure": struct_name,
+                              "structure_mask": (np.ones((m, p), bool) if free is None
+                                                 else free.copy()),
+                              "free_entries": int(m * p if free is None else free.sum())}
     ev = _stabilising_start(prob, K0, E, record)
     cond_m = np.linalg.cond(ev.M)
     if not np.isfinite(cond_m) or cond_m > 1e14:

@@ -129,7 +129,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "fdi": {
         "method": Key("str", "beard_jones", "residual generator",
-                      choices=("beard_jones", "beard_jones_bank", "parity", "none")),
+                      choices=("beard_jones", "beard_jones_bank", "parity")),
         "design_modes": Key("int", 0, "modes of the filter's design model (0 = the plant's)",
                             min=0),
         "eigenvalues": Key("floats", [], "detection-space eigenvalues, one per fault "
