@@ -316,7 +316,9 @@ class OutputFeedbackResult:
         accepted iterate, non-increasing), ``rel_gradient`` and its history,
         ``converged``, ``stop_reason``, ``closed_loop_poles``, ``max_real_part`` (ct) or
         ``spectral_radius`` (dt), ``start`` (how the stabilising start was found),
-        ``lyapunov_residual``, ``function_evaluations``, ``time_s``.
+        ``lyapunov_residual``, ``function_evaluations``, ``time_s``, ``structure``
+        (``"full"``, ``"diagonal"`` or ``"mask"``), ``structure_mask`` (free entries)
+        and ``free_entries``; with a structure ``rel_gradient`` is the projected one.
     """
 
     gain: np.ndarray
