@@ -223,9 +223,10 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
     iu0 = input_indices(model, "u")
     has_du = bool(np.any(np.asarray(model.D, float)[:, iu0] != 0))
     if Lib is not None and not (c["type"] == "sof" and has_du):
+        extra = {"structure": c["structure"]} if c["type"] == "sof" else {}
         built = Lib(model, monitored, c["type"], Ws=c["sensor_weight"],
                     Wm=c["modal_weight"] or None, R=c["control_weight"], X0=c["x0"],
-                    noise=c["noise_weight"])
+                    noise=c["noise_weight"], **extra)
         for m in all_modes(monitored):
             lib[m] = built[m]
             records[m.name] = _short_record(built.record(m))

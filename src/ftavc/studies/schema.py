@@ -126,6 +126,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                "(0 = none)", min=0.0),
         "monitored": Key("ints", [1, 2], "actuators that may fail (1-based); one controller "
                          "per subset"),
+        "structure": Key("str", "full", "SOF gain structure: full, or diagonal (u_k from "
+                         "y_k only; collocated pairs stay stable when an actuator fails "
+                         "before it is detected)", choices=("full", "diagonal")),
     },
     "fdi": {
         "method": Key("str", "beard_jones", "residual generator",
