@@ -84,7 +84,9 @@ class PiezoMaterial:
         for name in ("modulus", "density", "thickness", "rel_permittivity"):
             check_positive(getattr(self, name), f"material.{name}")
         if not (abs(self.d31) > 0 and abs(self.d31) < 1e-6):
-            raise ModelError(f"material.d31 must be a non-zero coupling below 1e-6 m/V, got {self.d31}")
+            raise ModelError(
+                f"material.d31 must be a non-zero coupling below 1e-6 m/V, got {self.d31}"
+            )
 
     @property
     def e31(self) -> float:
