@@ -120,8 +120,9 @@ def run_figure(arrays: Mapping[str, Any], title: str, path: str | Path,
     for j, nm in enumerate(names):
         ax[0].step(t[sl], fa[sl, j] * (1 - 0.08 * j), where="post", color=colors[j % 6],
                    label=nm)
-    ax[0].set_ylabel("fault")
+    ax[0].set_ylabel("fault injected")
     ax[0].set_ylim(-0.1, 1.2)
+    ax[0].set_yticks([0, 1], ["off", "on"])  # traces offset slightly so they stay apart
     ax[0].legend(ncol=max(1, len(names)), loc="upper left")
     ax[0].set_title(title)
     if y.size:
