@@ -47,7 +47,9 @@ def _fmt(v: Any) -> str:
     if isinstance(v, list | tuple):
         if all(isinstance(x, str) for x in v):
             return _esc(" &rarr; ".join(v)).replace("&amp;rarr;", "&rarr;")
-        return _esc(", ".join(_fmt(x) for x in v))
+        # each item is already HTML-safe (_fmt escapes strings): do not escape twice
+        sep = "<br>" if any(isinstance(x, Mapping) for x in v) else ", "
+        return sep.join(_fmt(x) for x in v)
     if isinstance(v, Mapping):
         return "<br>".join(f"{_esc(k)}: {_fmt(x)}" for k, x in v.items())
     return _esc(v)
