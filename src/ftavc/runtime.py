@@ -37,7 +37,7 @@ __all__ = ["FaultTolerantRuntime"]
 
 # Packed buffers (few arguments -> low call overhead):
 #   Ib (int64): [nx, my, nd, mu, kz, rows, hold, k, n_guarded, n_out_guard, _,
-#                guarded(my), bits(kz), mode_rec(1), istate(3 kz), mode_arr(3), ipar(5),
+#                guarded(my), bits(kz), mode_rec(1), istate(3 kz), mode_arr(4), ipar(6),
 #                act_bits(kz)]
 #   Fb (float): [x(nx), yg(my), ylast(my), d(nd), qamp(mu), out(rows), r(kz), c(kz),
 #                fstate(9 kz), fpar(8), th(4 kz), wdt]
@@ -99,10 +99,10 @@ def _rt_step(M, Fb, Ib, y, d):  # pragma: no cover - compiled
     p += 1
     istate = Ib[p:p + 3 * kz].reshape((3, kz))
     p += 3 * kz
-    mode_arr = Ib[p:p + 3]
-    p += 3
-    ipar = Ib[p:p + 5]
-    p += 5
+    mode_arr = Ib[p:p + 4]
+    p += 4
+    ipar = Ib[p:p + 6]
+    p += 6
     act_bits = Ib[p:p + kz]
     for i in range(ny):
         v = y[i]
@@ -279,7 +279,7 @@ class FaultTolerantRuntime:
         old = getattr(self, "_Fb", None)
         sup = self.sup
         Fb = np.zeros(nx + 2 * my + nd + mu + rows + 2 * kz + 9 * kz + 8 + 4 * kz + 1)
-        Ib = np.zeros(_IH + my + kz + 1 + 3 * kz + 3 + 5 + kz, dtype=np.int64)
+        Ib = np.zeros(_IH + my + kz + 1 + 3 * kz + 4 + 6 + kz, dtype=np.int64)
         Ib[:7] = [nx, my, nd, mu, kz, rows, int(self.nan_policy == "hold")]
         o = 0
         views = {}
@@ -290,7 +290,7 @@ class FaultTolerantRuntime:
             o += size
         p = _IH
         for name, size in (("guarded", my), ("bits", kz), ("m", 1), ("istate", 3 * kz),
-                           ("mode_arr", 3), ("ipar", 5), ("act_bits", kz)):
+                           ("mode_arr", 4), ("ipar", 6), ("act_bits", kz)):
             views[name] = Ib[p:p + size]
             p += size
         views["fstate"][:] = sup.fstate.ravel()

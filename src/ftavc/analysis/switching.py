@@ -1080,11 +1080,16 @@ class SwitchingReport:
     checks: dict
     verdict: str
     message: str
+    #: where ``min_dwell`` came from: ``"argument"``, ``"supervisor.min_dwell"`` (the
+    #: dwell the supervisor enforces) or ``"supervisor.debounce"`` (fallback; a
+    #: debounce does not enforce a dwell between switches of different faults)
+    dwell_source: str = "argument"
 
     def summary(self) -> dict:
         """JSON-safe dictionary (``json.dumps`` works on it)."""
         out = {"verdict": self.verdict, "message": self.message,
-               "min_dwell_s": self.min_dwell, "system": _jsonable(self.system.info),
+               "min_dwell_s": self.min_dwell, "dwell_source": self.dwell_source,
+               "system": _jsonable(self.system.info),
                "loops": self.system.names,
                "checks": {k: v.summary() for k, v in self.checks.items()}}
         return _jsonable(out)
@@ -1097,6 +1102,7 @@ class SwitchingReport:
         info = self.system.info
         dom = info.get("time_domain", "discrete" if self.system.discrete else "continuous")
         lines = [f"switching stability: {self.verdict}", f"  {self.message}",
+                 f"  dwell {self.min_dwell * 1e3:.4g} ms from {self.dwell_source}",
                  f"  {len(self.system)} loops ({info.get('scenario', '-')}, {dom})"]
         for k, c in self.checks.items():
             lines.append(f"  ({k}) {c.name:<18} {c.verdict:<14} {c.message}")
@@ -1121,7 +1127,9 @@ def check_switching_stability(plant, library=None, min_dwell: float | None = Non
     library : mapping FaultMode -> StateSpace
     min_dwell : float, optional
         Minimum time [s] between switches the supervisor guarantees. Default: the
-        ``supervisor``'s ``debounce`` (``ftavc.supervisor.Supervisor``).
+        ``supervisor``'s ``min_dwell`` if it is > 0 (the dwell its automaton enforces,
+        ``ftavc.supervisor.Supervisor``), else its ``debounce``. An explicit value wins.
+        The source is reported in ``SwitchingReport.dwell_source``.
     scenario, dt, controller_init, monitored
         See :func:`closed_loop_modes`.
     max_length : int
@@ -1145,10 +1153,15 @@ def check_switching_stability(plant, library=None, min_dwell: float | None = Non
             raise ModelError("give the controller library")
         system = closed_loop_modes(plant, library, scenario, dt=dt,
                                    controller_init=controller_init, monitored=monitored)
+    source = "argument"
     if min_dwell is None:
         if supervisor is None:
-            raise ModelError("give min_dwell or a supervisor (its debounce is used)")
-        min_dwell = float(supervisor.debounce)
+            raise ModelError("give min_dwell or a supervisor (its min_dwell or debounce is used)")
+        enforced = float(getattr(supervisor, "min_dwell", 0.0) or 0.0)
+        if enforced > 0:
+            min_dwell, source = enforced, "supervisor.min_dwell"
+        else:
+            min_dwell, source = float(supervisor.debounce), "supervisor.debounce"
     check_positive(min_dwell, "min_dwell")
     a = mode_stability(system)
     b = common_lyapunov(system, solver=solver, max_states=lmi_max_states)
@@ -1172,4 +1185,7 @@ def check_switching_stability(plant, library=None, min_dwell: float | None = Non
         msg = (f"configured minimum dwell {min_dwell * 1e3:.4g} ms < guaranteed bound "
                f"{tau * 1e3:.4g} ms; no CQLF ({b.verdict}); falsification found no "
                "unstable sequence")
-    return SwitchingReport(system, float(min_dwell), checks, verdict, msg)
+    if source == "supervisor.debounce" and verdict != UNSTABLE and b.verdict != PROVEN:
+        msg += (" (dwell taken from the supervisor's debounce, which does not enforce a "
+                "minimum time between switches: set Supervisor(min_dwell=...))")
+    return SwitchingReport(system, float(min_dwell), checks, verdict, msg, source)

@@ -57,6 +57,27 @@ def save_timeseries(path: str | Path, arrays: Mapping[str, Any]) -> Path:
     return path
 
 
+def save_timeseries_mat(path: str | Path, arrays: Mapping[str, Any]) -> Path:
+    """The same arrays as a MATLAB ``.mat`` file (``scipy.io.savemat``, v5 format).
+
+    Names are kept (``t``, ``mode``, ``residual``, ``fault_active``, ...); string arrays
+    become MATLAB char matrices; booleans are stored as uint8.
+    """
+    import scipy.io
+
+    path = Path(path)
+    out = {}
+    for k, v in arrays.items():
+        a = np.asarray(v)
+        if a.dtype.kind in "OU":
+            a = np.asarray([str(x) for x in np.ravel(a)], dtype=str)
+        elif a.dtype.kind == "b":
+            a = a.astype(np.uint8)
+        out[k] = a
+    scipy.io.savemat(path, out, do_compression=True, oned_as="column")
+    return path
+
+
 def load_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     with np.load(Path(path), allow_pickle=False) as z:
         return {k: z[k] for k in z.files}

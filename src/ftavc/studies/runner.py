@@ -16,7 +16,7 @@ from .. import __version__
 from ..exceptions import ScenarioError
 from .claims import check_claims
 from .events import evaluate_run
-from .outputs import run_figure, save_timeseries, write_json
+from .outputs import run_figure, save_timeseries, save_timeseries_mat, write_json
 from .report import write_report
 from .schema import Scenario, load_scenario, parse_scenario
 
@@ -169,6 +169,7 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
         a = r.arrays
         stem = "timeseries" if r.name == primary else f"timeseries_{r.name}"
         files.append(save_timeseries(out / f"{stem}.npz", a))
+        files.append(save_timeseries_mat(out / f"{stem}.mat", a))
         ev = evaluate_run(a["t"], a["mode"], a["fault_active"], a["fault_bits"],
                           a["fault_names"], a["mode_codes"], a["mode_names"],
                           residual=a["residual"], threshold=a["threshold"], y=a.get("y"),

@@ -162,6 +162,14 @@ class Supervisor:
         Seconds after every mode switch during which the discrete residual is frozen
         (no bit set or cleared; conditioning keeps running). For observer libraries,
         whose newly selected observer starts with a transient.
+    min_dwell : float
+        Minimum dwell time [s] between two mode switches (0: none). After a switch the
+        next one happens no earlier than ``min_dwell`` later (rounded to samples); a
+        change of the discrete residual meanwhile is still recorded (``discrete``) and
+        the mode follows it at the first sample where the dwell has elapsed (if it has
+        not reverted by then). Detection delay grows by at most ``min_dwell``. This is
+        the dwell the switching-stability guarantee
+        (:func:`ftavc.analysis.switching.check_switching_stability`) relies on.
     probing : Probing
     conditioning : Conditioning
     """
@@ -175,6 +183,7 @@ class Supervisor:
     clear_debounce: float = 0.05
     policy: str = "follow"
     blanking: float = 0.0
+    min_dwell: float = 0.0
     probing: Probing = field(default_factory=Probing)
     conditioning: Conditioning = field(default_factory=Conditioning)
 
@@ -185,6 +194,8 @@ class Supervisor:
             raise ModelError(f"hysteresis must be in (0, 1], got {self.hysteresis}")
         if self.debounce < 0 or self.clear_debounce < 0 or self.blanking < 0:
             raise ModelError("debounce, clear_debounce and blanking must be non-negative")
+        if not (np.isfinite(self.min_dwell) and self.min_dwell >= 0):
+            raise ModelError(f"min_dwell must be finite and non-negative, got {self.min_dwell}")
 
     # ------------------------------------------------------------------ binding
     def bind(self, fault_names: Sequence[str] | None, n_faults: int) -> BoundSupervisor:
@@ -284,8 +295,10 @@ class SupervisorState:
         n_off = max(1, int(round(spec.clear_debounce / dt)))
         n_rel = max(1, int(round(spec.probing.dwell / dt))) if spec.policy == "probe" else n_off
         n_blank = int(round(spec.blanking / dt))
+        # dwell in samples; 1e-9 guards e.g. 0.03 / 1e-3 = 29.999999999999996
+        n_dwell = int(np.ceil(spec.min_dwell / dt - 1e-9)) if spec.min_dwell > 0 else 0
         self.ipar = np.array([n_on, n_rel, int(spec.policy == "latch"),
-                              int(spec.policy == "probe"), n_blank], dtype=np.int64)
+                              int(spec.policy == "probe"), n_blank, n_dwell], dtype=np.int64)
         pr = spec.probing
         a_li = 1.0 - np.exp(-dt / (pr.lockin_time if pr.lockin_time else pr.dwell / 10))
         self.fpar = np.r_[self.fpar, 2 * np.pi * pr.frequency_hz * dt, a_li]
@@ -294,7 +307,7 @@ class SupervisorState:
         self.act_bits = np.array([1 << a for a in bound.actuators], dtype=np.int64)
         self.fstate = np.zeros((9, k))
         self.istate = np.zeros((3, k), dtype=np.int64)
-        self.mode_arr = np.zeros(3, dtype=np.int64)
+        self.mode_arr = np.zeros(4, dtype=np.int64)
         self.reset(mode)
 
     def reset(self, mode: FaultMode | None = None) -> None:
@@ -304,6 +317,7 @@ class SupervisorState:
         self.istate[:] = 0
         self.mode_arr[1] = 0
         self.mode_arr[2] = 0
+        self.mode_arr[3] = 0
         for c, a in enumerate(self.bound.actuators):
             self.istate[0, c] = int(a in mode.failed)
             self.fstate[4, c] = self.bound.dither_amplitude[c] if self.istate[0, c] else 0.0
@@ -322,6 +336,7 @@ class SupervisorState:
         self.mode_arr[0] = sum(int(self.act_bits[c]) for c in range(self.bound.n_faults)
                                if self.istate[0, c])
         self.mode_arr[2] = self.ipar[4]
+        self.mode_arr[3] = self.ipar[5]
 
     def scan(self, raw: np.ndarray, out_c: np.ndarray, out_bits: np.ndarray,
              out_mode: np.ndarray, forced: bool = False) -> int:
@@ -341,14 +356,17 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     the first ``i`` at which the mode code changes (the new mode applies from
     ``i + 1``), or ``-1``. With ``forced`` the mode never changes (external schedule)
     but bits and residuals are still evaluated. ``mode_arr = [mode code, sample
-    counter, blanking samples left]``; the counter gives the phase of the probing
-    dither.
+    counter, blanking samples left, dwell samples left]``; the counter gives the phase
+    of the probing dither. A switch at sample ``i`` sets the dwell to ``n_dwell``; the
+    next switch can happen at sample ``j >= i + n_dwell`` (while the dwell runs, a
+    changed discrete residual stays pending and is applied at the first allowed sample).
 
     State rows: ``fstate = [baseline, low-pass, mean square, envelope, lock-in I,
     lock-in Q, lock-in DC block, I stage 1, Q stage 1]``,
     ``istate = [bit, on-counter, release-counter]``. Parameters:
     ``fpar = [use_dc, a_dc, use_lp, a_lp, a_ms, freeze, omega_dt, a_lockin]``,
-    ``ipar = [n_on, n_release, latch, probe, n_blank]``, ``th = [on, off, release, dither amp]``.
+    ``ipar = [n_on, n_release, latch, probe, n_blank, n_dwell]``,
+    ``th = [on, off, release, dither amp]``.
     """
     n, k = raw.shape
     use_dc = fpar[0] > 0.5
@@ -364,6 +382,7 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     latch = ipar[2] == 1
     probe = ipar[3] == 1
     n_blank = ipar[4]
+    n_dwell = ipar[5]
     mode = mode_arr[0]
     for i in range(n):
         code = 0
@@ -374,6 +393,8 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
         blank = mode_arr[2] > 0
         if blank:
             mode_arr[2] -= 1
+        if mode_arr[3] > 0:
+            mode_arr[3] -= 1
         for c in range(k):
             r = raw[i, c]
             if not np.isfinite(r):
@@ -439,9 +460,10 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
             if istate[0, c] == 1:
                 code |= act_bits[c]
         out_mode[i] = mode
-        if (not forced) and code != mode:
+        if (not forced) and code != mode and mode_arr[3] == 0:
             mode_arr[0] = code
             mode_arr[2] = n_blank
+            mode_arr[3] = n_dwell
             return i
     return -1
 
