@@ -1,5 +1,6 @@
 """Per-sample runtime: same decisions as the block engine, NaN guard."""
 
+from dataclasses import replace
 from functools import cache
 
 import numpy as np
@@ -27,8 +28,10 @@ def setup():
     return P, F, lib, sup
 
 
-def test_runtime_replays_the_engine_decisions_exactly():
+@pytest.mark.parametrize("min_dwell", [0.0, 0.1])
+def test_runtime_replays_the_engine_decisions_exactly(min_dwell):
     P, F, lib, sup = setup()
+    sup = replace(sup, min_dwell=min_dwell)
     x0 = np.r_[np.zeros(3), 0.02 * np.ones(3)]
     r = simulate(P, lib, F, sup, duration=3.0, x0=x0,
                  faults=[Disconnect(actuator=0, start=0.5, stop=1.5),
@@ -46,6 +49,8 @@ def test_runtime_replays_the_engine_decisions_exactly():
     assert np.allclose(u, r.u_cmd, rtol=0, atol=1e-9 * np.abs(r.u_cmd).max())
     assert np.allclose(res, r.residual, rtol=0, atol=1e-9)
     assert rt.n_switches == r.n_switches
+    if min_dwell:
+        assert np.diff(r.switch_samples).min() >= round(min_dwell / DT)
 
 
 @pytest.mark.parametrize("policy", ["zero", "hold"])
