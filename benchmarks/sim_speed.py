@@ -21,13 +21,13 @@ import math
 import os
 import time
 
-import control
 import numpy as np
 import scipy.signal as sig
 
+from ftavc.controllers import static_library
 from ftavc.fdi import design_beard_jones
 from ftavc.models import discretize, preset
-from ftavc.modes import FaultMode, all_modes
+from ftavc.modes import FaultMode
 from ftavc.runtime import FaultTolerantRuntime
 from ftavc.simulation import AdditiveFault, Disturbance, SensorNoise, Simulator
 from ftavc.simulation._blas import single_thread_blas
@@ -38,14 +38,8 @@ T_END = 20.0
 
 
 def library(m: int, gain: float, dt=None) -> dict:
-    out = {}
-    for mode in all_modes((0, 1)):
-        K = gain * np.eye(m)
-        for a in mode.failed:
-            K[a, :] = 0
-        args = (np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), -K)
-        out[mode] = control.ss(*args, dt) if dt else control.ss(*args)
-    return out
+    """Collocated velocity feedback per fault mode of u1, u2 (failed rows zeroed)."""
+    return static_library(gain * np.eye(m), (0, 1), dt)
 
 
 def best_of(fn, n=3):

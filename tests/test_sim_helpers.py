@@ -13,6 +13,7 @@ from functools import cache
 import control
 import numpy as np
 
+from ftavc.controllers import static_library
 from ftavc.models import input_indices, preset
 from ftavc.modes import all_modes
 
@@ -36,14 +37,8 @@ def plain_bj(sys: control.StateSpace, lam: float = -200.0, monitored=(0, 1)) -> 
 
 
 def velocity_library(m: int, gain: float, monitored=(0, 1), dt=None) -> dict:
-    out = {}
-    for mode in all_modes(monitored):
-        K = gain * np.eye(m)
-        for a in mode.failed:
-            K[a, :] = 0
-        args = (np.zeros((0, 0)), np.zeros((0, m)), np.zeros((m, 0)), -K)
-        out[mode] = control.ss(*args, dt) if dt else control.ss(*args)
-    return out
+    """Collocated velocity feedback ``u = -gain y`` per fault mode (failed rows zeroed)."""
+    return static_library(gain * np.eye(m), monitored, dt)
 
 
 @cache
@@ -73,3 +68,38 @@ def sof_library(n_modes: int, R: float = 0.1, monitored=(0, 1)) -> dict:
         K[work, :] = np.asarray(res.gain)
         out[mode] = control.ss(np.zeros((0, 0)), np.zeros((0, P.noutputs)), np.zeros((m, 0)), -K)
     return out
+
+
+def scan_all(sup, raw: np.ndarray, names=("u1", "u2"), dt: float = 1e-3, chunk=None):
+    """Drive the supervisor kernel like the engine: restart after every switch.
+
+    ``chunk`` feeds the samples in pieces (as the block engine does). Returns the
+    continuous residual, discrete bits, mode codes and the ``(sample, mode)`` switches.
+    """
+    st = sup.bind(list(names), raw.shape[1]).new_state(dt)
+    n = raw.shape[0]
+    c = np.zeros((n, raw.shape[1]))
+    b = np.zeros((n, raw.shape[1]), np.int8)
+    m = np.zeros(n, np.int64)
+    pos, switches = 0, []
+    while pos < n:
+        end = n if chunk is None else min(n, pos + chunk)
+        i = st.scan(raw[pos:end], c[pos:end], b[pos:end], m[pos:end])
+        if i < 0:
+            pos = end
+            continue
+        switches.append((pos + i + 1, st.mode))
+        pos += i + 1
+    return c, b, m, switches
+
+
+@cache
+def discrete_bj_setup(dt: float = 1e-3, gain: float = 0.05):
+    """3-mode beam, its ZOH Beard-Jones filter (u1, u2; disturbance ignored), a discrete
+    velocity-feedback library: the shared fixture of the runtime and dwell tests."""
+    from ftavc.fdi import design_beard_jones
+    from ftavc.models import discretize
+
+    P = beam(3)
+    F = design_beard_jones(discretize(P, dt), ["u1", "u2"], disturbance="ignore")
+    return P, F, velocity_library(3, gain, dt=dt)

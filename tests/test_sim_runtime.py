@@ -1,29 +1,23 @@
 """Per-sample runtime: same decisions as the block engine, NaN guard."""
 
 from dataclasses import replace
-from functools import cache
 
 import numpy as np
 import pytest
 
 from ftavc.exceptions import ModelError
 from ftavc.fdi import design_beard_jones
-from ftavc.models import discretize
 from ftavc.modes import FaultMode
 from ftavc.runtime import FaultTolerantRuntime
 from ftavc.simulation import AdditiveFault, Disconnect, simulate
 from ftavc.supervisor import Probing, Supervisor
-from test_sim_helpers import beam, velocity_library
+from test_sim_helpers import discrete_bj_setup
 
 DT = 1e-3
 
 
-@cache
 def setup():
-    P = beam(3)
-    Pd = discretize(P, DT)
-    F = design_beard_jones(Pd, ["u1", "u2"], disturbance="ignore")
-    lib = velocity_library(3, 0.05, dt=DT)
+    P, F, lib = discrete_bj_setup(DT, 0.05)
     sup = Supervisor(threshold=0.3, policy="probe", probing=Probing(amplitude=0.2, dwell=0.2))
     return P, F, lib, sup
 

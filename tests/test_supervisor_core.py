@@ -6,24 +6,13 @@ import pytest
 from ftavc.exceptions import ModelError
 from ftavc.modes import FaultMode
 from ftavc.supervisor import Conditioning, Probing, Supervisor, thresholds_from_nominal
+from test_sim_helpers import scan_all
 
 DT = 1e-3
 
 
 def run(sup, raw, names=("u1", "u2")):
-    st = sup.bind(list(names), raw.shape[1]).new_state(DT)
-    n = raw.shape[0]
-    c = np.zeros((n, raw.shape[1]))
-    b = np.zeros((n, raw.shape[1]), np.int8)
-    m = np.zeros(n, np.int64)
-    pos, switches = 0, []
-    while pos < n:
-        i = st.scan(raw[pos:], c[pos:], b[pos:], m[pos:])
-        if i < 0:
-            break
-        switches.append((pos + i + 1, st.mode))
-        pos += i + 1
-    return c, b, m, switches
+    return scan_all(sup, raw, names, DT)
 
 
 NOCOND = Conditioning(dc_block_hz=None, lowpass_hz=None, rms_time=1e-9)

@@ -1,20 +1,18 @@
 """Minimum dwell time between mode switches (``Supervisor(min_dwell=...)``)."""
 
 from dataclasses import replace
-from functools import cache
 
 import numpy as np
 import pytest
 
 from ftavc.analysis import SwitchedSystem, check_switching_stability
 from ftavc.exceptions import ModelError
-from ftavc.fdi import design_beard_jones
-from ftavc.models import discretize
 from ftavc.modes import FaultMode
 from ftavc.runtime import FaultTolerantRuntime
 from ftavc.simulation import AdditiveFault, SensorNoise, simulate
 from ftavc.supervisor import Conditioning, Probing, Supervisor
-from test_sim_helpers import beam, velocity_library
+from test_sim_helpers import discrete_bj_setup
+from test_sim_helpers import scan_all as _scan
 
 DT = 1e-3
 NOCOND = Conditioning(dc_block_hz=None, lowpass_hz=None, rms_time=1e-9)
@@ -22,22 +20,7 @@ BOTH = FaultMode((0, 1))
 
 
 def scan_all(sup, raw, chunk=None):
-    """Drive the kernel like the engine: restart after every switch; optional chunks."""
-    st = sup.bind(["u1", "u2"], raw.shape[1]).new_state(DT)
-    n = raw.shape[0]
-    c = np.zeros((n, raw.shape[1]))
-    b = np.zeros((n, raw.shape[1]), np.int8)
-    m = np.zeros(n, np.int64)
-    pos, switches = 0, []
-    while pos < n:
-        end = n if chunk is None else min(n, pos + chunk)
-        i = st.scan(raw[pos:end], c[pos:end], b[pos:end], m[pos:end])
-        if i < 0:
-            pos = end
-            continue
-        switches.append((pos + i + 1, st.mode))
-        pos += i + 1
-    return c, b, m, switches
+    return _scan(sup, raw, dt=DT, chunk=chunk)
 
 
 def two_faults_1ms_apart(n=400):
@@ -106,13 +89,8 @@ def test_min_dwell_validation_and_default():
 
 
 # ------------------------------------------------------------------------ engine
-@cache
 def setup():
-    P = beam(3)
-    Pd = discretize(P, DT)
-    F = design_beard_jones(Pd, ["u1", "u2"], disturbance="ignore")
-    lib = velocity_library(3, 0.05, dt=DT)
-    return P, F, lib
+    return discrete_bj_setup(DT, 0.05)
 
 
 FAULTS_1MS = [AdditiveFault(actuator=0, magnitude=1.0, start=0.3),

@@ -19,6 +19,7 @@ from .output_feedback import (
     collocation_matrix,
     output_feedback,
     static_controller,
+    static_library,
 )
 from .switching import dwell_time, switching_stability
 from .weights import check_weight, modal_selector, state_weight
@@ -41,5 +42,6 @@ __all__ = [
     "output_feedback",
     "state_weight",
     "static_controller",
+    "static_library",
     "switching_stability",
 ]

@@ -230,20 +230,13 @@ def _check_ranks(D12: np.ndarray, D21: np.ndarray, discrete: bool) -> None:
         )
 
 
-def _care(A, B, Q, R, S, what: str) -> np.ndarray:
+def _are(A, B, Q, R, S, what: str, discrete: bool) -> np.ndarray:
+    """Stabilising solution of the continuous or discrete Riccati equation (scipy)."""
+    solve = sla.solve_discrete_are if discrete else sla.solve_continuous_are
     try:
-        X = sla.solve_continuous_are(A, B, Q, R, s=S)
+        return solve(A, B, Q, R, s=S)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(f"{what} Riccati equation has no stabilising solution: {exc}") from exc
-    return X
-
-
-def _dare(A, B, Q, R, S, what: str) -> np.ndarray:
-    try:
-        X = sla.solve_discrete_are(A, B, Q, R, s=S)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise DesignError(f"{what} Riccati equation has no stabilising solution: {exc}") from exc
-    return X
 
 
 def _are_residual(A, B, Q, R, S, X, discrete: bool) -> float:
@@ -310,8 +303,8 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
     record: dict[str, Any] = {"discrete": disc, "dt": float(dt) if disc else None,
                               "loop_shifted": bool(np.any(D22))}
     if disc:
-        X = _dare(A, B2, Qx, Rx, Sx, "control (X)")
-        Y = _dare(A.T, C2.T, Qy, Ry, Sy, "filter (Y)")
+        X = _are(A, B2, Qx, Rx, Sx, "control (X)", True)
+        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", True)
         Rxx = Rx + B2.T @ X @ B2
         Ryy = Ry + C2 @ Y @ C2.T
         F = -np.linalg.solve(Rxx, B2.T @ X @ A + D12.T @ C1)
@@ -327,8 +320,8 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
                      + np.trace(Rxx @ (F @ Y @ F.T - L0 @ Ryy @ L0.T)))
         record["method"] = "discrete riccati"
     else:
-        X = _care(A, B2, Qx, Rx, Sx, "control (X)")
-        Y = _care(A.T, C2.T, Qy, Ry, Sy, "filter (Y)")
+        X = _are(A, B2, Qx, Rx, Sx, "control (X)", False)
+        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", False)
         F = -np.linalg.solve(Rx, B2.T @ X + D12.T @ C1)
         Lf = np.linalg.solve(Ry.T, (Y @ C2.T + B1 @ D21.T).T).T
         opt2 = float(np.trace(B1.T @ X @ B1) + np.trace(Rx @ F @ Y @ F.T))

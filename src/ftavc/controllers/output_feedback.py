@@ -35,6 +35,7 @@ unchanged), which matters on 20-mode beams where ``A`` spans eight decades.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,6 +79,37 @@ def static_controller(
     if dt is None or dt is False or dt == 0:
         return control.ss(*args, **kw)
     return control.ss(*args, dt, **kw)
+
+
+def static_library(
+    K: np.ndarray,
+    monitored: Sequence[int],
+    dt: float | bool | None = None,
+    inputs: list[str] | None = None,
+    outputs: list[str] | None = None,
+) -> dict:
+    """One static gain per fault mode: ``K`` with the failed actuators' rows zeroed.
+
+    The simplest controller library (e.g. decentralised velocity feedback
+    ``K = k I`` on collocated pairs), keyed by :class:`ftavc.modes.FaultMode` over every
+    subset of ``monitored``; each entry is :func:`static_controller` of the masked gain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> lib = static_library(0.05 * np.eye(3), monitored=[0, 1])
+    >>> [m.name for m in lib]
+    ['none', 'u1', 'u2', 'u1+u2']
+    """
+    from ..modes import all_modes
+
+    K = np.atleast_2d(np.asarray(K, float))
+    out = {}
+    for mode in all_modes(monitored):
+        Km = K.copy()
+        Km[list(mode.failed), :] = 0.0
+        out[mode] = static_controller(Km, dt, inputs, outputs, name=f"static_{mode.name}")
+    return out
 
 
 def collocation_matrix(input_labels: list[str], output_labels: list[str]) -> np.ndarray | None:

@@ -214,11 +214,8 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
     lib: dict[FaultMode, control.StateSpace] = {}
     records: dict[str, Any] = {}
     if c["type"] == "none":
-        for m in all_modes(monitored):
-            lib[m] = controllers.static_controller(np.zeros((len(u_labels), len(y_labels))),
-                                                   dt, inputs=y_labels, outputs=u_labels,
-                                                   name=f"open_{m.name}")
-        return lib, records
+        zero = np.zeros((len(u_labels), len(y_labels)))
+        return controllers.static_library(zero, monitored, dt, y_labels, u_labels), records
     Lib = getattr(controllers, "ControllerLibrary", None)
     iu0 = input_indices(model, "u")
     has_du = bool(np.any(np.asarray(model.D, float)[:, iu0] != 0))
