@@ -6,7 +6,7 @@ Reading of Figure 2-10 ("noise having an RMS signal to noise ratio of 99.5 perce
 Figure 2-10 scenario (unit step faults on actuator 1 at 1 s and actuator 2 at 2 s,
 3-s run, no disturbance). The noise reaches the FDI filters only (not the controller).
 Thresholds are not hand-picked: they are calibrated on 30 fault-free noisy runs for a
-5 % probability of a false alarm per 3-s run (:func:`ftavc.performance.calibrate_thresholds`).
+5 % probability of a false alarm per 3-s run (:func:`ftavc.evaluation.calibrate_thresholds`).
 
 Model mismatch (Figure 2-11): the natural frequency of one beam mode is changed by 50 %
 in the plant (one entry of the modal A matrix, ``-w^2 -> -(1.5 w)^2``); the filters keep
@@ -24,7 +24,7 @@ from ftavc.controllers import ControllerLibrary, output_feedback, state_weight, 
 from ftavc.fdi import design_parity
 from ftavc.fdi.parity import fault_loop, simulate_lti
 from ftavc.models import preset
-from ftavc.performance import calibrate_thresholds, detection_performance
+from ftavc.evaluation import calibrate_thresholds, detection_performance
 
 DT = 2e-4
 

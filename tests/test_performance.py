@@ -8,7 +8,7 @@ import scipy.signal as ss
 from scipy import stats
 
 from ftavc.exceptions import ModelError
-from ftavc.performance import (
+from ftavc.evaluation import (
     ThresholdCalibration,
     alarm_onsets,
     ar1_upcrossing_probability,

@@ -46,8 +46,8 @@ from typing import Any
 import numpy as np
 from scipy import special, stats
 
-from ._validation import check_positive
-from .exceptions import ModelError
+from .._validation import check_positive
+from ..exceptions import ModelError
 
 __all__ = [
     "DetectionPerformance",
@@ -822,7 +822,7 @@ def plot_roc(roc: ROCCurve | Sequence[ROCCurve], path: str | None = None,
     Zero false-alarm points are drawn at the 95% upper bound (open markers): with no
     false alarm observed only that bound is known.
     """
-    from .plotting import figure, save
+    from ..plotting import figure, save
 
     curves = [roc] if isinstance(roc, ROCCurve) else list(roc)
     fig, ax = figure(1, 1, figsize=(5, 3.6))
