@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 
 from ftavc.controllers import ControllerLibrary, output_feedback, state_weight, static_controller
+from ftavc.evaluation import calibrate_thresholds, detection_performance
 from ftavc.fdi import design_parity
 from ftavc.fdi.parity import fault_loop, simulate_lti
 from ftavc.models import preset
-from ftavc.evaluation import calibrate_thresholds, detection_performance
 
 DT = 2e-4
 

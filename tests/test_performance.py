@@ -7,7 +7,6 @@ import pytest
 import scipy.signal as ss
 from scipy import stats
 
-from ftavc.exceptions import ModelError
 from ftavc.evaluation import (
     ThresholdCalibration,
     alarm_onsets,
@@ -20,6 +19,7 @@ from ftavc.evaluation import (
     plot_roc,
     roc_curve,
 )
+from ftavc.exceptions import ModelError
 
 PHI = 0.95
 DT = 1e-3
