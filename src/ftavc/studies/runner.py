@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -138,7 +137,17 @@ def run_study(name: str, out: str | Path, seed: int | None = None, quick: bool =
 
 
 def _kind_module(kind: str):
-    return importlib.import_module(f"{__package__}.{KINDS[kind]}")
+    """The module that runs scenarios of ``kind`` (imported on first use: each pulls in
+    the heavy design layers only when a study of that kind runs)."""
+    if kind == "ftc":
+        from . import ftc as module
+    elif kind == "sysid":
+        from . import sysid_kind as module
+    elif kind == "parametric":
+        from . import parametric_kind as module
+    else:
+        raise ScenarioError(f"unknown study kind {kind!r}; kinds: {', '.join(KINDS)}")
+    return module
 
 
 def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | None = None,
