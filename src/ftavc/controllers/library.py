@@ -23,55 +23,15 @@ import numpy as np
 
 from .._validation import check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
+from ..lti.interconnect import closed_loop
 from ..models.frequency import frequency_response
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode, all_modes, mode_from_code, mode_from_name
-from .h2 import closed_loop_lft, generalized_plant, h2_design, h2_norm
+from .h2 import generalized_plant, h2_design, h2_norm
 from .output_feedback import output_feedback, static_controller
 from .weights import check_weight, state_weight
 
 __all__ = ["ControllerLibrary", "closed_loop", "loop_poles"]
-
-
-def _exogenous(plant: control.StateSpace) -> list[int]:
-    iu = set(input_indices(plant, "u"))
-    return [i for i in range(plant.ninputs) if i not in iu]
-
-
-def closed_loop(plant: control.StateSpace, controller: control.StateSpace) -> control.StateSpace:
-    """Closed loop of ``plant`` with ``u = controller(y)``.
-
-    Inputs: the plant's non-actuator inputs (``d``, ``n1``...); outputs: the sensors
-    ``y1..yp`` followed by the actuator commands ``u1..um``. ``controller`` maps all
-    sensors to all actuators (library convention); continuous with continuous, or
-    both discrete with the same ``dt``.
-    """
-    plant = check_statespace(plant, "plant")
-    iu = input_indices(plant, "u")
-    iw = _exogenous(plant)
-    if controller.ninputs != plant.noutputs or controller.noutputs != len(iu):
-        raise ModelError(
-            f"controller maps {controller.ninputs} -> {controller.noutputs} signals but the "
-            f"plant has {plant.noutputs} sensors and {len(iu)} actuators"
-        )
-    pd, kd = is_discrete(plant), is_discrete(controller)
-    if pd != kd or (pd and not np.isclose(float(plant.dt), float(controller.dt))):
-        raise ModelError(f"plant dt={plant.dt} and controller dt={controller.dt} differ: "
-                         "discretise the plant at the controller's dt first")
-    A, B, C, D = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C, plant.D))
-    p, m = C.shape[0], len(iu)
-    Bw, Bu, Dw, Du = B[:, iw], B[:, iu], D[:, iw], D[:, iu]
-    C1 = np.vstack([C, np.zeros((m, A.shape[0]))])
-    D11 = np.vstack([Dw, np.zeros((m, len(iw)))])
-    D12 = np.vstack([Du, np.eye(m)])
-    Pbig = np.block([[D11, D12], [Dw, Du]])
-    args = (A, np.hstack([Bw, Bu]), np.vstack([C1, C]), Pbig)
-    P = control.ss(*args, plant.dt) if pd else control.ss(*args)
-    cl = closed_loop_lft(P, controller, p, m)
-    kw = {"inputs": [plant.input_labels[i] for i in iw],
-          "outputs": list(plant.output_labels) + [plant.input_labels[i] for i in iu]}
-    return (control.ss(cl.A, cl.B, cl.C, cl.D, plant.dt, **kw) if pd
-            else control.ss(cl.A, cl.B, cl.C, cl.D, **kw))
 
 
 def loop_poles(plant: control.StateSpace, controller: control.StateSpace) -> dict[str, Any]:

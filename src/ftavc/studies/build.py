@@ -18,6 +18,7 @@ import control
 import numpy as np
 
 from ..exceptions import ScenarioError
+from ..lti.interconnect import closed_loop as lti_closed_loop
 from ..models import (
     PRESETS,
     add_antialiasing,
@@ -117,6 +118,7 @@ def identified(s: dict, ctx) -> SimpleNamespace:
     else:
         seconds, orders = idn["seconds"] or 60.0, idn["arx_orders"] or [12, 16, 20]
     effective = {k: v for k, v in idn.items() if not k.startswith("quick")}
+    effective["seed"] = identification_seed(s)
     key = design_key("identified", effective, seconds, orders)
 
     def make():
@@ -124,7 +126,7 @@ def identified(s: dict, ctx) -> SimpleNamespace:
         pipeline = need("ftavc.sysid.pipeline", what="system identification (issue 7)")
         setup = sysid.LabSetup(rate_hz=idn["rate_hz"], n_modes=idn["lab_modes"],
                                noise=idn["noise_fraction"])
-        ds = sysid.run_experiment(seed=idn["seed"], duration=seconds, setup=setup,
+        ds = sysid.run_experiment(seed=effective["seed"], duration=seconds, setup=setup,
                                   progress=ctx.progress)
         res = sysid.identify(ds, order=idn["order"], arx_orders=orders, progress=ctx.progress)
         pairs = [p - 1 for p in idn["pairs"]]
@@ -134,6 +136,15 @@ def identified(s: dict, ctx) -> SimpleNamespace:
                                arx_orders=orders)
 
     return ctx.memo(key, make)
+
+
+def identification_seed(s: dict) -> int:
+    """Seed of the identification experiments: ``[identification] seed``, or (``-1``, the
+    default) derived from ``[run] seed`` so that ``--seed`` reseeds them too."""
+    from .runner import derive_seed
+
+    seed = s["identification"]["seed"]
+    return int(seed) if seed >= 0 else derive_seed(s["run"]["seed"], "identification")
 
 
 def simulated_plant(s: dict, ctx) -> tuple[control.StateSpace, dict]:
@@ -487,29 +498,10 @@ def fault_events(s: dict) -> list:
 
 # ------------------------------------------------------------------ frequency responses
 def closed_loop(plant: control.StateSpace, K: control.StateSpace) -> control.StateSpace:
-    """Closed loop ``d -> y`` of ``plant`` (inputs d, u; outputs y) with ``u = K y``.
-
-    Both in the same time domain; the feed-through ``D_yu`` of identified models is
-    handled (algebraic loop solved exactly).
-    """
-    iu = input_indices(plant, "u")
-    idd = input_indices(plant, "d")
-    A, B, C, D = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C, plant.D))
-    Bu, Bd, Du, Dd = B[:, iu], B[:, idd], D[:, iu], D[:, idd]
-    Ak, Bk, Ck, Dk = (np.asarray(m, float).reshape(s) for m, s in (
-        (K.A, (K.nstates, K.nstates)), (K.B, (K.nstates, K.ninputs)),
-        (K.C, (K.noutputs, K.nstates)), (K.D, (K.noutputs, K.ninputs))))
-    p = C.shape[0]
-    M = np.linalg.inv(np.eye(p) - Du @ Dk)  # y = M (C x + Du Ck xk + Dd d)
-    Cy = M @ np.hstack([C, Du @ Ck])
-    Dy = M @ Dd
-    Ucx = Dk @ Cy + np.hstack([np.zeros((Ck.shape[0], A.shape[0])), Ck])
-    Ucd = Dk @ Dy
-    n, nk = A.shape[0], Ak.shape[0]
-    Acl = np.block([[A, np.zeros((n, nk))], [np.zeros((nk, n)), Ak]])
-    Acl = Acl + np.vstack([Bu @ Ucx, Bk @ Cy])
-    Bcl = np.vstack([Bd + Bu @ Ucd, Bk @ Dy])
-    return control.ss(Acl, Bcl, Cy, Dy, plant.dt)
+    """Closed loop ``d -> y`` of ``plant`` (inputs d, u; outputs y) with ``u = K y``
+    (:func:`ftavc.lti.interconnect.closed_loop`, restricted to the disturbance inputs)."""
+    cl = lti_closed_loop(plant, K, command_outputs=False)
+    return cl[:, input_indices(cl, "d")]
 
 
 def frf_by_mode(plant: control.StateSpace, library: dict, freqs: np.ndarray,
