@@ -73,7 +73,15 @@ def test_run_an_edited_copy(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["run", str(p), "--out", str(out), "--seed", "3", "--no-progress"])
     s = json.loads((out / "summary.json").read_text())
-    assert code == (0 if s["claim"]["passed"] else 1)
+    failed = [c for c in s["claim"]["checks"] if not c["passed"]]
+    verdict = ("FAIL" if any(not c["deviation"] for c in failed) else
+               "DEVIATION" if failed else "PASS")  # recomputed from the checks
+    assert s["claim"]["verdict"] == verdict
+    assert code == {"PASS": 0, "DEVIATION": 3, "FAIL": 1}[verdict]
+    # an edited copy reports its own file and plant, and where it comes from
+    assert s["derived_from"] == "m2-high-order" and s["study"] == "mine"
+    assert "mine.toml" in s["title"] and "plant.n_modes" in s["edited_keys"]
+    assert s["plant"]["states"] == 16
     assert s["seed"] == 3
     assert [e["onset"] for e in s["events"]] == [0.2, 0.45]
     assert s["runs"]["main"]["design"]["plant"]["states"] == 16

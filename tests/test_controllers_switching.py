@@ -25,7 +25,11 @@ def test_library_switching_report():
     lib = ControllerLibrary.from_preset("m1", n_modes=3, monitored=(0, 1))
     rep = lib.switching_stability()
     assert rep["modes"] == ["none", "u1", "u2", "u1+u2"]
-    assert rep["cqlf"]["status"] in ("proven", "not proven")
+    # measured for this library: a common quadratic Lyapunov function is found; its
+    # necessary condition, checked independently from the closed loops: every mode stable
+    assert rep["cqlf"]["status"] == "proven" and rep["cqlf"]["margin"] > 0
+    for m in lib.modes:
+        assert np.max(np.linalg.eigvals(np.asarray(lib.closed_loop(m).A)).real) < 0, m
     assert rep["dwell_time"]["dwell"] > 0
     libd = ControllerLibrary.from_preset("m1", n_modes=3, dt=1 / 2000, antialias=(600.0, 4))
     repd = libd.switching_stability()

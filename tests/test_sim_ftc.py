@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from ftavc.fdi import design_beard_jones
-from ftavc.modes import FaultMode
 from ftavc.simulation import (
     AdditiveFault,
     Disconnect,
@@ -154,7 +153,11 @@ def test_nan_sensor_samples_never_reach_the_actuators():
                 disturbance=DIST, sensor_noise=NOISE, seed=7)
     assert np.isnan(r.y[:, 0]).sum() == r.nonfinite_samples == 500
     assert np.all(np.isfinite(r.u_cmd)) and np.all(np.isfinite(r.u_applied))
-    assert FaultMode() in [FaultMode()]  # the run completes; switching is allowed
+    # after the dropout the loop recovers: finite, bounded signals (reference: the
+    # measured signal before the dropout)
+    after, before = r.t >= 0.3, r.t < 0.2
+    assert np.all(np.isfinite(r.y[after]))
+    assert np.max(np.abs(r.y[after])) < 10 * np.max(np.abs(r.y[before]))
 
 
 def test_parity_observer_library_selected_by_fault_mode():

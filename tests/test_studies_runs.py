@@ -100,8 +100,8 @@ def _verify_claim(out: Path) -> dict:
         d = _delays(ts)
         if d:
             r["detected"] = all(x is not None for x in d)
-            r["max_detection_delay"] = max(x for x in d if x is not None) if any(
-                x is not None for x in d) else None
+            # a missed fault is an infinite delay (JSON: null), never the largest seen one
+            r["max_detection_delay"] = max(d) if r["detected"] else None
         for k, v in r.items():
             if isinstance(v, float):
                 assert m[k] == pytest.approx(v, abs=1e-9), (run, k)
@@ -115,10 +115,15 @@ def _verify_claim(out: Path) -> dict:
             if not finite:
                 assert m["bounded"] is False
         recomputed[run] = r
-    # every check not marked as a known deviation holds
-    for c in s["claim"]["checks"]:
-        if not c.get("deviation"):
-            assert c["passed"], (s["study"], c)
+    # the verdict, recomputed from the checks: PASS / DEVIATION (only declared
+    # deviations failed) / FAIL; a shipped study must not FAIL
+    failed = [c for c in s["claim"]["checks"] if not c["passed"]]
+    verdict = ("FAIL" if any(not c.get("deviation") for c in failed) else
+               "DEVIATION" if failed else "PASS")
+    assert s["claim"]["verdict"] == verdict, (s["study"], failed)
+    assert verdict != "FAIL", (s["study"], [c["metric"] for c in failed])
+    assert s["claim"]["failed_known_deviations"] == [c["metric"] for c in failed]
+    assert ("Claim: " + verdict) in html
     return s
 
 
@@ -161,28 +166,37 @@ def test_m1_parity_vs_bj(tmp_path_factory):
     out, s = _run("m1-parity-vs-bj", tmp_path_factory)
     bj = _load(out, "bj-sequence", s)
     assert _sequence(bj) == ["none", "u1", "u1+u2", "u2", "none"]
-    # Figure 2-11 from the residual arrays: steady |r_u2| / |r_u1| after the u1 fault
-    ratio = {}
-    for run in ("bj-mismatch", "parity-mismatch"):
-        ts = _load(out, run, s)
-        t, r = ts["t"], np.abs(ts["residual"])
-        sel = t >= 0.5 * (1.0 + t[-1])  # second half of the window after the 1 s onset
-        ratio[run] = np.sqrt(np.mean(r[sel, 1] ** 2)) / np.sqrt(np.mean(r[sel, 0] ** 2))
-    assert ratio["parity-mismatch"] > 2 * ratio["bj-mismatch"]
-    assert ratio["parity-mismatch"] == pytest.approx(
-        s["runs"]["parity-mismatch"]["metrics"]["cross_talk"], rel=1e-3)
+    # Figure 2-11 from the residual arrays, all three modes: steady |r_u2| / |r_u1| after
+    # the u1 fault; each check's outcome must match the comparison recomputed here
+    checks = {c["metric"]: c for c in s["claim"]["checks"]}
+    for k in (1, 2, 3):
+        ratio = {}
+        for run in (f"bj-mismatch-m{k}", f"parity-mismatch-m{k}"):
+            ts = _load(out, run, s)
+            t, r = ts["t"], np.abs(ts["residual"])
+            sel = t >= 0.5 * (1.0 + t[-1])  # second half of the window after the 1 s onset
+            ratio[run] = np.sqrt(np.mean(r[sel, 1] ** 2)) / np.sqrt(np.mean(r[sel, 0] ** 2))
+            assert ratio[run] == pytest.approx(s["runs"][run]["metrics"]["cross_talk"],
+                                               rel=1e-3)
+        holds = ratio[f"parity-mismatch-m{k}"] > 2 * ratio[f"bj-mismatch-m{k}"]
+        assert checks[f"parity-mismatch-m{k}.cross_talk"]["passed"] == holds, k
 
 
 def test_m2_truncated(tmp_path_factory):
     out, s = _run("m2-truncated", tmp_path_factory)
-    peak = {}
     for run in ("raw", "lowpass"):
         ts = _load(out, run, s)
         first = ts["t"][np.argmax(ts["fault_active"].any(axis=1))]
-        sel = ts["t"] < first
-        peak[run] = float(np.max(np.abs(ts["residual"][sel]) / ts["threshold"][None, :]))
-    assert peak["raw"] > 1.0 and peak["lowpass"] < peak["raw"]
-    assert s["runs"]["raw"]["metrics"]["false_alarms"] > 0
+        # Figure 3-6: no false positive declared before the first fault (recomputed)
+        m = ts["mode"].astype(int)
+        assert not np.any(m[ts["t"] < first])
+        # every injected fault detected
+        assert all(x is not None for x in _delays(ts)), run
+    # Figure 3-7: a fault that is not present declared (recomputed from the arrays)
+    assert _false_alarms(_load(out, "raw", s)) > 0
+    m = s["runs"]
+    assert m["lowpass"]["metrics"]["calibration_peak_max"] < m["raw"]["metrics"][
+        "calibration_peak_max"]
 
 
 def test_m2_feedthrough(tmp_path_factory):
@@ -216,8 +230,10 @@ def test_m3_discrete(tmp_path_factory):
         assert _sequence(ts) == ["none", "u1", "u1+u2"], run
         assert all(d is not None and d <= 0.5 for d in _delays(ts)), run
     ts = _load(out, "lab-single", s)  # the dissertation's single filter: known deviation
-    if _sequence(ts) != ["none", "u1", "u1+u2"]:
-        assert _noise_swamps_fault(ts)  # ... and its documented cause
+    check = next(c for c in s["claim"]["checks"] if c["metric"] == "lab-single.mode_sequence")
+    assert check["passed"] == (_sequence(ts) == ["none", "u1", "u1+u2"])
+    # the declared cause, recomputed: the thresholds lie above every post-fault residual
+    assert check["passed"] or _noise_swamps_fault(ts)
 
 
 def test_m4_h2_ftc(tmp_path_factory):
@@ -227,8 +243,9 @@ def test_m4_h2_ftc(tmp_path_factory):
     ts = _load(out, "main", s)
     assert _sequence(ts) == ["none", "u2", "u1+u2"]
     ts = _load(out, "single", s)
-    if _sequence(ts) != ["none", "u2", "u1+u2"]:  # the known deviation, and its cause
-        assert _noise_swamps_fault(ts)
+    check = next(c for c in s["claim"]["checks"] if c["metric"] == "single.mode_sequence")
+    assert check["passed"] == (_sequence(ts) == ["none", "u2", "u1+u2"])
+    assert check["passed"] or _noise_swamps_fault(ts)  # the declared cause, recomputed
 
 
 def test_m5_parametric(tmp_path_factory):
@@ -239,7 +256,16 @@ def test_m5_parametric(tmp_path_factory):
         onset = ts["t"][np.argmax(ts["fault_active"][:, 0])]
         assert onset == pytest.approx(2.0, abs=1e-3)
     m = s["metrics"]
-    assert m["rls_mode2_change_pct"] < 0.5 and m["location_isolable"] is False
+    assert m["rls_mode2_change_pct"] < 0.5
+    # isolability as measured: BJ rank against the number of sensors (recomputed from the
+    # singular values), RLS signature angles against twice the estimate's angular error
+    sv = np.asarray(m["bj_direction_singular_values"])
+    assert m["bj_rank_all_positions"] == int(np.sum(sv > 1e-6 * sv[0])) <= m["n_sensors"]
+    assert m["bj_location_isolable"] == (m["bj_rank_all_positions"] >= m["n_positions"])
+    assert m["rls_location_isolable"] == (
+        m["rls_signature_min_angle_deg"] > 2 * m["rls_signature_error_deg"])
+    for run in ("rls", "bj"):
+        assert s["runs"][run]["metrics"]["prefix_consistent"] is True
 
 
 def test_demo(tmp_path_factory):

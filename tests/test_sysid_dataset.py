@@ -44,7 +44,7 @@ def test_missing_channel_and_field(tmp_path, small):
     with pytest.raises(ModelError, match=r"missing array\(s\) \['y'\]"):
         load_dataset(tmp_path / "bad.npz")
     m = scipy.io.loadmat(small.save(tmp_path / "ds.mat"))
-    del m["rate_hz"]
+    del m["rate_hz"], m["header"]  # the header's rate would be used
     scipy.io.savemat(tmp_path / "bad.mat", {k: v for k, v in m.items() if not k.startswith("__")})
     with pytest.raises(ModelError, match="rate_hz"):
         load_dataset(tmp_path / "bad.mat")

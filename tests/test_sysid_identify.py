@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import tomllib
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from ftavc.sysid import (
     compare_resonances,
     identify,
     load_dataset,
+    load_model,
     resonances,
     run_experiment,
     true_plant,
@@ -148,9 +150,25 @@ def test_cli_experiment_and_identify(tmp_path):
     assert len(fit["validation"]) == 7 and len(fit["resonances"]) == 9
     z = np.load(out / "model.npz")
     assert z["A"].shape == (36, 36) and z["D"].shape == (6, 7)
-    assert np.abs(z["D"]).max() > 0
     assert (out / "model.mat").exists()
+    ft = fit["feedthrough"]  # D kept only where the held-out data support it
+    assert ft["kept"] == (ft["val_fit_median_with_D"] >= ft["val_fit_median_without_D"] + 0.25)
+    assert (np.abs(z["D"]).max() > 0) == ft["kept"]
+    snippet = tomllib.loads((out / "scenario-snippet.toml").read_text())
+    assert snippet["plant"]["source"] == "model-file"
+    np.testing.assert_array_equal(np.asarray(load_model(snippet["plant"]["file"]).A), z["A"])
     assert (out / "frf_d_y1.png").exists() and (out / "frf_d_y4.png").exists()
-    # the model in the file is the discrete ZOH-equivalent's neighbour: compare a gain
+    # the model in the file against an independent reference, the true plant's ZOH
+    # equivalent: every input -> output frequency response over 50-550 Hz (modes 3-9)
+    # within 15 % relative RMS error (measured 5 % at most)
     sysd = discretize(true_plant(), 1 / 2500)
     assert sysd.noutputs == z["C"].shape[0]
+    import control
+
+    from ftavc.models import frequency_response
+
+    model = control.ss(z["A"], z["B"], z["C"], z["D"], 1 / 2500)
+    f = np.linspace(50.0, 550.0, 400)
+    Ht, Hm = frequency_response(sysd, f), frequency_response(model, f)
+    err = np.sqrt(np.mean(np.abs(Ht - Hm) ** 2, axis=0) / np.mean(np.abs(Ht) ** 2, axis=0))
+    assert np.max(err) < 0.15, err

@@ -1,24 +1,39 @@
 """Input checks shared by every module.
 
 Each check raises :class:`ftavc.exceptions.ModelError` with a sentence that names the
-argument (``name``) and the reason, so that bad input never fails silently.
+argument (``name``) and the reason, so that bad input never fails silently. The size
+guard (:func:`check_memory` with the estimates :func:`array_bytes` and
+:func:`beam_model_bytes`) raises :class:`ftavc.exceptions.ResourceError` naming the
+estimate and the machine's available memory, before anything is allocated.
+
+python-control is imported only where a StateSpace is checked, so that importing this
+module (and ``ftavc.cli``) stays light.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
-from .exceptions import ModelError
+from .exceptions import ModelError, ResourceError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import control
 
 __all__ = [
+    "array_bytes",
     "as_matrix",
     "as_vector",
+    "available_memory",
+    "beam_model_bytes",
     "check_finite",
+    "check_memory",
     "check_positive",
     "check_statespace",
+    "format_bytes",
     "is_discrete",
 ]
 
@@ -81,9 +96,10 @@ def check_positive(value: float | Sequence[float], name: str, *, allow_zero: boo
 
 
 def is_discrete(sys: control.StateSpace) -> bool:
-    """True for a discrete-time system (``dt`` is a positive number or ``True``)."""
-    dt = sys.dt
-    return dt is not None and dt is not False and dt != 0
+    """True for a discrete-time system (:func:`ftavc.lti.is_discrete`; ``dt=True`` refused)."""
+    from .lti import is_discrete as _is_discrete
+
+    return _is_discrete(sys)
 
 
 def check_statespace(sys: object, name: str = "sys") -> control.StateSpace:
@@ -92,6 +108,8 @@ def check_statespace(sys: object, name: str = "sys") -> control.StateSpace:
     Accepts python-control ``StateSpace`` objects (the project's model type at every
     API boundary).
     """
+    import control
+
     if not isinstance(sys, control.StateSpace):
         raise ModelError(
             f"{name} must be a python-control StateSpace, got {type(sys).__name__}"
@@ -101,3 +119,69 @@ def check_statespace(sys: object, name: str = "sys") -> control.StateSpace:
     if sys.nstates == 0:
         raise ModelError(f"{name} has no states")
     return sys
+
+
+# --------------------------------------------------------------------------------------
+# Size guard
+# --------------------------------------------------------------------------------------
+
+def format_bytes(n: float) -> str:
+    """``1536 -> '1.5 KiB'`` (binary units)."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if abs(n) < 1024 or unit == "PiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} PiB"  # pragma: no cover
+
+
+def available_memory() -> int | None:
+    """Memory available to a new allocation, in bytes (``MemAvailable`` on Linux).
+
+    Falls back to ``os.sysconf`` (free physical pages); ``None`` if unknown.
+    """
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def array_bytes(*shapes: Sequence[int] | int, itemsize: int = 8) -> int:
+    """Bytes of float64 (``itemsize``) arrays of the given shapes (an int = a vector)."""
+    total = 0
+    for shp in shapes:
+        n = 1
+        for d in np.atleast_1d(np.asarray(shp, dtype=np.int64)):
+            n *= int(d)
+        total += n * itemsize
+    return total
+
+
+def beam_model_bytes(n_modes: int) -> int:
+    """Peak memory estimate of building an ``n_modes`` beam model and its StateSpace.
+
+    Four ``n x n`` matrices (mass, stiffness, damping, eigenvectors) plus three
+    ``2n x 2n`` ones (``A``, the block-assembly temporary and python-control's copy).
+    """
+    n = int(n_modes)
+    return array_bytes(*([(n, n)] * 4 + [(2 * n, 2 * n)] * 3))
+
+
+def check_memory(nbytes: int, what: str, fraction: float = 0.8) -> None:
+    """Raise :class:`ResourceError` if ``nbytes`` exceeds ``fraction`` of the available memory.
+
+    The message names both numbers, e.g. ``"a 100000-mode beam model needs about
+    1.2 TiB, more than the 18.6 GiB this machine has available"``. Unknown available
+    memory passes.
+    """
+    avail = available_memory()
+    if avail is not None and nbytes > fraction * avail:
+        raise ResourceError(f"{what} needs about {format_bytes(nbytes)}, more than the "
+                            f"{format_bytes(fraction * avail)} this machine has available "
+                            f"({fraction:.0%} of {format_bytes(avail)} free memory)")

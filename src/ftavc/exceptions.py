@@ -29,3 +29,22 @@ class DetectabilityError(DesignError):
 
 class ScenarioError(FtavcError, ValueError):
     """A scenario file has an unknown key, a wrong type or an out-of-range value."""
+
+
+class OutputError(FtavcError, ValueError):
+    """An output path cannot be used: not writable, an existing file where a directory
+    is wanted, a non-empty directory that is not an earlier ftavc result, or an existing
+    data file (without ``--force``)."""
+
+
+class ResourceError(FtavcError, ValueError):
+    """A request is too large for this machine (its memory estimate exceeds the
+    available memory) or for a documented limit of ftavc."""
+
+
+class InputError(FtavcError, ValueError):
+    """A command-line option or argument has a value outside its allowed range."""
+
+
+class DatasetError(ModelError):
+    """A data or model file cannot be read: empty, truncated, wrong format, bad field."""

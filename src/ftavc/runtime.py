@@ -6,22 +6,38 @@ controller selected for the current fault mode::
 
     u = rt.step(y, d=None)
 
-Order inside a step (sample ``k``): guard ``y_k`` -> ``u_k`` from the controller of the
-mode in force (plus the probing dither on removed actuators) -> residual ``r_k`` from the
-monitor (driven by the *commanded* ``u_k`` and ``y_k``) -> supervisor update (a new
-mode applies from ``k + 1``) -> state updates. Per mode, the controller and the filter
-are fused into one matrix so a step is a single matrix-vector product (numba).
+The per-step algorithm (sample ``k``; one numba kernel, :func:`_rt_step`, written so it
+maps line by line onto C):
 
-NaN guard: a non-finite sensor (or disturbance) sample is replaced before it reaches
-the filter or the controller — by the last good value (``nan_policy="hold"``) or by 0
-(``"zero"``, default: strain-rate signals are zero-mean) — and counted
-(``nonfinite_count``, ``last_guarded``). A non-finite command (only possible if the
-caller corrupts the state) is replaced by zeros and counted in ``output_guard_count``.
+1. **Sensor guard** (:class:`ftavc.supervisor.Guard`): each ``y_i`` that is non-finite
+   or outside ``|y_i| <= full_scale_i`` is replaced (last good value or 0) and counted;
+   ``sensor_fault_after`` consecutive replacements raise the sensor's fault flag
+   (latched). Same for a known disturbance ``d``.
+2. **Commands**: ``u = U[mode] v`` with ``v = [x; y; d; q sin(w k)]`` (controller of
+   the mode in force, plus the probing dither); every command is clipped to
+   ``|u_j| <= actuator_limit_j`` (a non-finite or overflowed one is set to 0).
+3. **Residual and next state**: ``[r; x+] = RX[mode] v + G u``, one matrix per fault
+   mode holding the monitor output (raw residual ``r_k``, driven by the command ``u_k``
+   actually sent and by ``y_k``) and the next state of controller and monitor.
+4. **State health**: if any output of the step is non-finite or above ``state_bound``
+   the step is discarded (commands 0, residual 0, state restored from the last good
+   one, zeroed after two bad steps in a row), counted and flagged.
+5. **Supervisor** (:func:`ftavc.supervisor.core.scan_kernel`, the kernel the block
+   simulator uses): a new mode applies from ``k + 1``. A step with a replaced sample
+   freezes the discrete residual for ``Supervisor.guard_holdoff`` and then re-anchors
+   the residual baseline (the filter's marginal modes keep the mismatch otherwise).
+6. **State update and switch**: ``x <- out[x rows]``. On a switch the mode index is
+   looked up in a precomputed table (``code -> index``) and the controller part of the
+   state is kept or zeroed by a precomputed map; nothing is rebuilt: every mode's
+   matrix is packed at construction into one stack ``M`` (states padded to the
+   largest controller), so a switch is an index change.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
+from itertools import combinations
 
 import control
 import numba
@@ -31,24 +47,49 @@ from ._validation import is_discrete
 from .exceptions import ModelError
 from .modes import FaultMode
 from .supervisor.core import Supervisor, scan_kernel
+from .supervisor.guard import Guard
 
-__all__ = ["FaultTolerantRuntime"]
+__all__ = ["FaultTolerantRuntime", "RuntimeStatus"]
+
+# Integer header Ib[:_IH]
+(_NX, _MY, _ND, _MU, _KZ, _ROWS, _HOLD, _K, _NREP, _NOUT, _NCLIP, _MI, _NSW, _BADRUN,
+ _AFTER, _NKMAX, _SFLAG, _NM) = range(18)
+_IH = 18
+# Float header Fb[:_FH]
+_WDT, _BOUND = range(2)
+_FH = 2
 
 
-# Packed buffers (few arguments -> low call overhead):
-#   Ib (int64): [nx, my, nd, mu, kz, rows, hold, k, n_guarded, n_out_guard, _,
-#                guarded(my), bits(kz), mode_rec(1), istate(3 kz), mode_arr(4), ipar(6),
-#                act_bits(kz)]
-#   Fb (float): [x(nx), yg(my), ylast(my), d(nd), qamp(mu), out(rows), r(kz), c(kz),
-#                fstate(9 kz), fpar(8), th(4 kz), wdt]
-_IH = 11
+def _layout(nx: int, my: int, nd: int, mu: int, kz: int, rows: int, nm: int,
+            ncode: int) -> tuple[dict, int, dict, int]:
+    """Named slices ``name -> (offset, size)`` of the float and the integer buffer.
+
+    The order is the index used by :func:`_rt_step` (``O[i] = (offset, size)``).
+    """
+    fl = (("x", nx), ("xgood", nx), ("yg", my), ("ylast", my), ("yfs", my), ("dv", nd),
+          ("dlast", nd), ("dfs", nd), ("ulim", mu), ("out", rows), ("r", kz), ("c", kz),
+          ("fstate", 9 * kz), ("fpar", 8), ("th", 4 * kz))
+    il = (("guarded", my), ("count", my), ("run", my), ("sfault", my), ("dcount", nd),
+          ("bits", kz), ("m", 1), ("istate", 3 * kz), ("mode_arr", 5), ("ipar", 7),
+          ("act_bits", kz), ("code2idx", ncode), ("keep", nm * nm), ("codes", nm),
+          ("gflag", 1))
+    res = []
+    for table, o in ((fl, _FH), (il, _IH)):
+        offs = {}
+        for name, size in table:
+            offs[name] = (o, size)
+            o += size
+        res += [offs, o]
+    return res[0], res[1], res[2], res[3]
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _fused_product(M, x, yg, dv, qamp, s, out):  # pragma: no cover - compiled
-    """``out = M [x; y; d; qamp s]`` (reassociation allowed: SIMD; NaN semantics kept)."""
+def _product(M, x, yg, dv, qamp, s, uc, use_u, i0, i1, out):  # pragma: no cover - compiled
+    """``out[i] = M[i] [x; y; d; qamp s; uc]`` for rows ``i0 <= i < i1`` (the ``uc``
+    columns only with ``use_u``; reassociation allowed: SIMD; NaN semantics kept)."""
     nx, ny, nd, nq = x.size, yg.size, dv.size, qamp.size
-    for i in range(M.shape[0]):
+    nv = nx + ny + nd + nq
+    for i in range(i0, i1):
         acc = 0.0
         for j in range(nx):
             acc += M[i, j] * x[j]
@@ -58,86 +99,156 @@ def _fused_product(M, x, yg, dv, qamp, s, out):  # pragma: no cover - compiled
             acc += M[i, nx + ny + j] * dv[j]
         for j in range(nq):
             acc += M[i, nx + ny + nd + j] * qamp[j] * s
+        if use_u:
+            for j in range(nq):
+                acc += M[i, nv + j] * uc[j]
         out[i] = acc
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _guard_inputs(v, good, last, fs, hold, count, run, flag, after):  # pragma: no cover
+    """Replace non-finite / out-of-range samples; return how many were replaced."""
+    n = 0
+    for i in range(v.size):
+        a = v[i]
+        if np.isfinite(a) and abs(a) <= fs[i]:
+            good[i] = a
+            last[i] = a
+            run[i] = 0
+        else:
+            good[i] = last[i] if hold else 0.0
+            count[i] += 1
+            run[i] += 1
+            if run[i] >= after:
+                flag[i] = 1
+            n += 1
+    return n
+
+
 @numba.njit(cache=True, nogil=True)
-def _rt_step(M, Fb, Ib, y, d):  # pragma: no cover - compiled
-    """Guard -> fused controller/filter product -> supervisor -> state update."""
-    nx, ny, nd, nq, kz, rows = Ib[0], Ib[1], Ib[2], Ib[3], Ib[4], Ib[5]
-    hold = Ib[6] == 1
-    o = 0
-    x = Fb[o:o + nx]
-    o += nx
-    yg = Fb[o:o + ny]
-    o += ny
-    ylast = Fb[o:o + ny]
-    o += ny
-    dv = Fb[o:o + nd]
-    o += nd
-    qamp = Fb[o:o + nq]
-    o += nq
-    out = Fb[o:o + rows]
-    o += rows
-    r = Fb[o:o + kz].reshape((1, kz))
-    o += kz
-    c = Fb[o:o + kz].reshape((1, kz))
-    o += kz
-    fstate = Fb[o:o + 9 * kz].reshape((9, kz))
-    o += 9 * kz
-    fpar = Fb[o:o + 8]
-    o += 8
-    th = Fb[o:o + 4 * kz].reshape((4, kz))
-    o += 4 * kz
-    wdt = Fb[o]
-    p = _IH
-    guarded = Ib[p:p + ny]
-    p += ny
-    b = Ib[p:p + kz].reshape((1, kz))
-    p += kz
-    m = Ib[p:p + 1]
-    p += 1
-    istate = Ib[p:p + 3 * kz].reshape((3, kz))
-    p += 3 * kz
-    mode_arr = Ib[p:p + 4]
-    p += 4
-    ipar = Ib[p:p + 6]
-    p += 6
-    act_bits = Ib[p:p + kz]
+def _rt_step(M3, Q, Fb, Ib, O, y, d):  # pragma: no cover - compiled
+    """One control sample (see the module docstring, steps 1-6). Returns the switch
+    index of :func:`scan_kernel` (``>= 0``: the mode changed)."""
+    nx, ny, nd, nq, kz, rows = Ib[_NX], Ib[_MY], Ib[_ND], Ib[_MU], Ib[_KZ], Ib[_ROWS]
+    hold = Ib[_HOLD] == 1
+    nm = Ib[_NM]
+
+    def f(name):
+        return Fb[O[name, 0]:O[name, 0] + O[name, 1]]
+
+    def i_(name):
+        return Ib[O[name, 0]:O[name, 0] + O[name, 1]]
+
+    x, xgood, yg, ylast, yfs = f(0), f(1), f(2), f(3), f(4)
+    dv, dlast, dfs, ulim, out = f(5), f(6), f(7), f(8), f(9)
+    r = f(10).reshape((1, kz))
+    c = f(11).reshape((1, kz))
+    fstate = f(12).reshape((9, kz))
+    fpar = f(13)
+    th = f(14).reshape((4, kz))
+    guarded, count, run, sfault, dcount = i_(15), i_(16), i_(17), i_(18), i_(19)
+    b = i_(20).reshape((1, kz))
+    m = i_(21)
+    istate = i_(22).reshape((3, kz))
+    mode_arr, ipar, act_bits = i_(23), i_(24), i_(25)
+    code2idx, keep, gflag = i_(26), i_(27), i_(29)
+    after = Ib[_AFTER]
+    # 1. guard
     for i in range(ny):
-        v = y[i]
-        if np.isfinite(v):
-            yg[i] = v
-            ylast[i] = v
-            guarded[i] = 0
-        else:
-            yg[i] = ylast[i] if hold else 0.0
+        guarded[i] = 0
+    nrep = _guard_inputs(y, yg, ylast, yfs, hold, count, run, sfault, after)
+    for i in range(ny):
+        if run[i] > 0:
             guarded[i] = 1
-            Ib[8] += 1
-    for i in range(nd):
-        v = d[i]
-        if np.isfinite(v):
-            dv[i] = v
-        else:
-            dv[i] = 0.0
-            Ib[8] += 1
-    s = np.sin(wdt * Ib[7])
-    _fused_product(M, x, yg, dv, qamp, s, out)
-    for i in range(kz):
-        r[0, i] = out[nq + i]
-    sw = scan_kernel(r, fstate, istate, mode_arr, fpar, ipar, th, act_bits, False, c, b, m)
-    for i in range(nx):
-        x[i] = out[nq + kz + i]
+        if sfault[i] == 1:
+            Ib[_SFLAG] = 1
+    drun = np.zeros(nd, np.int64)
+    dflag = np.zeros(nd, np.int64)
+    nrep += _guard_inputs(d, dv, dlast, dfs, hold, dcount, drun, dflag, 1 << 60)
+    Ib[_NREP] += nrep
+    gflag[0] = nrep
+    # 2. commands of the mode in force, 3a. their health, 4. actuator limits
+    mi = Ib[_MI]
+    M = M3[mi]
+    qm = Q[mi]
+    s = np.sin(Fb[_WDT] * Ib[_K])
+    bound = Fb[_BOUND]
+    _product(M, x, yg, dv, qm, s, out, False, 0, nq, out)
     bad = False
     for i in range(nq):
-        if not np.isfinite(out[i]):
+        v = out[i]
+        if not abs(v) <= bound:
             bad = True
-    if bad:
-        for i in range(nq):
             out[i] = 0.0
-        Ib[9] += 1
-    Ib[7] += 1
+        elif v > ulim[i]:
+            out[i] = ulim[i]
+            Ib[_NCLIP] += 1
+        elif v < -ulim[i]:
+            out[i] = -ulim[i]
+            Ib[_NCLIP] += 1
+    # 2b. residual and next state, driven by the command actually sent; 3b. health
+    _product(M, x, yg, dv, qm, s, out, True, nq, rows, out)
+    for i in range(nq, rows):
+        if not abs(out[i]) <= bound:
+            bad = True
+            break
+    if bad:
+        Ib[_NOUT] += 1
+        Ib[_BADRUN] += 1
+        for i in range(nq + kz):
+            out[i] = 0.0
+    else:
+        Ib[_BADRUN] = 0
+    # 5. supervisor
+    for i in range(kz):
+        r[0, i] = out[nq + i]
+    sw = scan_kernel(r, fstate, istate, mode_arr, fpar, ipar, th, act_bits, False, c, b, m,
+                     gflag)
+    # 6. state update, switch
+    if not bad:
+        for i in range(nx):
+            x[i] = out[nq + kz + i]
+            xgood[i] = x[i]
+    elif Ib[_BADRUN] == 1:
+        for i in range(nx):
+            x[i] = xgood[i]
+    else:
+        for i in range(nx):
+            x[i] = 0.0
+            xgood[i] = 0.0
+    if sw >= 0:
+        ni = code2idx[mode_arr[0]]
+        if keep[mi * nm + ni] == 0:
+            for i in range(Ib[_NKMAX]):
+                x[i] = 0.0
+        Ib[_MI] = ni
+        Ib[_NSW] += 1
+    Ib[_K] += 1
     return sw
+
+
+@dataclass(frozen=True)
+class RuntimeStatus:
+    """Snapshot of the runtime's health (:meth:`FaultTolerantRuntime.status`)."""
+
+    k: int
+    mode: FaultMode
+    n_switches: int
+    replaced: np.ndarray          # replaced samples per sensor
+    disturbance_replaced: np.ndarray
+    sensor_fault: np.ndarray      # latched per-sensor fault flag
+    state_resets: int             # discarded (non-finite / overflowed) steps
+    clipped: int                  # commands clipped to the actuator limit
+
+    @property
+    def healthy(self) -> bool:
+        return not self.sensor_fault.any() and self.state_resets == 0
+
+
+def _mats(K: control.StateSpace, ny: int, nu: int) -> tuple[np.ndarray, ...]:
+    n = K.nstates
+    return (np.asarray(K.A, float).reshape(n, n), np.asarray(K.B, float).reshape(n, ny),
+            np.asarray(K.C, float).reshape(nu, n), np.asarray(K.D, float).reshape(nu, ny))
 
 
 class FaultTolerantRuntime:
@@ -146,81 +257,131 @@ class FaultTolerantRuntime:
     Parameters
     ----------
     controllers : Mapping[FaultMode, StateSpace]
-        Discrete (``dt``) or static controllers, all sensors -> all actuator commands.
+        Discrete (``dt``) or static controllers, all sensors -> all actuator commands;
+        one for every mode the supervisor can reach (every subset of the monitored
+        actuators).
     monitor : filter object or StateSpace
         Discrete residual generator (``.monitor`` convention), same ``dt``.
     supervisor : Supervisor
     dt : float, optional
         Control period (taken from the monitor if omitted).
-    nan_policy : {"zero", "hold"}
+    guard : Guard, optional
+        Sensor range / state health / actuator limit guard (default :class:`Guard()`).
+    nan_policy : {"zero", "hold"}, optional
+        Shorthand for ``guard.policy`` (kept for compatibility).
     controller_init : {"reset", "keep"}
-        New controller state on a switch.
+        New controller state on a switch (``"keep"``: kept when the dimensions match).
     initial_mode : FaultMode
     """
 
     def __init__(self, controllers: Mapping, monitor: object, supervisor: Supervisor, *,
-                 dt: float | None = None, nan_policy: str = "zero",
-                 controller_init: str = "reset", initial_mode: FaultMode | None = None) -> None:
-        if nan_policy not in ("zero", "hold"):
-            raise ModelError(f"nan_policy must be 'zero' or 'hold', got {nan_policy!r}")
+                 dt: float | None = None, guard: Guard | None = None,
+                 nan_policy: str | None = None, controller_init: str = "reset",
+                 initial_mode: FaultMode | None = None) -> None:
+        guard = self._resolve_guard(guard, nan_policy)
         if controller_init not in ("reset", "keep"):
             raise ModelError(f"controller_init must be 'reset' or 'keep', got {controller_init!r}")
+        if not isinstance(supervisor, Supervisor):
+            raise ModelError(f"supervisor must be a Supervisor, got {type(supervisor).__name__}")
         names = getattr(monitor, "fault_names", None)
         F = getattr(monitor, "monitor", monitor)
         if not isinstance(F, control.StateSpace):
             raise ModelError("monitor must be a StateSpace or have .monitor")
-        if F.nstates and not is_discrete(F):
-            raise ModelError(
-                "the runtime needs a discrete monitor (design it on discretize(sys, dt))"
-            )
-        fdt = float(F.dt) if is_discrete(F) and F.dt is not True else None
-        if dt is None:
-            dt = fdt
-        if dt is None or dt <= 0:
-            raise ModelError("give the control period dt")
-        if fdt is not None and abs(fdt - dt) > 1e-12 * dt:
-            raise ModelError(f"monitor dt={fdt} differs from dt={dt}")
-        self.dt = float(dt)
-        self.nan_policy = nan_policy
+        self.dt = self._period(F, dt)
+        self.guard = guard
+        self.nan_policy = guard.policy
         self.controller_init = controller_init
         self.controllers = controllers
         self._F = F
         self.bound = supervisor.bind(names, F.noutputs)
         self.fault_names = self.bound.fault_names
         self.kz = F.noutputs
-        self.u_labels = [lab for lab in F.input_labels if lab.startswith("u") and lab[1:].isdigit()]
-        self.y_labels = [lab for lab in F.input_labels if lab.startswith("y") and lab[1:].isdigit()]
-        self.d_labels = [lab for lab in F.input_labels
+        labels = list(F.input_labels)
+        self.u_labels = [lab for lab in labels if lab.startswith("u") and lab[1:].isdigit()]
+        self.y_labels = [lab for lab in labels if lab.startswith("y") and lab[1:].isdigit()]
+        self.d_labels = [lab for lab in labels
                          if lab not in self.u_labels and lab not in self.y_labels]
-        first = controllers[initial_mode or FaultMode()]
+        initial_mode = initial_mode or FaultMode()
+        self._modes = self._reachable(initial_mode)
+        first = self._controller(initial_mode)
         self.mu, self.my = first.noutputs, first.ninputs
         self.nd = len(self.d_labels)
-        self._mats: dict = {}
-        self._probe = supervisor.policy == "probe"
-        self._freq = supervisor.probing.frequency_hz
-        self._amp = np.zeros(self.mu)
-        for c, a in enumerate(self.bound.actuators):
+        for a in self.bound.actuators:
             if a >= self.mu:
                 raise ModelError(f"monitored actuator {a} exceeds the {self.mu} actuators")
-            self._amp[a] = self.bound.dither_amplitude[c]
         self.sup = self.bound.new_state(self.dt, initial_mode)
+        self._pack_all(supervisor)
         self.reset(initial_mode)
 
     # ------------------------------------------------------------------ setup
-    def _fused(self, mode: FaultMode):
-        got = self._mats.get(mode)
-        if got is not None:
-            return got
-        K = self.controllers[mode]
+    @staticmethod
+    def _resolve_guard(guard: Guard | None, nan_policy: str | None) -> Guard:
+        if guard is not None and not isinstance(guard, Guard):
+            raise ModelError(f"guard must be a Guard, got {type(guard).__name__}")
+        if nan_policy is not None and nan_policy not in ("zero", "hold"):
+            raise ModelError(f"nan_policy must be 'zero' or 'hold', got {nan_policy!r}")
+        if guard is None:
+            return Guard(policy=nan_policy or "zero")
+        if nan_policy is not None and nan_policy != guard.policy:
+            raise ModelError(f"nan_policy={nan_policy!r} contradicts guard.policy="
+                             f"{guard.policy!r}")
+        return guard
+
+    @staticmethod
+    def _period(F: control.StateSpace, dt: float | None) -> float:
+        if F.nstates and not is_discrete(F):
+            raise ModelError(
+                "the runtime needs a discrete monitor (design it on discretize(sys, dt))"
+            )
+        if is_discrete(F) and F.dt is True:
+            raise ModelError("the monitor is discrete with unspecified dt=True: give it a "
+                             "sample time")
+        fdt = float(F.dt) if is_discrete(F) else None
+        if dt is None:
+            dt = fdt
+        if dt is None or not np.isfinite(dt) or dt <= 0:
+            raise ModelError(f"give the control period dt (finite, > 0), got {dt!r}")
+        if fdt is not None and abs(fdt - dt) > 1e-12 * dt:
+            raise ModelError(f"monitor dt={fdt} differs from dt={dt}")
+        return float(dt)
+
+    def _reachable(self, initial: FaultMode) -> list[FaultMode]:
+        """Every mode the supervisor can select: all subsets of the monitored actuators."""
+        acts = sorted(self.bound.actuators)
+        modes = [FaultMode(c) for k in range(len(acts) + 1) for c in combinations(acts, k)]
+        if initial not in modes:
+            modes.append(initial)
+        return modes
+
+    def _controller(self, mode: FaultMode) -> control.StateSpace:
+        try:
+            K = self.controllers[mode]
+        except (KeyError, TypeError):
+            raise ModelError(
+                f"the controller library has no controller for fault mode {mode.name!r}, "
+                "which the supervisor can select"
+            ) from None
+        if not isinstance(K, control.StateSpace):
+            raise ModelError(f"controller for mode {mode.name!r} is not a StateSpace")
         if K.nstates and not is_discrete(K):
-            raise ModelError(f"controller for mode {mode} is continuous; the runtime is discrete")
+            raise ModelError(f"controller for mode {mode.name!r} is continuous; the runtime "
+                             "is discrete")
+        if K.nstates and is_discrete(K) and K.dt is not True and \
+                abs(float(K.dt) - self.dt) > 1e-12 * self.dt:
+            raise ModelError(f"controller for mode {mode.name!r} has dt={K.dt}, the runtime "
+                             f"dt={self.dt}")
+        return K
+
+    def _fused(self, mode: FaultMode, nkmax: int) -> np.ndarray:
+        """``[[U, 0]; [R, Dfu]; [X, Bfu]]`` of one mode on ``[v; u]``,
+        ``v = [xk (nkmax), xf, y, d, q]``: commands ``u = U v``, then residual and next
+        state from ``v`` and the (guarded, clipped) command ``u``."""
+        K = self._controller(mode)
         if K.ninputs != self.my or K.noutputs != self.mu:
-            raise ModelError(f"controller for mode {mode} has the wrong shape")
-        nk = K.nstates
-        Ak = np.asarray(K.A, float).reshape(nk, nk)
-        Bk = np.asarray(K.B, float).reshape(nk, self.my)
-        Ck = np.asarray(K.C, float).reshape(self.mu, nk)
-        Dk = np.asarray(K.D, float).reshape(self.mu, self.my)
+            raise ModelError(f"controller for mode {mode.name!r} maps {K.ninputs} -> "
+                             f"{K.noutputs} signals; expected {self.my} -> {self.mu}")
+        Ak, Bk, Ck, Dk = _mats(K, self.my, self.mu)
+        nk = Ak.shape[0]
         F = self._F
         nf = F.nstates
         Af = np.asarray(F.A, float).reshape(nf, nf)
@@ -241,129 +402,185 @@ class FaultTolerantRuntime:
 
         Bfu, Bfy, Bfd = cols(Bf, ju), cols(Bf, jy), cols(Bf, jd)
         Dfu, Dfy, Dfd = cols(Df, ju), cols(Df, jy), cols(Df, jd)
-        nx = nk + nf
-        nv = nx + self.my + self.nd + self.mu
-        # v = [xk, xf, y, d, q];  uc = Ck xk + Dk y + q
-        U = np.zeros((self.mu, nv))
+        nx = nkmax + nf
+        my, nd, mu = self.my, self.nd, self.mu
+        nv = nx + my + nd + mu
+        yc, dc = slice(nx, nx + my), slice(nx + my, nx + my + nd)
+        U = np.zeros((mu, nv))  # uc = Ck xk + Dk y + q
         U[:, :nk] = Ck
-        U[:, nx:nx + self.my] = Dk
-        U[:, nx + self.my + self.nd:] = np.eye(self.mu)
+        U[:, yc] = Dk
+        U[:, nx + my + nd:] = np.eye(mu)
         R = np.zeros((self.kz, nv))
-        R[:, nk:nx] = Cf
-        R[:, nx:nx + self.my] += Dfy
-        R[:, nx + self.my:nx + self.my + self.nd] = Dfd
-        R += Dfu @ U
+        R[:, nkmax:nx] = Cf
+        R[:, yc] += Dfy
+        R[:, dc] = Dfd
         X = np.zeros((nx, nv))
         X[:nk, :nk] = Ak
-        X[:nk, nx:nx + self.my] = Bk
-        X[nk:, nk:nx] = Af
-        X[nk:, nx:nx + self.my] += Bfy
-        X[nk:, nx + self.my:nx + self.my + self.nd] = Bfd
-        X[nk:] += Bfu @ U
-        M = np.ascontiguousarray(np.vstack([U, R, X]))
-        self._mats[mode] = (M, nk, nf)
-        return self._mats[mode]
+        X[:nk, yc] = Bk
+        X[nkmax:, nkmax:nx] = Af
+        X[nkmax:, yc] += Bfy
+        X[nkmax:, dc] = Bfd
+        G = np.zeros((mu + self.kz + nx, mu))  # the monitor's command input (clipped u)
+        G[mu:mu + self.kz] = Dfu
+        G[mu + self.kz + nkmax:] = Bfu
+        return np.hstack([np.vstack([U, R, X]), G])
+
+    def _pack_all(self, supervisor: Supervisor) -> None:
+        """Pack every reachable mode once: matrix stack, dither rows, switch tables."""
+        modes = self._modes
+        nks = [self._controller(m).nstates for m in modes]
+        nkmax = max(nks)
+        self._nkmax = nkmax
+        self._M3 = np.ascontiguousarray(np.stack([self._fused(m, nkmax) for m in modes]))
+        nm, rows = len(modes), self._M3.shape[1]
+        self._index = {m: i for i, m in enumerate(modes)}
+        amp = np.zeros(self.mu)
+        for c, a in enumerate(self.bound.actuators):
+            amp[a] = self.bound.dither_amplitude[c]
+        probe = supervisor.policy == "probe"
+        self._Q = np.zeros((nm, self.mu))
+        for i, m in enumerate(modes):
+            for a in m.failed:
+                if probe and a < self.mu:
+                    self._Q[i, a] = amp[a]
+        nx = nkmax + self._F.nstates
+        my, nd, mu, kz = self.my, self.nd, self.mu, self.kz
+        ncode = 1 << max(mu, max((a for m in modes for a in m.failed), default=0) + 1)
+        fo, fend, io, iend = _layout(nx, my, nd, mu, kz, rows, nm, ncode)
+        self._Fb = np.zeros(fend)
+        self._Ib = np.zeros(iend, dtype=np.int64)
+        self._O = np.array(list(fo.values()) + list(io.values()), dtype=np.int64)
+        self._v = {n: self._Fb[o:o + k] for n, (o, k) in fo.items()}
+        self._v.update({n: self._Ib[o:o + k] for n, (o, k) in io.items()})
+        v = self._v
+        g = self.guard
+        self._Ib[:_IH] = 0
+        self._Ib[[_NX, _MY, _ND, _MU, _KZ, _ROWS, _HOLD, _AFTER, _NKMAX, _NM]] = [
+            nx, my, nd, mu, kz, rows, int(g.policy == "hold"), g.sensor_fault_after, nkmax, nm]
+        self._Fb[_WDT] = 2 * np.pi * supervisor.probing.frequency_hz * self.dt
+        self._Fb[_BOUND] = g.state_bound
+        v["yfs"][:] = g.sensor_limits(my)
+        v["dfs"][:] = g.disturbance_limits(nd)
+        v["ulim"][:] = g.actuator_limits(mu)
+        sup = self.sup
+        v["fpar"][:] = sup.fpar
+        v["th"][:] = sup.th.ravel()
+        v["ipar"][:] = sup.ipar
+        v["act_bits"][:] = sup.act_bits
+        v["code2idx"][:] = -1
+        for i, m in enumerate(modes):
+            v["code2idx"][m.code] = i
+            v["codes"][i] = m.code
+        keep = self.controller_init == "keep"
+        v["keep"][:] = [int(keep and nks[i] == nks[j]) for i in range(nm) for j in range(nm)]
+        # the supervisor state lives in the packed buffers (its reset() writes in place)
+        sup.fstate = v["fstate"].reshape(9, kz)
+        sup.istate = v["istate"].reshape(3, kz)
+        sup.mode_arr = v["mode_arr"]
+        self._r = v["r"].reshape(1, kz)
+        self._c = v["c"].reshape(1, kz)
+        self._b = v["bits"].reshape(1, kz)
+        self._u = v["out"][:mu]
+        self._dzero = np.zeros(nd)
 
     def reset(self, mode: FaultMode | None = None) -> None:
-        """Zero all states, counters and the supervisor; start in ``mode``."""
+        """Zero all states, counters, sensor-fault flags and the supervisor; start in
+        ``mode``."""
         mode = mode or FaultMode()
-        self._mode = mode
-        self.n_switches = 0
-        self._pack(mode, x=None, keep_counters=False)
+        if mode not in self._index:
+            self._controller(mode)  # raises the named error
+        v = self._v
+        for name in ("x", "xgood", "yg", "ylast", "dv", "dlast", "out", "r", "c"):
+            v[name][:] = 0.0
+        for name in ("guarded", "count", "run", "sfault", "dcount", "bits", "m"):
+            v[name][:] = 0
+        self._Ib[[_K, _NREP, _NOUT, _NCLIP, _NSW, _BADRUN, _SFLAG]] = 0
+        self._Ib[_MI] = self._index[mode]
         self.sup.reset(mode)
 
-    def _pack(self, mode: FaultMode, x, keep_counters: bool) -> None:
-        """(Re)build the packed buffers for ``mode``, carrying supervisor state over."""
-        M, nk, nf = self._fused(mode)
-        nx, my, nd, mu, kz, rows = nk + nf, self.my, self.nd, self.mu, self.kz, M.shape[0]
-        old = getattr(self, "_Fb", None)
-        sup = self.sup
-        Fb = np.zeros(nx + 2 * my + nd + mu + rows + 2 * kz + 9 * kz + 8 + 4 * kz + 1)
-        Ib = np.zeros(_IH + my + kz + 1 + 3 * kz + 4 + 6 + kz, dtype=np.int64)
-        Ib[:7] = [nx, my, nd, mu, kz, rows, int(self.nan_policy == "hold")]
-        o = 0
-        views = {}
-        for name, size in (("x", nx), ("yg", my), ("ylast", my), ("d", nd), ("qamp", mu),
-                           ("out", rows), ("r", kz), ("c", kz), ("fstate", 9 * kz),
-                           ("fpar", 8), ("th", 4 * kz), ("wdt", 1)):
-            views[name] = Fb[o:o + size]
-            o += size
-        p = _IH
-        for name, size in (("guarded", my), ("bits", kz), ("m", 1), ("istate", 3 * kz),
-                           ("mode_arr", 4), ("ipar", 6), ("act_bits", kz)):
-            views[name] = Ib[p:p + size]
-            p += size
-        views["fstate"][:] = sup.fstate.ravel()
-        views["fpar"][:] = sup.fpar
-        views["th"][:] = sup.th.ravel()
-        views["wdt"][0] = 2 * np.pi * self._freq * self.dt
-        views["istate"][:] = sup.istate.ravel()
-        views["mode_arr"][:] = sup.mode_arr
-        views["ipar"][:] = sup.ipar
-        views["act_bits"][:] = sup.act_bits
-        views["qamp"][:] = self._mode_amp(mode)
-        if old is not None and keep_counters:
-            views["ylast"][:] = self._ylast
-            views["c"][:] = self._c.ravel()
-            views["bits"][:] = self._b.ravel()
-            Ib[7:10] = self._Ib[7:10]
-        if x is not None:
-            views["x"][:] = x
-        sup.fstate = views["fstate"].reshape(9, kz)
-        sup.istate = views["istate"].reshape(3, kz)
-        sup.mode_arr = views["mode_arr"]
-        self._M, self._nk, self._Fb, self._Ib = M, nk, Fb, Ib
-        self.x = views["x"]
-        self._ylast = views["ylast"]
-        self._r = views["r"].reshape(1, kz)
-        self._c = views["c"].reshape(1, kz)
-        self._b = views["bits"].reshape(1, kz)
-        self._guarded = views["guarded"]
-        self._out = views["out"]
-        self._dbuf = np.zeros(nd)
-
     # ------------------------------------------------------------------ step
-    @property
-    def mode(self) -> FaultMode:
-        return self._mode
+    def _vector(self, value, n: int, name: str) -> np.ndarray:
+        if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.shape == (n,):
+            return value
+        try:
+            arr = np.asarray(value)
+            if arr.dtype.kind not in "biuf":
+                raise TypeError(arr.dtype)
+            arr = arr.astype(float)
+        except (TypeError, ValueError):
+            raise ModelError(f"{name} must be {n} real numbers, got {value!r:.80}") from None
+        if arr.shape != (n,):
+            if arr.size == n and arr.ndim == 2 and 1 in arr.shape:
+                return np.ascontiguousarray(arr.ravel())
+            raise ModelError(f"{name} must have {n} entries (shape ({n},)), got shape "
+                             f"{arr.shape}")
+        return arr
 
     def step(self, y, d=None) -> np.ndarray:
-        """One control sample: sensors ``y`` (and known disturbance ``d``) -> commands."""
-        y = np.asarray(y, dtype=float)
-        if y.shape != (self.my,):
-            y = y.reshape(-1)
-            if y.size != self.my:
-                raise ModelError(f"y must have {self.my} entries, got {y.size}")
-        dv = self._dbuf
+        """One control sample: sensors ``y`` (and known disturbance ``d``) -> commands.
+
+        Raises :class:`ModelError` for a wrong shape or a non-numeric sample (values
+        are guarded, not rejected: NaN, inf and out-of-range samples are replaced).
+        """
+        yv = self._vector(y, self.my, "y")
+        dv = self._dzero
         if d is not None and self.nd:
-            dv = np.asarray(d, dtype=float).reshape(-1)
-            if dv.size != self.nd:
-                raise ModelError(f"d must have {self.nd} entries, got {dv.size}")
-        sw = _rt_step(self._M, self._Fb, self._Ib, y, dv)
-        u = self._out[:self.mu].copy()
-        if sw >= 0:
-            self._switch(self.sup.mode)
-        return u
+            dv = self._vector(d, self.nd, "d")
+        _rt_step(self._M3, self._Q, self._Fb, self._Ib, self._O, yv, dv)
+        return self._u.copy()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def mode(self) -> FaultMode:
+        """Fault mode in force for the next step."""
+        return self._modes[int(self._Ib[_MI])]
+
+    @property
+    def x(self) -> np.ndarray:
+        """Live view of the state ``[controller (padded), monitor]``."""
+        return self._v["x"]
+
+    @property
+    def n_switches(self) -> int:
+        return int(self._Ib[_NSW])
 
     @property
     def k(self) -> int:
         """Samples processed since the last reset."""
-        return int(self._Ib[7])
+        return int(self._Ib[_K])
 
     @property
     def last_guarded(self) -> np.ndarray:
         """Which sensor samples of the last step were replaced by the guard."""
-        return self._guarded.astype(bool)
+        return self._v["guarded"].astype(bool)
 
     @property
     def nonfinite_count(self) -> int:
-        """Sensor/disturbance samples replaced by the guard so far."""
-        return int(self._Ib[8])
+        """Sensor and disturbance samples replaced by the guard so far (non-finite or
+        out of range)."""
+        return int(self._Ib[_NREP])
+
+    @property
+    def replaced_count(self) -> np.ndarray:
+        """Replaced samples per sensor."""
+        return self._v["count"].copy()
+
+    @property
+    def sensor_fault(self) -> np.ndarray:
+        """Latched per-sensor fault flag (``sensor_fault_after`` consecutive
+        replacements)."""
+        return self._v["sfault"].astype(bool)
 
     @property
     def output_guard_count(self) -> int:
-        """Steps whose command was non-finite and replaced by zeros."""
-        return int(self._Ib[9])
+        """Discarded steps (non-finite or overflowed output: commands set to 0, state
+        restored)."""
+        return int(self._Ib[_NOUT])
+
+    @property
+    def clip_count(self) -> int:
+        """Commands clipped to the actuator limit."""
+        return int(self._Ib[_NCLIP])
 
     @property
     def residual_raw(self) -> np.ndarray:
@@ -378,19 +595,10 @@ class FaultTolerantRuntime:
     def discrete(self) -> np.ndarray:
         return self._b[0].copy()
 
-    def _mode_amp(self, mode: FaultMode) -> np.ndarray:
-        amp = np.zeros(self.mu)
-        if self._probe:
-            for a in mode.failed:
-                if a < self.mu:
-                    amp[a] = self._amp[a]
-        return amp
-
-    def _switch(self, new: FaultMode) -> None:
-        _, nk, _ = self._fused(new)
-        xk = self.x[:self._nk]
-        xf = self.x[self._nk:]
-        xk2 = xk if (self.controller_init == "keep" and nk == self._nk) else np.zeros(nk)
-        self._mode = new
-        self.n_switches += 1
-        self._pack(new, x=np.concatenate([xk2, xf]), keep_counters=True)
+    def status(self) -> RuntimeStatus:
+        """Health snapshot: mode, switches, replaced samples, sensor faults, resets."""
+        return RuntimeStatus(
+            k=self.k, mode=self.mode, n_switches=self.n_switches,
+            replaced=self.replaced_count, disturbance_replaced=self._v["dcount"].copy(),
+            sensor_fault=self.sensor_fault, state_resets=self.output_guard_count,
+            clipped=self.clip_count)

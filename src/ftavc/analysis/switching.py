@@ -45,6 +45,7 @@ import scipy.linalg as sla
 
 from .._validation import check_positive, is_discrete
 from ..exceptions import ModelError
+from ..lti import solve_lyapunov
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode
 
@@ -767,12 +768,13 @@ def _per_mode_lyapunov(A: np.ndarray, frac: float, discrete: bool):
     if discrete:
         rho = max(float(np.max(np.abs(ev))), 1e-300)
         gamma = rho ** frac  # in (rho, 1): A / gamma is Schur
-        P = sla.solve_discrete_lyapunov((A / gamma).T, np.eye(n))
+        P = solve_lyapunov((A / gamma).T, np.eye(n), True, equation="per-mode Stein")
         # A'PA = gamma^2 (P - I) <= gamma^2 P: V decays by exp(-lam) per sample
         return (P + P.T) / 2, -2.0 * frac * math.log(rho)
     absc = float(np.max(ev.real))
     lam = -2.0 * frac * absc  # V decay rate
-    P = sla.solve_continuous_lyapunov((A + lam / 2 * np.eye(n)).T, -np.eye(n))
+    P = solve_lyapunov((A + lam / 2 * np.eye(n)).T, np.eye(n), False,
+                       equation="per-mode Lyapunov")
     return (P + P.T) / 2, lam
 
 

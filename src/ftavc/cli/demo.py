@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._common import add_output_flags, progress_enabled
 from .study import print_result
 
 
@@ -21,9 +22,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "static output-feedback controller library, two actuator failures. Writes the "
         "figures, summary.json, timeseries.npz and report.html to --out.")
     p.add_argument("--out", type=Path, default=Path("results/demo"), help="output directory")
-    p.add_argument("--seed", type=int, default=None, help="seed of the disturbance")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random "
+                   "source (disturbance, noise, calibration runs)")
     p.add_argument("--quick", action="store_true", help="shorter record")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_output_flags(p)
     p.set_defaults(func=run)
 
 
@@ -31,5 +33,5 @@ def run(args: argparse.Namespace) -> int:
     from ..studies import run_study
 
     res = run_study("demo", args.out, seed=args.seed, quick=args.quick,
-                    progress=not args.no_progress)
-    return print_result(res)
+                    progress=progress_enabled(args), force=args.force)
+    return print_result(res, args.quiet)

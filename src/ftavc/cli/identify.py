@@ -6,22 +6,40 @@ import argparse
 import json
 from pathlib import Path
 
+from ._common import add_output_flags, report_written, staged_output
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "identify", help="identify a discrete state-space model from a dataset",
         description="MIMO ARX with full cross-coupling and a direct term (batch least "
         "squares), block observer realisation, input-weighted balanced reduction to --order "
-        "states. Writes model.npz/model.mat, fit.json (validation fit %% and VAF per channel, "
-        "candidate orders with AIC/BIC/FPE, resonance peaks) and FRF figures "
-        "(disturbance -> sensor 1 and -> sensor 4, as Figures 3-2/4-3/4-4).")
-    p.add_argument("dataset", type=Path, help="dataset file (.npz, .csv or .mat)")
+        "states, weak low-band modes added, feed-through kept where the held-out data "
+        "support it. Any excitation: one input at a time or all at once (MIMO H1). Writes "
+        "model.npz/model.mat (load with ftavc.sysid.load_model), scenario-snippet.toml (the "
+        "[plant] lines that make a study use the model), fit.json (validation fit % and "
+        "VAF per channel, candidate orders with AIC/BIC/FPE, resonance peaks) and FRF "
+        "figures on a log frequency axis (disturbance -> sensor 1 and -> sensor 4, as "
+        "Figures 3-2/4-3/4-4).")
+    p.add_argument("dataset", type=Path,
+                   help="dataset file (.npz, .mat, .csv, .h5/.hdf5): ftavc's own or a plain "
+                   "recording with u (N x nu), y (N x ny) and rate_hz / fs / dt "
+                   "(see docs/sysid.md)")
     p.add_argument("--order", type=int, default=36, help="states of the model (36)")
     p.add_argument("--arx-orders", type=int, nargs="+", default=[12, 16, 20],
                    help="candidate ARX orders (12 16 20)")
     p.add_argument("--select", default="fit", choices=["fit", "aic", "bic", "fpe"],
                    help="ARX order selection (validation fit of the reduced model)")
-    p.add_argument("--method", default="truncate", choices=["truncate", "residualize"])
+    p.add_argument("--method", default="truncate", choices=["truncate", "residualize"],
+                   help="balanced reduction: truncate the weakly excited states (default) "
+                   "or residualise them (keeps the static gain, changes D)")
+    p.add_argument("--decimate", default="auto",
+                   help="identify at rate/Q and map the model back: 'auto' (Q = floor(rate "
+                   "/ (4 x band edge)): 2 at 5 kHz with a 600 Hz band, 1 at 2.5 kHz) or an "
+                   "integer Q (1 = off)")
+    p.add_argument("--feedthrough", default="auto", choices=["auto", "free", "zero"],
+                   help="D: 'auto' keeps it only if it improves the held-out fit by >= 0.25 "
+                   "points; 'free' always keeps the fitted D; 'zero' forces D = 0")
     p.add_argument("--unweighted", action="store_true",
                    help="plain balanced truncation (no excitation weighting)")
     p.add_argument("--low-band", type=float, nargs=2, metavar=("F_LO", "F_HI"),
@@ -32,39 +50,106 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="skip the low-band mode search (faster; 6.5/26 Hz modes missing)")
     p.add_argument("--val-fraction", type=float, default=0.3, help="held-out tail fraction")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--no-figures", action="store_true")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--no-figures", action="store_true",
+                   help="skip the FRF figures (faster; the model and fit.json are the same)")
+    p.add_argument("--linear-frequency", action="store_true",
+                   help="FRF figures on a linear frequency axis (default: logarithmic)")
+    add_output_flags(p)
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..sysid import frf_figure, identify, load_dataset, save_model, true_plant
-    from ..sysid.lab import LabSetup
+def _decimate(value: str) -> int | str:
+    from ..exceptions import InputError
 
+    if value == "auto":
+        return value
+    try:
+        q = int(value)
+    except ValueError:
+        raise InputError(f"--decimate = {value!r}: must be 'auto' or a positive integer"
+                         ) from None
+    if q < 1:
+        raise InputError(f"--decimate = {q}: must be 'auto' or a positive integer")
+    return q
+
+
+def _check(args: argparse.Namespace) -> None:
+    from ..exceptions import InputError
+
+    if args.order < 1:
+        raise InputError(f"--order = {args.order}: must be a positive integer")
+    if min(args.arx_orders) < 1:
+        raise InputError(f"--arx-orders {args.arx_orders}: must be positive integers")
+    if not 0 < args.val_fraction < 1:
+        raise InputError(f"--val-fraction = {args.val_fraction}: must lie in (0, 1)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..sysid import identify, load_dataset
+
+    _check(args)
+    decimate = _decimate(str(args.decimate))
+    staged = staged_output(args.out, command="identify", force=args.force)  # before the fit
     ds = load_dataset(args.dataset)
     print(ds.summary())
     res = identify(ds, order=args.order, arx_orders=args.arx_orders, select=args.select,
                    val_fraction=args.val_fraction, weighted=not args.unweighted,
                    method=args.method, low_band=None if args.no_low_band else tuple(args.low_band),
-                   progress=not args.no_progress)
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+                   progress=not args.no_progress, decimate=decimate,
+                   feedthrough=args.feedthrough)
+    with staged:
+        table, written = _write(args, ds, res, staged)
+    _print_summary(table)
+    report_written([staged.final_path(p) for p in written], args.quiet)
+    return 0
+
+
+def _write(args: argparse.Namespace, ds, res, staged) -> tuple[dict, list[Path]]:
+    """Every output file, into the staging directory (published when complete)."""
+    from ..sysid import save_model, scenario_snippet
+
+    out = staged.path
     table = res.fit_table()
-    written = save_model(res.model, out / "model", {"arx_order": res.arx.na})
+    written = save_model(res.model, out / "model", {"arx_order": res.arx.na,
+                                                    "dataset": str(args.dataset)})
     (out / "fit.json").write_text(json.dumps(table, indent=2, default=str))
     written.append(out / "fit.json")
+    snippet = out / "scenario-snippet.toml"
+    snippet.write_text(scenario_snippet((staged.final / "model.npz").resolve(), res.model,
+                                        dataset=Path(args.dataset).resolve()))
+    written.append(snippet)
     if not args.no_figures:
-        models = {f"identified ({res.model.nstates} states)": res.model}
-        if ds.meta.get("source") == "ftavc virtual laboratory":
-            from ..models import discretize
-            setup = LabSetup(n_modes=int(ds.meta.get("n_modes", 30)), rate_hz=ds.rate_hz)
-            models["true (discretised)"] = discretize(true_plant(setup), ds.dt)
-        d = next((lab for lab in ds.input_labels if lab.startswith("d")), ds.input_labels[0])
-        ftrue = ds.meta.get("natural_frequencies_hz", [])
-        for y in [ds.output_labels[0], ds.output_labels[min(3, ds.n_outputs - 1)]]:
-            written += frf_figure(ds, models, d, y, out / f"frf_{d}_{y}", true_hz=ftrue)
-    print(f"model: {res.model.nstates} states, ARX order {res.arx.na}, stable "
-          f"{table['stable']}, ||D|| = {table['D_norm']:.3g}")
+        written += _figures(ds, res, out, log=not args.linear_frequency)
+    return table, written
+
+
+def _figures(ds, res, out: Path, log: bool = True) -> list[Path]:
+    """Measured (H1, per-input or MIMO) vs identified (and true, for the virtual lab) FRFs."""
+    from ..sysid import frf_figure, true_plant
+    from ..sysid.lab import LabSetup
+
+    models = {f"identified ({res.model.nstates} states)": res.model}
+    if ds.meta.get("source") == "ftavc virtual laboratory":
+        from ..models import discretize
+        setup = LabSetup(n_modes=int(ds.meta.get("n_modes", 30)), rate_hz=ds.rate_hz)
+        models["true (discretised)"] = discretize(true_plant(setup), ds.dt)
+    labels = list(ds.input_labels)
+    d = "d" if "d" in labels else labels[0]
+    ftrue = ds.meta.get("natural_frequencies_hz", [])
+    written: list[Path] = []
+    for y in dict.fromkeys([ds.output_labels[0], ds.output_labels[min(3, ds.n_outputs - 1)]]):
+        written += frf_figure(ds, models, d, y, out / f"frf_{d}_{y}", true_hz=ftrue, log=log)
+    return written
+
+
+def _print_summary(table: dict) -> None:
+    ft = table.get("feedthrough", {})
+    dnote = "kept" if ft.get("kept", True) else "dropped: the held-out data do not support it"
+    dec = table.get("decimation", 1)
+    print(f"model: {table['order']} states at {table['rate_hz']:g} Hz, ARX order "
+          f"{table['arx_order']}" + (f" (identified at {table['identified_at_hz']:g} Hz, "
+                                     f"decimated by {dec})" if dec > 1 else "")
+          + f", stable {table['stable']}, ||D|| = {table['D_norm']:.3g} ({dnote})")
     for e in table["validation"]:
         fits = " ".join(f"{k}:{v:5.1f}" for k, v in e["fit_pct"].items())
         print(f"  validation fit % ({e['excited'] or '-':>3} excited): {fits}")
@@ -74,12 +159,8 @@ def run(args: argparse.Namespace) -> int:
             if not r["matched"]:
                 print(f"    {r['true_hz']:8.2f} -> not in the model")
                 continue
-            ident = f"{r['identified_hz']:8.2f}"
-            err = f" ({r['error_pct']:+.2f} %)"
-            print(f"    {r['true_hz']:8.2f} -> {ident}{err}")
+            print(f"    {r['true_hz']:8.2f} -> {r['identified_hz']:8.2f} "
+                  f"({r['error_pct']:+.2f} %)")
     else:
         print("  identified resonances (Hz): " + ", ".join(
             f"{f:.1f}" for f in table["identified_resonances_hz"]))
-    for p in written:
-        print(f"wrote {p}")
-    return 0

@@ -1,4 +1,12 @@
-"""``ftavc model``: natural frequencies and frequency responses of a beam preset."""
+"""``ftavc model``: natural frequencies and frequency responses of a beam or plate preset.
+
+Limits (checked before any work, exit 2): ``--modes`` at most :data:`MAX_MODES` (the
+eigenvalue problem takes ~10 s at 2000 modes on a 2-core machine), at most
+:data:`MAX_MODES_FRF` with ``--out`` (the FRF solves a ``2n x 2n`` system per
+frequency: ~10 min at 200 modes), ``--fmax`` finite and > 1 Hz; a model whose memory
+estimate exceeds the available memory is refused naming both numbers. Standard library
+only at module level (``ftavc --help`` stays fast).
+"""
 
 from __future__ import annotations
 
@@ -6,10 +14,17 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
+from ._common import add_output_flags, check_int_range, check_number, report_written
 
-from ..models import PRESETS, frequency_response, input_indices, preset
-from ..plotting import figure, frf_db, save
+PRESET_NAMES = ("m1", "m4", "sysid6")
+"""``sorted(ftavc.models.PRESETS)``, spelled out so that ``--help`` imports nothing heavy
+(a test keeps the two equal)."""
+
+PLATE_NAMES = ("plate4",)
+"""``sorted(ftavc.models.PLATE_PRESETS)`` (a test keeps the two equal)."""
+
+MAX_MODES = 2000
+MAX_MODES_FRF = 100
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,36 +35,83 @@ def register(sub: argparse._SubParsersAction) -> None:
         "its natural frequencies; with --out, write the disturbance -> sensor frequency "
         "responses as a figure.",
     )
-    p.add_argument("--preset", default="m1", choices=sorted(PRESETS), help="layout (default m1)")
-    p.add_argument("--modes", type=int, default=20, help="number of assumed modes (default 20)")
+    p.add_argument("--preset", default="m1", choices=PRESET_NAMES, help="layout (default m1)")
+    p.add_argument("--modes", type=int, default=20,
+                   help=f"number of assumed modes (default 20; at most {MAX_MODES}, and at "
+                   f"most {MAX_MODES_FRF} with --out)")
     p.add_argument("--bare", action="store_true", help="leave out patch mass and stiffness")
-    p.add_argument("--sensing", default="strain_rate", choices=["strain_rate", "strain"])
+    p.add_argument("--sensing", default="strain_rate", choices=["strain_rate", "strain"],
+                   help="sensor read-out: strain rate (patch current into a transimpedance "
+                   "amplifier; default) or strain (charge amplifier)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--out", type=Path, help="directory for the FRF figure (PNG and SVG)")
-    p.add_argument("--fmax", type=float, default=2000.0, help="FRF upper frequency, Hz")
+    p.add_argument("--fmax", type=float, default=2000.0,
+                   help="FRF upper frequency, Hz (finite, > 1; default 2000)")
+    p.add_argument("--plate", nargs="?", const="plate4", default=None, choices=PLATE_NAMES,
+                   help="the piezo plate preset instead of a beam (default plate4); --out "
+                   "also writes the plate, its patches and modes 1 and 6 (plate_mode<k>.png)")
+    add_output_flags(p)
     p.set_defaults(func=run)
 
 
+def validate(args: argparse.Namespace) -> None:
+    """Every check of ``ftavc model`` that needs no model (raises, exit 2)."""
+    from .._validation import beam_model_bytes, check_memory
+
+    check_memory(beam_model_bytes(args.modes),
+                 f"--modes {args.modes}: a {args.modes}-mode model")
+    check_int_range(args.modes, "--modes", 1, MAX_MODES, "the documented maximum")
+    if args.out is not None:
+        check_int_range(args.modes, "--modes", 1, MAX_MODES_FRF,
+                        "with --out: the FRF cost grows as modes^3")
+    check_number(args.fmax, "--fmax", low=1.0, low_open=True)
+
+
+def _plate(args: argparse.Namespace, staged) -> list[Path]:
+    """``ftavc model --plate``: the plate preset's frequencies, FRFs and mode-shape figure."""
+    import numpy as np
+
+    from ..models import PLATE_PRESETS, plate_preset
+    from ..models.plate import plot_plate
+    from ..plotting import beam_frf_fig, save
+
+    plate = plate_preset(args.plate, n_modes=args.modes, bare=args.bare, sensing=args.sensing)
+    fn = plate.natural_frequencies_hz
+    if args.json:
+        print(json.dumps({"preset": args.plate, "n_modes": plate.n_modes, "bare": bool(args.bare),
+                          "modes_mn": plate.mode_indices.tolist(),
+                          "natural_frequencies_hz": [round(float(v), 6) for v in fn]}, indent=2))
+    else:
+        print(f"plate preset {args.plate}: {PLATE_PRESETS[args.plate]['description']}")
+        print(f"{plate.n_modes} modes{' (bare plate)' if args.bare else ''}; natural "
+              "frequencies (assumed mode m, n of the largest eigenvector entry):")
+        dom = np.argmax(np.abs(plate.eigen()[1]), axis=0)
+        for i, v in enumerate(fn):
+            m, n = plate.mode_indices[dom[i]]
+            print(f"  mode {i + 1:3d}  {v:10.3f} Hz  ({m},{n})")
+    if staged is None:
+        return []
+    with staged:
+        fig = beam_frf_fig(plate, fmax=args.fmax)
+        fig.axes[0].set_title(f"{plate.n_modes}-mode piezo plate: disturbance -> sensors "
+                              f"({plate.sensing.replace('_', '-')} sensing)", pad=18)
+        paths = save(fig, staged.path / "frf_disturbance", ("png", "svg"))
+        for mode in sorted({1, min(6, plate.n_modes)}):
+            paths += plot_plate(plate, mode, staged.path / f"plate_mode{mode}", ("png",))
+    return [staged.final_path(p) for p in paths]
+
+
 def frf_figure(beam, out: Path, fmax: float = 2000.0, stem: str = "frf_disturbance") -> list[Path]:
-    """Disturbance -> every sensor magnitude (dB) of ``beam``; returns the written files."""
-    sys = beam.statespace()
-    f = np.linspace(1.0, fmax, 4000)
-    d = input_indices(sys, "d")
-    H = frequency_response(sys, f, inputs=d[:1])
-    fig, ax = figure(figsize=(7, 4))
-    for k in range(sys.noutputs):
-        ax.semilogx(f, frf_db(H[:, k, 0]), lw=1, label=f"d -> {sys.output_labels[k]}")
-    for fn in beam.natural_frequencies_hz:
-        if fn <= fmax:
-            ax.axvline(fn, color="0.85", lw=0.6, zorder=0)
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("|H| (dB re 1 V/V)")
-    ax.set_title(f"{beam.n_modes}-mode piezo beam: disturbance -> sensors ({beam.sensing})")
-    ax.legend(ncol=3)
-    return save(fig, out / stem, ("png", "svg"))
+    """Disturbance -> every sensor magnitude (dB) of ``beam``; returns the written files
+    (:func:`ftavc.plotting.beam_frf_figure`: log frequency axis, labelled natural frequencies)."""
+    from ..plotting import beam_frf_figure
+
+    return beam_frf_figure(beam, out, fmax=fmax, stem=stem)
 
 
-def run(args: argparse.Namespace) -> int:
+def _beam(args: argparse.Namespace, staged) -> list[Path]:
+    from ..models import PRESETS, preset
+
     beam = preset(args.preset, n_modes=args.modes, bare=args.bare, sensing=args.sensing)
     fn = beam.natural_frequencies_hz
     if args.json:
@@ -64,7 +126,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"{beam.n_modes} modes{' (bare beam)' if args.bare else ''}; natural frequencies:")
         for i, v in enumerate(fn, 1):
             print(f"  mode {i:3d}  {v:10.3f} Hz")
-    if args.out:
-        for path in frf_figure(beam, args.out, args.fmax):
-            print(f"wrote {path}")
+    if staged is None:
+        return []
+    with staged:
+        written = frf_figure(beam, staged.path, args.fmax)
+    return [staged.final_path(p) for p in written]
+
+
+def run(args: argparse.Namespace) -> int:
+    validate(args)
+    staged = None
+    if args.out is not None:  # validated (and refused) before the model is built
+        from ._common import staged_output
+
+        staged = staged_output(args.out, command="model", force=args.force)
+    written = _plate(args, staged) if args.plate else _beam(args, staged)
+    report_written(written, args.quiet)
     return 0

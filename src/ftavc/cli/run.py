@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._common import add_output_flags, progress_enabled
 from .study import print_result
 
 
@@ -15,7 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Validate and run a scenario file: the same format as the shipped "
         "studies (ftavc study NAME --print shows one). Writes summary.json, "
         "timeseries.npz, figures and report.html to --out. Exit code 0 if the scenario's "
-        "claim holds, 1 if it fails, 2 on an invalid scenario.",
+        "claim holds (PASS), 3 if only declared deviations failed (DEVIATION), 1 if an "
+        "undeclared check failed (FAIL), 2 on an invalid scenario.",
         epilog="example:\n  ftavc study m2-high-order --print > beam.toml\n"
         "  (edit e.g. [plant] n_modes or [faults] events)\n"
         "  ftavc run beam.toml --out results/beam",
@@ -23,9 +25,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", type=Path, help="scenario file (.toml)")
     p.add_argument("--out", type=Path, help="output directory (default results/<file stem>)")
-    p.add_argument("--seed", type=int, default=None, help="override [run] seed")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random source "
+                   "(overrides [run] seed; identification and calibration seeds derive from it)")
     p.add_argument("--quick", action="store_true", help="use [run] quick_duration")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_output_flags(p)
     p.set_defaults(func=run)
 
 
@@ -35,5 +38,5 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     out = args.out or Path("results") / args.scenario.stem
     res = run_scenario(sc, out, seed=args.seed, quick=args.quick,
-                       progress=not args.no_progress)
-    return print_result(res)
+                       progress=progress_enabled(args), force=args.force)
+    return print_result(res, args.quiet)

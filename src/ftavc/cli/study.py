@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..exceptions import ScenarioError
+from ._common import add_output_flags, progress_enabled, report_written
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,8 +17,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Run a shipped study: build the plant, controller library and fault "
         "detection filter its scenario file describes, simulate, and write summary.json, "
         "timeseries.npz, figures (PNG) and a self-contained report.html to --out. The "
-        "claim the study makes is checked and reported as PASS or FAIL. To study your "
-        "own structure, save a scenario with --print, edit it, and use 'ftavc run'.",
+        "claim the study makes is checked and reported as PASS, DEVIATION (only "
+        "declared deviations from the dissertation failed) or FAIL. Exit code 0 PASS, 3 "
+        "DEVIATION, 1 FAIL, 2 invalid input. To study your own structure, save a scenario "
+        "with --print, edit it, and use 'ftavc run'.",
         epilog="examples:\n  ftavc study --list\n  ftavc study m2-high-order --out "
         "results/m2 --quick\n  ftavc study m4-h2-ftc --print > my.toml",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -27,29 +30,36 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--print", dest="print_scenario", action="store_true",
                    help="print the study's scenario TOML (to copy and edit) and exit")
     p.add_argument("--out", type=Path, help="output directory (default results/NAME)")
-    p.add_argument("--seed", type=int, default=None, help="seed of every random signal "
-                   "(default: the scenario's [run] seed)")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random source "
+                   "(noise, disturbance, identification experiments, calibration runs; "
+                   "default: the scenario's [run] seed)")
     p.add_argument("--quick", action="store_true", help="shortened records (CI); fault "
                    "times are scaled alike")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_output_flags(p)
     p.set_defaults(func=run)
 
 
-def print_result(res) -> int:
+def print_result(res, quiet: bool = False) -> int:
+    """Print the verdict, every check and every file written (not with ``quiet``); return
+    the exit code (0 PASS, 3 DEVIATION, 1 FAIL)."""
     s = res.summary
-    verdict = "PASS" if res.passed else "FAIL"
+    verdict = s["claim"].get("verdict") or ("PASS" if res.passed else "FAIL")
     dev = s["claim"].get("failed_known_deviations", [])
-    extra = f"; {len(dev)} failed check(s) are known deviations from the dissertation" if dev \
-        else ""
-    print(f"study {s['study']}: claim {verdict} ({s['runtime_s']:.1f} s{extra})")
+    extra = (f"; failed only in declared deviations from the dissertation: {', '.join(dev)}"
+             if verdict == "DEVIATION" else "")
+    origin = f" (derived from study {s['derived_from']})" if s.get("derived_from") else ""
+    print(f"study {s['study']}{origin}: claim {verdict} "
+          f"({getattr(res, 'runtime_s', 0.0):.1f} s{extra})")
     for c in s["claim"]["checks"]:
-        mark = "PASS" if c["passed"] else "FAIL"
+        mark = "PASS" if c["passed"] else ("DEVIATION" if c.get("deviation") else "FAIL")
         req = c.get("required_from", c.get("required"))
         note = "  (known deviation)" if c.get("deviation") and not c["passed"] else ""
         print(f"  [{mark}] {c['metric']} = {_short(c.get('measured'))} {c['op']} "
               f"{_short(req)}{note}")
-    print(f"wrote {res.out / 'report.html'} and {len(res.files) - 1} other files in {res.out}")
-    return 0 if res.passed else 1
+    report_written(sorted(set(res.files), key=str), quiet)
+    if not quiet:
+        print(f"report: {res.out / 'report.html'}")
+    return {"PASS": 0, "DEVIATION": 3}.get(verdict, 1)
 
 
 def _short(v) -> str:
@@ -76,5 +86,5 @@ def run(args: argparse.Namespace) -> int:
         return 0
     out = args.out or Path("results") / args.name
     res = run_study(args.name, out, seed=args.seed, quick=args.quick,
-                    progress=not args.no_progress)
-    return print_result(res)
+                    progress=progress_enabled(args), force=args.force)
+    return print_result(res, args.quiet)

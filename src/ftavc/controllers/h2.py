@@ -16,9 +16,9 @@ control (:func:`generalized_plant`). The controller ``u = K y`` minimises
   for every strictly proper controller) is refused; ``D22 != 0`` by loop shifting.
   ``method="riccati"`` uses the two CAREs directly (same optimum; used as a check).
 * Discrete: our own from the two discrete Riccati equations with cross terms
-  (``scipy.linalg.solve_discrete_are(..., s=...)``). The optimal controller has a
-  feed-through term (it may use ``y[k]`` for ``u[k]``); ``D11 != 0`` is allowed (the
-  norm is finite) and ``D22 != 0`` is handled by loop shifting,
+  (:func:`ftavc.lti.solve_dare` with ``S``: SLICOT SB02OD, scipy fallback). The optimal
+  controller has a feed-through term (it may use ``y[k]`` for ``u[k]``); ``D11 != 0`` is
+  allowed (the norm is finite) and ``D22 != 0`` is handled by loop shifting,
   ``K = K0 (I + D22 K0)^{-1}``. The optimal cost is known from the Riccati solutions::
 
       ||T_zw||_2^2 = tr(B1' X B1 + D11' D11) + tr(R_x (F Y F' - L0 R_y L0'))
@@ -35,10 +35,10 @@ from typing import Any
 
 import control
 import numpy as np
-import scipy.linalg as sla
 
 from .._validation import check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
+from ..lti import balance, care_residual, dare_residual, solve_care, solve_dare, stability
 from ..models.signals import input_indices
 from ._lyap import lyapunov
 from .output_feedback import check_stabilisable
@@ -74,7 +74,7 @@ def h2_norm(sys: control.StateSpace) -> float:
         return float("inf")
     # diagonal balancing first: on beam models with anti-aliasing filters the
     # unbalanced Lyapunov solution loses every digit of the trace
-    _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
+    sc = balance(A)
     A = A * sc[None, :] / sc[:, None]
     B = B / sc[:, None]
     C = C * sc[None, :]
@@ -230,25 +230,12 @@ def _check_ranks(D12: np.ndarray, D21: np.ndarray, discrete: bool) -> None:
         )
 
 
-def _are(A, B, Q, R, S, what: str, discrete: bool) -> np.ndarray:
-    """Stabilising solution of the continuous or discrete Riccati equation (scipy)."""
-    solve = sla.solve_discrete_are if discrete else sla.solve_continuous_are
-    try:
-        return solve(A, B, Q, R, s=S)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise DesignError(f"{what} Riccati equation has no stabilising solution: {exc}") from exc
-
-
-def _are_residual(A, B, Q, R, S, X, discrete: bool) -> float:
-    if discrete:
-        G = B.T @ X @ A + S.T
-        res = A.T @ X @ A - X - G.T @ np.linalg.solve(R + B.T @ X @ B, G) + Q
-        den = np.linalg.norm(A) ** 2 * np.linalg.norm(X) + np.linalg.norm(X) + np.linalg.norm(Q)
-    else:
-        G = B.T @ X + S.T
-        res = A.T @ X + X @ A - G.T @ np.linalg.solve(R, G) + Q
-        den = 2 * np.linalg.norm(A) * np.linalg.norm(X) + np.linalg.norm(Q)
-    return float(np.linalg.norm(res) / max(den, np.finfo(float).tiny))
+def _are(A, B, Q, R, S, what: str, discrete: bool, infos: dict[str, Any]) -> np.ndarray:
+    """Stabilising Riccati solution by the portable path of :mod:`ftavc.lti`."""
+    solve = solve_dare if discrete else solve_care
+    X, info = solve(A, B, Q, R, S, equation=f"H2 {what} Riccati equation")
+    infos[what] = info
+    return X
 
 
 def _shift_d22(K0: control.StateSpace, D22: np.ndarray, dt) -> control.StateSpace:
@@ -280,7 +267,7 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
     # diagonal (power-of-two) balancing of the state: the beam's A spans eight decades
     # and the Riccati solvers lose most digits without it; the controller's
     # input-output map is unchanged
-    _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
+    sc = balance(A)
     A = A * sc[None, :] / sc[:, None]
     B1, B2 = B1 / sc[:, None], B2 / sc[:, None]
     C1, C2 = C1 * sc[None, :], C2 * sc[None, :]
@@ -302,9 +289,10 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
     Qy, Ry, Sy = B1 @ B1.T, D21 @ D21.T, B1 @ D21.T
     record: dict[str, Any] = {"discrete": disc, "dt": float(dt) if disc else None,
                               "loop_shifted": bool(np.any(D22))}
+    are_info: dict[str, Any] = {}
     if disc:
-        X = _are(A, B2, Qx, Rx, Sx, "control (X)", True)
-        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", True)
+        X = _are(A, B2, Qx, Rx, Sx, "control (X)", True, are_info)
+        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", True, are_info)
         Rxx = Rx + B2.T @ X @ B2
         Ryy = Ry + C2 @ Y @ C2.T
         F = -np.linalg.solve(Rxx, B2.T @ X @ A + D12.T @ C1)
@@ -320,8 +308,8 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
                      + np.trace(Rxx @ (F @ Y @ F.T - L0 @ Ryy @ L0.T)))
         record["method"] = "discrete riccati"
     else:
-        X = _are(A, B2, Qx, Rx, Sx, "control (X)", False)
-        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", False)
+        X = _are(A, B2, Qx, Rx, Sx, "control (X)", False, are_info)
+        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", False, are_info)
         F = -np.linalg.solve(Rx, B2.T @ X + D12.T @ C1)
         Lf = np.linalg.solve(Ry.T, (Y @ C2.T + B1 @ D21.T).T).T
         opt2 = float(np.trace(B1.T @ X @ B1) + np.trace(Rx @ F @ Y @ F.T))
@@ -338,13 +326,17 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
             K0 = control.ss(K0.A, K0.B, K0.C, K0.D)
             record["method"] = "control.h2syn"
     K = _shift_d22(K0, D22, dt) if np.any(D22) else K0
+    resid = dare_residual if disc else care_residual
     record["riccati_residual"] = {
-        "X": _are_residual(A, B2, Qx, Rx, Sx, X, disc),
-        "Y": _are_residual(A.T, C2.T, Qy, Ry, Sy, Y, disc),
+        "X": resid(A, B2, Qx, Rx, Sx, X),
+        "Y": resid(A.T, C2.T, Qy, Ry, Sy, Y),
     }
+    record["riccati"] = {"X": are_info["control (X)"].as_dict(),
+                         "Y": are_info["filter (Y)"].as_dict()}
     cl = closed_loop_lft(P, K, int(nmeas), int(ncon))
     poles = np.linalg.eigvals(np.asarray(cl.A))
     record["closed_loop_poles"] = poles
+    record["stability"] = stability(np.zeros((0, 0)), dt if disc else None, eigenvalues=poles)
     if disc:
         record["spectral_radius"] = float(np.max(np.abs(poles)))
         stable = record["spectral_radius"] < 1

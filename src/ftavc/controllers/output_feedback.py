@@ -46,6 +46,7 @@ import scipy.optimize as sopt
 
 from .._validation import as_matrix, check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
+from ..lti import balance
 from ..models.signals import input_indices
 from ._lyap import LyapunovPair, lyap_residual
 from .weights import check_weight
@@ -180,7 +181,7 @@ class _Problem:
     """The SOF cost in balanced coordinates: ``x = T xb`` with ``T = diag(s)``."""
 
     def __init__(self, A, B, C, Q, R, X0, discrete: bool, free: np.ndarray | None = None):
-        _, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
+        s = balance(A)
         # structural constraint: only the entries ``free`` of K are optimised (None: all)
         self.free = None if free is None or bool(np.all(free)) else np.asarray(free, bool)
         self.idx = (None if self.free is None else np.flatnonzero(self.free.ravel()))

@@ -29,8 +29,6 @@ _EXPORTS = {
     "design_parametric_beard_jones": "parametric",
     "SystemLibrary": "parametric",
     "RLSDetector": "parametric",
-    "run_parametric_scenario": "parametric",
-    "run_added_mass_scenario": "parametric",
     "ModalRegressionModel": "rls",
 }
 

@@ -9,47 +9,89 @@
   QZ algorithm on the reduced pencil, as python-control does, but on the balanced model).
 * :func:`classify` - stable / marginal / unstable with an explicit tolerance, so that
   the zeros at ``s = 0`` (``z = 1``) of strain-rate sensing are never called stable.
+* :func:`gap_rank`, :func:`is_negligible` - rank / zero decisions with a guard band: the
+  nominal relative tolerance decides, but a value within ``band`` (a factor, default 100)
+  of it means there is no clear gap and a :class:`~ftavc.exceptions.DesignError` names the
+  values instead of deciding on rounding (issue 12: a decision that flips with the 16th
+  digit on another CPU).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import scipy.linalg as sla
 import slycot
 
-__all__ = ["balance_scaling", "classify", "invariant_zeros", "observable_split"]
+from ..exceptions import DesignError
+from ..lti import balance, classify
+
+__all__ = [
+    "balance_scaling",
+    "classify",
+    "gap_rank",
+    "invariant_zeros",
+    "is_negligible",
+    "observable_split",
+]
+
+#: Guard band of the rank decisions: a normalised singular value within this factor of the
+#: tolerance (above or below) is "no clear gap".
+GAP_BAND = 100.0
+
+
+def gap_rank(
+    sv: Sequence[float] | np.ndarray, tol: float, what: str, *, scale: float | None = None,
+    band: float = GAP_BAND,
+) -> int:
+    """Number of singular values above ``tol * scale`` (default ``scale = sv[0]``), refusing
+    when the decision is not clear.
+
+    Parameters
+    ----------
+    sv : singular values (any order)
+    tol : nominal relative tolerance
+    what : the matrix, named in the error (e.g. ``"C F"``)
+    scale : reference size (default the largest singular value)
+    band : guard factor: every ``sv / scale`` must lie outside ``[tol / band, tol * band]``
+
+    Raises
+    ------
+    DesignError
+        A normalised singular value falls in the guard band: the rank depends on rounding.
+        The message lists the normalised singular values.
+    """
+    v = np.sort(np.abs(np.asarray(sv, float)))[::-1]
+    if v.size == 0:
+        return 0
+    ref = float(v[0]) if scale is None else float(scale)
+    if ref <= 0:
+        return 0
+    r = v / ref
+    amb = (r > tol / band) & (r < tol * band)
+    if np.any(amb):
+        raise DesignError(
+            f"rank of {what} is not clear: normalised singular values "
+            f"{', '.join(f'{x:.3g}' for x in r)} have no gap around the tolerance {tol:g} "
+            f"(guard band x{band:g}); the decision would depend on rounding"
+        )
+    return int(np.sum(r > tol))
+
+
+def is_negligible(value: float, scale: float, tol: float, what: str, *,
+                  band: float = GAP_BAND) -> bool:
+    """``value <= tol * scale`` with the guard band of :func:`gap_rank` (one value)."""
+    if scale <= 0:
+        return True
+    return gap_rank([value], tol, what, scale=scale, band=band) == 0
 
 
 def balance_scaling(
     A: np.ndarray, B: np.ndarray | None = None, C: np.ndarray | None = None
 ) -> np.ndarray:
-    """Diagonal state scaling ``s`` (powers of 2): ``diag(s)^-1 A diag(s)`` balanced.
-
-    With ``B`` and ``C`` the whole system matrix ``[[A, B], [C, 0]]`` is balanced (SLICOT
-    TB01ID, after normalising the columns of ``B`` and rows of ``C`` so that physical units
-    do not drive the scaling); otherwise ``A`` alone (LAPACK ``gebal``). The similarity is
-    exact in floating point, so nothing is lost by transforming back.
-    """
-    n = A.shape[0]
-    if n == 0:
-        return np.ones(0)
-    if B is not None and C is not None and B.shape[1] and C.shape[0]:
-        bn = np.linalg.norm(B, axis=0)
-        bn[bn == 0] = 1.0
-        cn = np.linalg.norm(C, axis=1)
-        cn[cn == 0] = 1.0
-        out = slycot.tb01id(
-            n, B.shape[1], C.shape[0], 0.0, np.array(A, order="F"),
-            np.array(B / bn[None, :], order="F"), np.array(C / cn[:, None], order="F"),
-            job="A",
-        )
-        s = np.asarray(out[4], float).ravel()[:n]
-    else:
-        _, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
-        s = np.asarray(s, float)
-    if not np.all(np.isfinite(s)) or np.any(s <= 0):  # pragma: no cover - LAPACK guard
-        return np.ones(n)
-    return s
+    """Diagonal state scaling (powers of 2): :func:`ftavc.lti.balance` (kept name)."""
+    return balance(A, B, C)
 
 
 def observable_split(
@@ -140,19 +182,6 @@ def invariant_zeros(
     z = sla.eigvals(out[8][:nu, :nu], out[9][:nu, :nu])
     z = z[np.isfinite(z)]
     return np.sort_complex(z.astype(complex))
-
-
-def classify(eigs: np.ndarray, discrete: bool, tol: float) -> list[str]:
-    """Label each eigenvalue ``"stable"``, ``"marginal"`` or ``"unstable"``.
-
-    Continuous: ``Re(s) < -tol`` stable, ``|Re(s)| <= tol`` marginal. Discrete:
-    ``|z| < 1 - tol`` stable, ``||z| - 1| <= tol`` marginal.
-    """
-    out = []
-    for e in np.atleast_1d(eigs):
-        x = abs(e) - 1.0 if discrete else float(np.real(e))
-        out.append("stable" if x < -tol else ("marginal" if x <= tol else "unstable"))
-    return out
 
 
 def stability_margin(eigs: np.ndarray, discrete: bool) -> float:

@@ -23,15 +23,15 @@ actuators, ``k`` = order of first use), listed in ``result.mode_names``; with th
 actuators and ``initial_mode="nominal"`` that is ``nominal = 8``, ``added_mass = 9``.
 :meth:`SystemLibrary.simulator_codes` returns that mapping.
 
-Because RLS is nonlinear it cannot live inside the LTI block simulator: detection is
-run causally on the recorded signals, and the loop is re-simulated with the switch
-scheduled at the detection time (exact, since nothing before the switch depends on
-it; :func:`run_added_mass_scenario` checks it).
+The study that combines these with the controllers, the simulator and the supervisor
+(Figures 6-4 / 6-6) is :mod:`ftavc.studies.parametric_runner`; the controller library
+of the cases is :func:`ftavc.controllers.parametric_library.design_controller_library`.
+This module depends on the model layer only.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,7 +42,7 @@ from .._validation import check_positive
 from ..exceptions import DesignError, ModelError
 from ..models.beam import PiezoBeam
 from ..models.signals import input_indices, output_indices
-from .rls import ContinuousRLS, ModalRegressionModel, RLSResult
+from .rls import ModalRegressionModel, RLSResult
 
 __all__ = [
     "ParametricBeardJones",
@@ -52,11 +52,8 @@ __all__ = [
     "SystemLibrary",
     "added_mass_case",
     "delta_a",
-    "design_controller_library",
     "design_parametric_beard_jones",
     "isolation_analysis",
-    "run_added_mass_scenario",
-    "run_parametric_scenario",
     "stiffness_case",
 ]
 
@@ -199,38 +196,6 @@ class SystemLibrary:
     def regression_model(self) -> ModalRegressionModel:
         """Known numerators of the *nominal* model (what an on-line estimator knows)."""
         return ModalRegressionModel.from_beam(self.nominal.beam)
-
-
-def design_controller_library(
-    library: SystemLibrary, Ws: Any = 1.0, Wm: Any = None, R: Any = 1.0, **options: Any
-) -> tuple[dict[str, control.StateSpace], dict[str, dict]]:
-    """One Levine-Athans output-feedback controller per case (eq. 6-12, 6-13).
-
-    Returns ``(controllers, records)``: ``controllers[name]`` is a 0-state StateSpace
-    ``y1..ym -> u1..um`` with ``D = -K`` (project convention), ``records[name]`` the
-    design record (``converged``, cost, closed-loop abscissa).
-    """
-    from ..controllers import output_feedback, state_weight, static_controller
-
-    ctrl: dict[str, control.StateSpace] = {}
-    recs: dict[str, dict] = {}
-    for c in library.cases:
-        sys = c.statespace()
-        Q = state_weight(sys, Ws=Ws, Wm=Wm)
-        res = output_feedback(sys, Q, R, **options)
-        iu = input_indices(sys, "u")
-        K = np.asarray(res.gain)
-        Acl = np.asarray(sys.A) - np.asarray(sys.B)[:, iu] @ K @ np.asarray(sys.C)
-        rec = dict(res.record)
-        rec["abscissa"] = float(np.max(np.linalg.eigvals(Acl).real))
-        if rec["abscissa"] >= 0:
-            raise DesignError(f"controller for case {c.name!r} does not stabilise its model")
-        ctrl[c.name] = static_controller(
-            K, inputs=list(sys.output_labels), outputs=[sys.input_labels[i] for i in iu],
-            name=f"sof_{c.name}",
-        )
-        recs[c.name] = rec
-    return ctrl, recs
 
 
 # --------------------------------------------------------------------------- RLS detection
@@ -561,263 +526,4 @@ def isolation_analysis(
         out["bj_report"] = analyze_detectability(sys0, F)
     except (DesignError, ModelError, ValueError) as exc:  # pragma: no cover - reported
         out["bj_report"] = str(exc)
-    return out
-
-
-# --------------------------------------------------------------------------- scenario
-def _passthrough_monitor(
-    extra: control.StateSpace | None, labels: Sequence[str]
-) -> control.StateSpace:
-    """Monitor = ``extra`` (BJ) outputs followed by the known inputs ``labels`` (recorded)."""
-    if extra is None:
-        ins = list(labels)
-        D = np.eye(len(ins))
-        return control.ss(np.zeros((0, 0)), np.zeros((0, len(ins))), np.zeros((len(ins), 0)),
-                          D, inputs=ins, outputs=[f"rec_{s}" for s in labels], name="recorder")
-    ins = list(extra.input_labels)
-    for s in labels:
-        if s not in ins:
-            ins.append(s)
-    A = np.asarray(extra.A)
-    B = np.zeros((A.shape[0], len(ins)))
-    B[:, : extra.ninputs] = np.asarray(extra.B)
-    C = np.vstack([np.asarray(extra.C), np.zeros((len(labels), A.shape[0]))])
-    D = np.zeros((extra.noutputs + len(labels), len(ins)))
-    D[: extra.noutputs, : extra.ninputs] = np.asarray(extra.D)
-    for r, s in enumerate(labels):
-        D[extra.noutputs + r, ins.index(s)] = 1.0
-    outs = list(extra.output_labels) + [f"rec_{s}" for s in labels]
-    return control.ss(A, B, C, D, inputs=ins, outputs=outs, name="monitor_and_recorder")
-
-
-@dataclass
-class _Run:
-    t: np.ndarray
-    y: np.ndarray
-    u: np.ndarray
-    d: np.ndarray
-    bj: np.ndarray
-    mode: np.ndarray
-    mode_names: list[str]
-    switch_samples: list[int]
-    result: Any
-
-
-def _simulate(sim, duration, faults, disturbance, noise, seed, schedule, n_bj) -> _Run:
-    res = sim.run(duration, faults, disturbance=disturbance, sensor_noise=noise, seed=seed,
-                  mode_schedule=schedule, initial_mode="nominal")
-    raw = np.asarray(res.residual_raw)
-    return _Run(t=res.t, y=np.asarray(res.y), u=np.asarray(res.u_cmd), d=raw[:, n_bj:],
-                bj=raw[:, :n_bj], mode=np.asarray(res.mode), mode_names=list(res.mode_names),
-                switch_samples=list(res.switch_samples), result=res)
-
-
-def run_added_mass_scenario(
-    beam: PiezoBeam, *, fraction: float = 0.1, position: float | None = None, **kwargs: Any
-) -> dict[str, Any]:
-    """Figures 6-4 / 6-6: a point mass (``fraction`` of the beam's mass at ``position``,
-    default midspan) added at ``fault_time`` (default 2 s); see
-    :func:`run_parametric_scenario` for the other arguments and the result."""
-    lib = SystemLibrary.added_mass(beam, fraction, position)
-    return run_parametric_scenario(lib, fault="added_mass", **kwargs)
-
-
-def run_parametric_scenario(
-    library: SystemLibrary,
-    *,
-    fault: str = "added_mass",
-    bj_case: str | None = None,
-    fault_time: float = 2.0,
-    duration: float = 4.0,
-    dt: float = 5e-4,
-    disturbance_rms: float = 1.0,
-    disturbance_band: tuple[float, float] = (1.0, 200.0),
-    noise_fraction: float = 0.01,
-    alpha: float = 2.0,
-    rls_threshold: float = 0.02,
-    rls_debounce: float = 0.05,
-    bj_margin: float = 2.0,
-    bj_debounce: float = 0.01,
-    seed: int = 0,
-    calibration_seed: int = 1,
-    rls_options: Mapping[str, Any] | None = None,
-    bj_options: Mapping[str, Any] | None = None,
-    conditioning: Any = None,
-    controllers: Mapping[str, control.StateSpace] | None = None,
-) -> dict[str, Any]:
-    """The plant becomes case ``fault`` of ``library`` at ``fault_time``; RLS and
-    Beard-Jones detection; supervisor switch to the matching controller.
-
-    The RLS automaton (:class:`RLSDetector`) may switch to any case of the library (the
-    one the estimates match); the Beard-Jones filter (one direction, from
-    ``Delta A`` of case ``bj_case``, default ``fault``) has no system library
-    (Figure 6-5) and switches to ``bj_case`` when its residual crosses the threshold --
-    whatever changed the plant.
-
-    Steps: (1) a noise-free nominal run sets the sensor-noise RMS to ``noise_fraction``
-    of each sensor's RMS; (2) a fault-free run with ``calibration_seed`` sets the BJ
-    threshold (``bj_margin`` x its peak continuous residual, after 0.5 s; the issue-6
-    :class:`~ftavc.supervisor.Supervisor` does the conditioning, threshold and debounce,
-    with policy ``"latch"``); (3) the plant changes at ``fault_time`` with the controller
-    left nominal; both detectors run causally on the recorded signals; (4) for each
-    detector the loop is re-simulated with the switch scheduled one sample after its
-    detection, and the detector is re-run on the new record to confirm it.
-
-    Excitation: band-limited noise ``disturbance_band`` of ``disturbance_rms`` V on the
-    disturbance patch (a known drive, an input of both estimators), sensor noise
-    ``noise_fraction`` of each sensor's RMS, step ``dt``.
-
-    Returns a dict with ``library``, ``controllers``, ``bj_filter`` (ParametricBeardJones),
-    ``bj_threshold``, ``noise_rms``, ``base_run`` (the record without switching), and
-    per method ``"rls"`` / ``"bj"``: ``detection_time`` (the decision that triggers the
-    switch), ``delay`` (``detection_time - fault_time``), ``target`` (the case switched
-    to), ``n_switches``, ``switch_times``, ``final_mode``, ``prefix_identical``,
-    ``redetect_time``, ``run`` (re-simulated record) and, for RLS, ``estimates``
-    (RLSResult on the re-simulated record), ``detection`` (ParametricDetection) and
-    ``alarm_time`` / ``alarm_delay`` (first bit of the discrete residual, before a
-    library case is matched); plus ``timings``.
-    """
-    import time
-
-    from ..simulation import PlantChange, Simulator
-    from ..simulation.faults import Disturbance, SensorNoise
-    from ..supervisor.core import Conditioning, Supervisor
-
-    t_start = time.perf_counter()
-    lib = library
-    if fault not in lib or lib.code(fault) == 0:
-        raise ModelError(f"fault must name a non-nominal case of the library {lib.names}")
-    if controllers is None:
-        controllers, _ = design_controller_library(lib)
-    missing = [n for n in lib.names if n not in controllers]
-    if missing:
-        raise ModelError(f"controller library has no entry for {missing}")
-    sys0 = lib.statespace("nominal")
-    sys1 = lib.statespace(fault)
-    bj_case = fault if bj_case is None else bj_case
-    if bj_case not in lib or lib.code(bj_case) == 0:
-        raise ModelError(f"bj_case must name a non-nominal case of the library {lib.names}")
-    bj_kw = {"names": [bj_case], **dict(bj_options or {})}
-    pbj = design_parametric_beard_jones(sys0, lib.statespace(bj_case), **bj_kw)
-    known = [lab for lab in sys0.input_labels if lab.startswith("d")]
-    mon = _passthrough_monitor(pbj.monitor, known)
-    nbj = pbj.monitor.noutputs
-    sim = Simulator(sys0, controllers, mon, None, dt=dt)
-    dist = Disturbance(rms=disturbance_rms, band=tuple(disturbance_band))
-    events = [PlantChange(plant=sys1, name=fault, start=fault_time)]
-    nominal_only = [(0.0, "nominal")]
-    timings: dict[str, float] = {}
-    # (1) noise level
-    t0 = time.perf_counter()
-    clean = _simulate(sim, duration, (), dist, None, seed, nominal_only, nbj)
-    rms = np.sqrt(np.mean(clean.y**2, axis=0))
-    noise = (SensorNoise(rms=tuple(float(v) for v in noise_fraction * rms))
-             if noise_fraction > 0 else None)
-    # (2) BJ threshold from a fault-free run (other seed)
-    cal = _simulate(sim, duration, (), dist, noise, calibration_seed, nominal_only, nbj)
-    cond = Conditioning() if conditioning is None else conditioning
-    skip = int(round(0.5 / dt))
-
-    def scan_all(spec: Any, raw: np.ndarray, start: int) -> tuple[int, np.ndarray, np.ndarray]:
-        """Run the issue-6 supervisor over the whole record from ``start``; return the
-        first switch sample (-1 if none), the continuous residual and the bits."""
-        stt = spec.bind(pbj.fault_names, nbj).new_state(dt)
-        raw = np.ascontiguousarray(raw)
-        c = np.zeros_like(raw)
-        bits = np.zeros(raw.shape, np.int8)
-        m = np.zeros(raw.shape[0], np.int64)
-        first, pos = -1, start
-        while pos < raw.shape[0]:
-            k = stt.scan(raw[pos:], c[pos:], bits[pos:], m[pos:])
-            if k < 0:
-                break
-            if first < 0:
-                first = pos + k
-            pos += k + 1
-        return first, c, bits
-
-    sup_cal = Supervisor(threshold=1e300, fault_names=pbj.fault_names, actuators=[0],
-                         policy="latch", conditioning=cond)
-    _, c_cal, _ = scan_all(sup_cal, cal.bj, 0)
-    bj_threshold = bj_margin * np.max(np.abs(c_cal[skip:]), axis=0)
-    sup = Supervisor(threshold=bj_threshold, fault_names=pbj.fault_names, actuators=[0],
-                     policy="latch", debounce=bj_debounce, conditioning=cond)
-    timings["calibration_s"] = time.perf_counter() - t0
-
-    def bj_detect(run: _Run) -> tuple[int, np.ndarray]:
-        # the start-up transient (first 0.5 s) is skipped, as in the calibration
-        k, c, _ = scan_all(sup, run.bj, skip)
-        return k, c
-
-    opts = {"alpha": alpha, "input_hold": {lab: "zoh" for lab in known}}
-    opts.update(dict(rls_options or {}))
-    detector = RLSDetector(lib, threshold=rls_threshold, debounce=rls_debounce)
-
-    def rls_detect(run: _Run) -> tuple[ParametricDetection, RLSResult]:
-        est = ContinuousRLS(lib.regression_model(), **opts)
-        inputs = {**{lab: run.d[:, i] for i, lab in enumerate(known)},
-                  **{f"u{i + 1}": run.u[:, i] for i in range(run.u.shape[1])}}
-        res = est.run(run.y, inputs, dt)
-        return detector.evaluate(res), res
-
-    # (3) fault, controller left nominal
-    t0 = time.perf_counter()
-    base = _simulate(sim, duration, events, dist, noise, seed, nominal_only, nbj)
-    timings["simulation_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    det0, _ = rls_detect(base)
-    timings["rls_s"] = time.perf_counter() - t0
-    k_bj, c_base = bj_detect(base)
-    out: dict[str, Any] = {
-        "library": lib, "controllers": controllers, "bj_filter": pbj,
-        "bj_threshold": bj_threshold,
-        "noise_rms": rms * noise_fraction, "base_run": base, "bj_envelope_base": c_base,
-        "rls_detection_base": det0,
-    }
-    # (4) re-simulate with the switch scheduled
-    for method in ("rls", "bj"):
-        if method == "rls":
-            k_det = det0.switch_samples[0] if det0.switch_samples else -1
-            target = lib.names[int(det0.mode[min(k_det + 1, det0.mode.size - 1)])]
-        else:
-            k_det, target = k_bj, bj_case
-        rec: dict[str, Any] = {"detection_sample": k_det, "target": target}
-        if k_det < 0:
-            rec.update(detection_time=float("nan"), delay=float("nan"), n_switches=0,
-                       final_mode="nominal", run=base, target=None)
-            out[method] = rec
-            continue
-        t_det = float(base.t[k_det])
-        t_sw = float(base.t[min(k_det + 1, base.t.size - 1)])
-        run = _simulate(sim, duration, events, dist, noise, seed,
-                        [(0.0, "nominal"), (t_sw, target)], nbj)
-        k_sw = k_det + 1
-        rec["prefix_identical"] = bool(np.array_equal(run.y[:k_sw], base.y[:k_sw]))
-        names = run.mode_names
-        modes = [names[int(c)] for c in run.mode]
-        changes = [i for i in range(1, len(modes)) if modes[i] != modes[i - 1]]
-        rec.update(detection_time=t_det, delay=t_det - fault_time, switch_time=t_sw,
-                   n_switches=len(changes), switch_times=[float(run.t[i]) for i in changes],
-                   final_mode=modes[-1], run=run)
-        if method == "rls":
-            det, est = rls_detect(run)
-            rec["detection"] = det
-            rec["estimates"] = est
-            rec["redetect_time"] = det.detection_time()
-            rec["automaton_switches"] = det.n_switches
-            rec["alarm_time"] = det.alarm_time()
-            rec["alarm_delay"] = rec["alarm_time"] - fault_time
-        else:
-            k2, c2 = bj_detect(run)
-            rec["redetect_time"] = float(run.t[k2]) if k2 >= 0 else float("nan")
-            rec["envelope"] = c2
-            rec["automaton_switches"] = int(k2 >= 0)
-            after = c2[k2:] if k2 >= 0 else c2[:0]
-            # would a non-latching ("follow") rule release it?  min envelope / threshold_off
-            rec["min_envelope_over_release"] = (
-                float(np.min(after / (sup.hysteresis * bj_threshold))) if after.size else
-                float("nan"))
-        out[method] = rec
-    timings["total_s"] = time.perf_counter() - t_start
-    out["timings"] = timings
     return out

@@ -81,7 +81,7 @@ from .._validation import as_vector, check_positive, check_statespace, is_discre
 from ..exceptions import DesignError, ModelError
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode, mode_from_name
-from ._linalg import balance_scaling, invariant_zeros
+from ._linalg import balance_scaling, gap_rank, invariant_zeros, is_negligible
 
 __all__ = [
     "ObserverLibrary",
@@ -362,7 +362,7 @@ def _column_relative_degree(A, b, C, d, tol) -> int:
     v = b / nb
     cn = max(np.linalg.norm(C), 1e-300)
     for k in range(1, A.shape[0] + 1):
-        if np.linalg.norm(C @ v) > 1e-9 * cn:
+        if not is_negligible(np.linalg.norm(C @ v), cn, 1e-9, "C A^(k-1) b (relative degree)"):
             return k
         v = A @ v
         nv = np.linalg.norm(v)
@@ -652,7 +652,7 @@ def design_parity(
     else:
         Cp, Dtp = C, Dt
     sv = np.linalg.svd(Dtp, compute_uv=False)
-    if sv[-1] <= 1e-10 * sv[0]:
+    if gap_rank(sv, 1e-10, "the decoupling matrix of S(q)") < sv.size:
         raise DesignError(
             f"S(q) is rank deficient at high frequency: the decoupling matrix "
             f"[c C A^(rho-1) b_i] of {fault_names + dec_names} (relative degrees {rho}) has "
@@ -1210,7 +1210,7 @@ def design_parity_space(
         cn = np.linalg.norm(N, axis=0)
         N = N[:, cn > 0] / cn[cn > 0]  # column scaling: same left null space, sane ranks
         Uq, sv, _ = np.linalg.svd(N)
-        rank = int(np.sum(sv > rtol * sv[0]))
+        rank = gap_rank(sv, rtol, f"[O, T_others] (window {s})")
         V0 = Uq[:, rank:].T  # rows: orthonormal basis of the left null space
         dims.append(V0.shape[0])
         if V0.shape[0] == 0:

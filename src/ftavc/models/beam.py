@@ -47,35 +47,14 @@ from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
-import scipy.linalg as sla
 
 from .._validation import check_positive
 from ..exceptions import ModelError
+from . import piezo
 from .materials import BeamProperties, Patch
+from .piezo import SENSING, sin_overlap
 
-__all__ = ["PiezoBeam", "sin_overlap"]
-
-SENSING = ("strain_rate", "strain")
-
-
-def sin_overlap(m: np.ndarray, n: np.ndarray, length: float, x1: float, x2: float) -> np.ndarray:
-    """Closed form of ``int_{x1}^{x2} sin(m pi x/L) sin(n pi x/L) dx`` for all m, n.
-
-    ``m`` and ``n`` are integer arrays; the result has shape ``(m.size, n.size)``.
-    """
-    km = np.pi * np.asarray(m, float)[:, None] / length
-    kn = np.pi * np.asarray(n, float)[None, :] / length
-    diff = km - kn
-    summ = km + kn
-    same = np.isclose(diff, 0.0)
-    safe = np.where(same, 1.0, diff)
-
-    def prim(x: float) -> np.ndarray:
-        off = np.sin(safe * x) / (2 * safe) - np.sin(summ * x) / (2 * summ)
-        diag = x / 2 - np.sin(summ * x) / (2 * summ)
-        return np.where(same, diag, off)
-
-    return prim(x2) - prim(x1)
+__all__ = ["PiezoBeam", "sin_overlap", "SENSING"]
 
 
 @dataclass(frozen=True)
@@ -154,6 +133,7 @@ class PiezoBeam:
             raise ModelError(f"n_modes must be an integer, got {self.n_modes!r}")
         if self.n_modes < 1:
             raise ModelError(f"n_modes must be at least 1, got {self.n_modes}")
+        piezo.check_model_size(int(self.n_modes), "PiezoBeam")
         if self.sensing not in SENSING:
             raise ModelError(f"sensing must be one of {SENSING}, got {self.sensing!r}")
         check_positive(self.transimpedance, "transimpedance")
@@ -278,10 +258,7 @@ class PiezoBeam:
 
     def eigen(self) -> tuple[np.ndarray, np.ndarray]:
         """Undamped natural frequencies (rad/s) and mass-normalised eigenvectors."""
-        lam, phi = sla.eigh(self.stiffness_matrix, self.mass_matrix)
-        if np.any(lam <= 0):
-            raise ModelError("stiffness matrix is not positive definite")
-        return np.sqrt(lam), phi
+        return piezo.eigen(self.stiffness_matrix, self.mass_matrix)
 
     @property
     def natural_frequencies_hz(self) -> np.ndarray:
@@ -294,9 +271,7 @@ class PiezoBeam:
     @property
     def damping_matrix(self) -> np.ndarray:
         w, phi = self.eigen()
-        M = self.mass_matrix
-        Mphi = M @ phi
-        return Mphi @ np.diag(2 * self.damping_ratios * w) @ Mphi.T
+        return piezo.damping_matrix(self.mass_matrix, w, phi, self.damping_ratios)
 
     @property
     def actuation_matrix(self) -> np.ndarray:
@@ -319,9 +294,7 @@ class PiezoBeam:
     # ------------------------------------------------------------------ names
     @property
     def input_names(self) -> list[str]:
-        nd = len(self.disturbance_patches)
-        dn = ["d"] if nd == 1 else [f"d{i + 1}" for i in range(nd)]
-        return dn + [f"u{i + 1}" for i in range(len(self.drive_patches))]
+        return piezo.input_names(len(self.disturbance_patches), len(self.drive_patches))
 
     @property
     def output_names(self) -> list[str]:
@@ -335,21 +308,11 @@ class PiezoBeam:
     # ------------------------------------------------------------------ state space
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(A, B, C, D)`` of eq. 3-3 with ``x = [q, qdot]``, ``u = [d..., u...]``."""
-        n = self.n_modes
-        M = self.mass_matrix
-        Minv = np.linalg.inv(M)
-        K = self.stiffness_matrix
-        Dd = self.damping_matrix
-        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ Dd]])
         Theta = np.hstack([self.disturbance_matrix, self.actuation_matrix])
-        B = np.vstack([np.zeros((n, Theta.shape[1])), Minv @ Theta])
-        S = self.sensing_matrix
-        if self.sensing == "strain_rate":
-            C = np.hstack([np.zeros_like(S), self.transimpedance * S])
-        else:
-            C = np.hstack([self.charge_gain * S, np.zeros_like(S)])
-        D = np.zeros((C.shape[0], B.shape[1]))
-        return A, B, C, D
+        return piezo.second_order_matrices(
+            self.mass_matrix, self.stiffness_matrix, self.damping_matrix, Theta,
+            self.sensing_matrix, self.sensing, self.transimpedance, self.charge_gain,
+        )
 
     def statespace(self) -> control.StateSpace:
         """Continuous-time python-control model with named inputs, outputs and states."""
@@ -370,15 +333,11 @@ class PiezoBeam:
         w, phi = self.eigen()
         n = self.n_modes
         z = self.damping_ratios
-        A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.diag(w**2), -np.diag(2 * z * w)]])
         Theta = np.hstack([self.disturbance_matrix, self.actuation_matrix])
-        B = np.vstack([np.zeros((n, Theta.shape[1])), phi.T @ Theta])
-        S = self.sensing_matrix @ phi
-        if self.sensing == "strain_rate":
-            C = np.hstack([np.zeros_like(S), self.transimpedance * S])
-        else:
-            C = np.hstack([self.charge_gain * S, np.zeros_like(S)])
-        D = np.zeros((C.shape[0], B.shape[1]))
+        A, B, C, D = piezo.modal_matrices(
+            w, z, phi.T @ Theta, self.sensing_matrix @ phi, self.sensing, self.transimpedance,
+            self.charge_gain,
+        )
         self._check_io(B, C)
         states = [f"eta{i + 1}" for i in range(n)] + [f"deta{i + 1}" for i in range(n)]
         return control.ss(
@@ -387,12 +346,7 @@ class PiezoBeam:
         )
 
     def _check_io(self, B: np.ndarray, C: np.ndarray) -> None:
-        if B.shape[1] == 0 or C.shape[0] == 0:
-            raise ModelError(
-                "a state-space model needs at least one driven patch (pair, actuator or "
-                f"disturbance) and one sensing patch (pair or sensor); got {B.shape[1]} inputs "
-                f"and {C.shape[0]} outputs"
-            )
+        piezo.check_io(B, C)
 
     # ------------------------------------------------------------------ changes
     def with_point_mass(self, mass: float, position: float) -> PiezoBeam:

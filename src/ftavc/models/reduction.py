@@ -20,11 +20,11 @@ from collections.abc import Sequence
 
 import control
 import numpy as np
-import scipy.linalg as sla
 import slycot
 
 from .._validation import check_statespace, is_discrete
 from ..exceptions import ModelError
+from ..lti import balance
 from .beam import PiezoBeam
 
 __all__ = ["balanced_reduction", "modal_reduction", "residualize", "truncate"]
@@ -183,7 +183,7 @@ def balanced_reduction(
     # diagonal pre-scaling of the states (a similarity: Hankel singular values are
     # unchanged in exact arithmetic); raw beam models have |C| ~ 1e14 with anti-aliasing
     # filters and SLICOT's Gramians lose ~2 digits without it
-    _, (scale, _) = sla.matrix_balance(np.asarray(sys.A, float), permute=False, separate=True)
+    scale = balance(np.asarray(sys.A, float))
     scaled = control.ss(
         np.asarray(sys.A) * (1 / scale)[:, None] * scale[None, :],
         np.asarray(sys.B) / scale[:, None], np.asarray(sys.C) * scale[None, :], sys.D, sys.dt,

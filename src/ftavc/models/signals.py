@@ -15,6 +15,7 @@ import scipy.signal as sig
 
 from .._validation import as_vector, check_positive, check_statespace, is_discrete
 from ..exceptions import ModelError
+from ..lti import zoh
 
 __all__ = [
     "add_antialiasing",
@@ -117,7 +118,7 @@ def discretize(sys: control.StateSpace, dt: float) -> control.StateSpace:
     """Exact zero-order-hold discretisation, keeping names.
 
     ``Phi = e^{A T}``, ``Gamma = int_0^T e^{A s} ds B``, computed from the matrix
-    exponential of the augmented matrix ``[[A, B], [0, 0]] T`` (scipy), identical to
+    exponential of the augmented matrix ``[[A, B], [0, 0]] T`` (:func:`ftavc.lti.zoh`), as
     ``control.c2d(sys, dt, 'zoh')``. The columns of ``Gamma`` are the discrete fault
     directions of the actuators (see :mod:`ftavc.fdi.beard_jones`).
     """
@@ -125,8 +126,8 @@ def discretize(sys: control.StateSpace, dt: float) -> control.StateSpace:
     if is_discrete(sys):
         raise ModelError(f"discretize needs a continuous-time model, got dt={sys.dt}")
     check_positive(dt, "dt")
-    out = control.sample_system(sys, dt, method="zoh")
+    Phi, Gamma = zoh(sys.A, sys.B, dt)
     return control.ss(
-        out.A, out.B, out.C, out.D, dt, inputs=list(sys.input_labels),
+        Phi, Gamma, sys.C, sys.D, dt, inputs=list(sys.input_labels),
         outputs=list(sys.output_labels), states=list(sys.state_labels), name=f"{sys.name}_d",
     )

@@ -18,15 +18,21 @@ Disconnect         g_k = 0 (commanded but not applied)      configuration change
 Stuck              g_k = 0, p_k = value                     configuration + input
 GainLoss           g_k = gain                               configuration change
 SensorBias         y_k += bias                              exogenous input
-SensorDropout      y_k = 0, or NaN samples (guarded -> 0)   configuration change
+SensorDropout      y_k = 0, or NaN samples (guarded)        configuration change
 PlantChange        the plant model switches (same states)   configuration change
 =================  =======================================  ========================
+
+Each event writes its own effect into the run's fault timeline (:meth:`_Event.apply`,
+:class:`ftavc.simulation.timeline.FaultTimeline`): the simulator has no per-class code,
+so a new fault kind is one class here.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import scipy.signal as sig
@@ -71,6 +77,24 @@ class _Event:
     def kind(self) -> str:
         return type(self).__name__
 
+    #: the event changes the loop's LTI configuration (a block boundary at on/off)
+    changes_config: ClassVar[bool] = False
+    #: the event is an actuator fault on ``self.actuator`` (0-based)
+    actuator_target: ClassVar[bool] = False
+
+    def check(self, mu: int, my: int) -> None:
+        """Raise :class:`ScenarioError` if the event names a channel the plant lacks."""
+        if self.actuator_target and not 0 <= self.actuator < mu:
+            raise ScenarioError(f"{self.kind}: actuator {self.actuator} not in 0..{mu - 1}")
+        sensor = getattr(self, "sensor", None)
+        if sensor is not None and not 0 <= sensor < my:
+            raise ScenarioError(f"{self.kind}: sensor {sensor} not in 0..{my - 1}")
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        """Write the event's effect on samples ``[k0, k1)`` into ``timeline``
+        (:class:`ftavc.simulation.timeline.FaultTimeline`)."""
+        raise NotImplementedError(f"{self.kind} does not define apply()")
+
 
 @dataclass(frozen=True)
 class AdditiveFault(_Event):
@@ -94,6 +118,11 @@ class AdditiveFault(_Event):
             raise ScenarioError(f"AdditiveFault.shape must be step/ramp/signal, got {self.shape!r}")
         if self.shape == "signal" and self.signal is None:
             raise ScenarioError("AdditiveFault(shape='signal') needs signal=")
+
+    actuator_target: ClassVar[bool] = True
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        timeline.p[k0:k1, self.actuator] += self.values(timeline.t[k0:k1])
 
     def values(self, t: np.ndarray) -> np.ndarray:
         if self.shape == "step":
@@ -120,6 +149,12 @@ class Disconnect(_Event):
     def __post_init__(self) -> None:
         self._check()
 
+    changes_config: ClassVar[bool] = True
+    actuator_target: ClassVar[bool] = True
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        timeline.gains[k0:k1, self.actuator] = 0.0
+
 
 @dataclass(frozen=True)
 class Stuck(_Event):
@@ -132,6 +167,15 @@ class Stuck(_Event):
 
     def __post_init__(self) -> None:
         self._check()
+        if not np.isfinite(self.value):
+            raise ScenarioError(f"Stuck.value must be finite, got {self.value}")
+
+    changes_config: ClassVar[bool] = True
+    actuator_target: ClassVar[bool] = True
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        timeline.gains[k0:k1, self.actuator] = 0.0
+        timeline.p[k0:k1, self.actuator] += self.value
 
 
 @dataclass(frozen=True)
@@ -148,6 +192,12 @@ class GainLoss(_Event):
         if not np.isfinite(self.gain) or self.gain < 0:
             raise ScenarioError(f"GainLoss.gain must be >= 0, got {self.gain}")
 
+    changes_config: ClassVar[bool] = True
+    actuator_target: ClassVar[bool] = True
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        timeline.gains[k0:k1, self.actuator] *= self.gain
+
 
 @dataclass(frozen=True)
 class SensorBias(_Event):
@@ -160,15 +210,21 @@ class SensorBias(_Event):
 
     def __post_init__(self) -> None:
         self._check()
+        if not np.isfinite(self.bias):
+            raise ScenarioError(f"SensorBias.bias must be finite, got {self.bias}")
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        timeline.bias[k0:k1, self.sensor] += self.bias
 
 
 @dataclass(frozen=True)
 class SensorDropout(_Event):
     """Sensor delivers zeros (``value="zero"``) or NaN samples (``value="nan"``).
 
-    NaN samples are recorded in ``result.y`` and replaced by zero by the loop's guard
-    (as :class:`ftavc.runtime.FaultTolerantRuntime` does with ``nan_policy="zero"``), so
-    they never reach the filter, the controller or an actuator.
+    NaN samples are recorded in ``result.y`` and replaced by the loop's guard
+    (:class:`ftavc.supervisor.Guard`: 0, or the last good value with ``policy="hold"``,
+    exactly as :class:`ftavc.runtime.FaultTolerantRuntime` does), so they never reach
+    the filter, the controller or an actuator.
     """
 
     sensor: int = 0
@@ -180,6 +236,13 @@ class SensorDropout(_Event):
         self._check()
         if self.value not in ("zero", "nan"):
             raise ScenarioError(f"SensorDropout.value must be 'zero' or 'nan', got {self.value!r}")
+
+    changes_config: ClassVar[bool] = True
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        timeline.smask[k0:k1, self.sensor] = 0.0
+        if self.value == "nan":
+            timeline.nanmask[k0:k1, self.sensor] = True
 
 
 @dataclass(frozen=True)
@@ -201,6 +264,15 @@ class PlantChange(_Event):
         if self.plant is None:
             raise ScenarioError("PlantChange needs plant=")
 
+    changes_config: ClassVar[bool] = True
+
+    def apply(self, timeline, k0: int, k1: int) -> None:
+        pid = timeline.plant_index(self.plant)
+        timeline.plant_id[k0:k1] = pid
+        while len(timeline.plant_names) <= pid:
+            timeline.plant_names.append("")
+        timeline.plant_names[pid] = self.name
+
 
 def on_off(kind: type, windows: Sequence[tuple[float, float | None]], **kw) -> list:
     """One event of ``kind`` per ``(start, stop)`` window, e.g.
@@ -209,6 +281,18 @@ def on_off(kind: type, windows: Sequence[tuple[float, float | None]], **kw) -> l
 
 
 # ---------------------------------------------------------------------- signals
+@functools.lru_cache(maxsize=32)
+def _butter_sos(order: int, lo: float, hi: float, dt: float) -> np.ndarray:
+    """Butterworth sections of :func:`band_limited_noise`, designed once per band (a
+    campaign draws thousands of runs with the same band; the design is ~1-10 ms)."""
+    if lo > 0:
+        sos = sig.butter(order, [lo, hi], btype="bandpass", fs=1 / dt, output="sos")
+    else:
+        sos = sig.butter(order, hi, btype="lowpass", fs=1 / dt, output="sos")
+    sos.setflags(write=False)
+    return sos
+
+
 def band_limited_noise(n: int, dt: float, band: tuple[float, float], rms: float,
                        seed: int | np.random.SeedSequence | None, order: int = 4,
                        channels: int = 1) -> np.ndarray:
@@ -226,11 +310,7 @@ def band_limited_noise(n: int, dt: float, band: tuple[float, float], rms: float,
         raise ModelError(f"rms must be >= 0, got {rms}")
     rng = np.random.default_rng(seed)
     w = rng.standard_normal((n, channels))
-    if lo > 0:
-        sos = sig.butter(order, [lo, hi], btype="bandpass", fs=1 / dt, output="sos")
-    else:
-        sos = sig.butter(order, hi, btype="lowpass", fs=1 / dt, output="sos")
-    x = sig.sosfilt(sos, w, axis=0)
+    x = sig.sosfilt(_butter_sos(int(order), lo, hi, float(dt)).copy(), w, axis=0)
     s = np.sqrt(np.mean(x**2, axis=0))
     s[s == 0] = 1.0
     return x * (rms / s)

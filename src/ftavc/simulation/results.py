@@ -1,5 +1,10 @@
 """Simulation results: time histories, event summary, NPZ/CSV/JSON output, plots.
 
+The container of one run. Its event summary (detection, isolation as the declared mode,
+false alarms) uses the definitions of :mod:`ftavc.simulation.detection` (re-exported by
+:mod:`ftavc.evaluation.events`, their public home) on the discrete residual; statistics
+over many runs live in :mod:`ftavc.evaluation`.
+
 Names (kept stable for the studies, issue 9):
 
 =================  ====================  ===============================================
@@ -26,6 +31,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .detection import first_flag, wrong_onsets
 
 __all__ = ["SimulationResult"]
 
@@ -87,17 +94,11 @@ class SimulationResult:
         return finite and self.stable_configs and not self.meta.get("diverged", False)
 
     def false_alarms(self) -> list[dict]:
-        """Rising edges of a discrete residual while no fault is injected on it."""
-        out = []
-        for c, name in enumerate(self.fault_names):
-            b = self.discrete[:, c].astype(int)
-            rise = np.flatnonzero(np.diff(b) == 1) + 1
-            if b.size and b[0] == 1 and not self.fault_active[0, c]:
-                rise = np.r_[0, rise]
-            for k in rise:
-                if not self.fault_active[k, c]:
-                    out.append({"fault": name, "time": float(self.t[k])})
-        return out
+        """Onsets of a discrete residual while no fault is injected on it (the false alarm
+        of :mod:`ftavc.simulation.detection`, on the supervisor's discrete residual)."""
+        wrong = wrong_onsets(self.discrete == 1, self.fault_active)
+        return [{"fault": name, "time": float(self.t[k])}
+                for c, name in enumerate(self.fault_names) for k in np.flatnonzero(wrong[:, c])]
 
     def events(self) -> list[dict]:
         """One entry per injected fault event: onset, detection, isolation, clearance."""
@@ -120,17 +121,14 @@ class SimulationResult:
             e["detected_at"] = e["delay"] = e["isolated_as"] = None
             e["cleared_at"] = e["clear_delay"] = None
             if c is not None and k0 < n:
-                kend = min(n, k1 + grace)
-                hit = np.flatnonzero(self.discrete[k0:kend, c] == 1)
-                if hit.size:
-                    kd = k0 + int(hit[0])
+                kd = first_flag(self.discrete[:, c] == 1, k0, min(n, k1 + grace))
+                if kd is not None:
                     e["detected_at"] = float(self.t[kd])
                     e["delay"] = float(self.t[kd] - ev.start)
                     e["isolated_as"] = self.mode_names[int(self.mode[min(kd + 1, n - 1)])]
                     if ev.stop is not None and k1 < n:
-                        rel = np.flatnonzero(self.discrete[k1:, c] == 0)
-                        if rel.size:
-                            kc = k1 + int(rel[0])
+                        kc = first_flag(self.discrete[:, c] == 0, k1, n)
+                        if kc is not None:
                             e["cleared_at"] = float(self.t[kc])
                             e["clear_delay"] = float(self.t[kc] - ev.stop)
             out.append(e)
@@ -196,33 +194,41 @@ class SimulationResult:
         """The dissertation's four-panel time history (Figures 2-5..2-9, 3-5..3-8):
         (a) fault inputs, (b) a sensor signal, (c) continuous residual with thresholds,
         (d) fault mode. Returns the figure, or saves it when ``path`` is given."""
-        from ..plotting import figure, save
+        from ..plotting import style
 
-        fig, ax = figure(4, 1, sharex=True, figsize=(7.0, 7.5))
+        with style():
+            return self._plot(path, sensor, formats)
+
+    def _plot(self, path, sensor: int, formats: tuple[str, ...]):
+        from ..plotting import RESIDUAL_UNIT, figure, legend, mode_label, save
+
+        fig, ax = figure(4, 1, sharex=True, figsize=(8.0, 7.5))
         t = self.t
         fi = self.fault_input
         for c, a in enumerate(self.actuators):
             ax[0].plot(t, fi[:, a], lw=0.8, label=f"fault input {self.fault_names[c]}")
-        ax[0].set_ylabel("fault input [V]")
+        ax[0].set_ylabel("fault input (V)")
         ax[0].set_title("(a) fault inputs  u_applied - u_cmd")
-        ax[0].legend(loc="upper right")
+        legend(ax[0], outside=True)
         ax[1].plot(t, self.y[:, sensor], lw=0.6, color="k")
-        ax[1].set_ylabel(f"y{sensor + 1} [V]")
+        ax[1].set_ylabel(f"y{sensor + 1} (V)")
         ax[1].set_title(f"(b) sensor {sensor + 1}")
         for c, name in enumerate(self.fault_names):
             line, = ax[2].plot(t, self.residual[:, c], lw=0.8, label=name)
             if np.all(np.isfinite(self.threshold_on)):
-                ax[2].axhline(self.threshold_on[c], color=line.get_color(), ls="--", lw=0.7)
-                ax[2].axhline(self.threshold_off[c], color=line.get_color(), ls=":", lw=0.7)
-        ax[2].set_ylabel("continuous residual")
+                ax[2].axhline(self.threshold_on[c], color=line.get_color(), ls="--", lw=0.7,
+                              label=f"threshold {name}")
+                ax[2].axhline(self.threshold_off[c], color=line.get_color(), ls=":", lw=0.7,
+                              label=f"release {name}")
+        ax[2].set_ylabel(f"residual ({RESIDUAL_UNIT})")
         ax[2].set_title("(c) continuous residual (-- threshold, : release)")
-        ax[2].legend(loc="upper right")
+        legend(ax[2], outside=True)
         used = sorted(set(int(c) for c in np.unique(self.mode)))
         ax[3].step(t, self.mode, where="post", color="C3")
-        ax[3].set_yticks(used, [self.mode_names[c] for c in used])
+        ax[3].set_yticks(used, [mode_label(self.mode_names[c]) for c in used])
         ax[3].set_ylabel("fault mode")
         ax[3].set_title("(d) fault mode")
-        ax[3].set_xlabel("time [s]")
+        ax[3].set_xlabel("time (s)")
         if path is None:
             return fig
         return save(fig, path, formats)

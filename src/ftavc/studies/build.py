@@ -73,6 +73,18 @@ def beam_of(plant: dict, n_modes: int) -> PiezoBeam:
     return beam.with_damping(plant["damping"])
 
 
+def _structure(s: dict, n_modes: int):
+    """Beam, plate (``[plate]``) or modal file (``[plant] file``; all its modes) of ``s``."""
+    from . import structures
+
+    plant = s["plant"]
+    if plant["source"] == "plate":
+        return structures.plate_of(s, n_modes)
+    if plant["source"] == "modal-file":
+        return structures.modal_file_of(s)
+    return beam_of(plant, n_modes)
+
+
 def _mismatch(sys: control.StateSpace, beam: PiezoBeam, mode: int, factor: float):
     """Modal model of ``beam`` with one natural frequency scaled by ``factor``.
 
@@ -121,21 +133,91 @@ def identified(s: dict, ctx) -> SimpleNamespace:
     effective["seed"] = identification_seed(s)
     key = design_key("identified", effective, seconds, orders)
 
+    if idn["dataset"]:  # the user's own recording (issue 19)
+        effective["dataset_stat"] = list(_file_stamp(idn["dataset"]))
+
     def make():
         sysid = need("ftavc.sysid", what="system identification (issue 7)")
         pipeline = need("ftavc.sysid.pipeline", what="system identification (issue 7)")
         setup = sysid.LabSetup(rate_hz=idn["rate_hz"], n_modes=idn["lab_modes"],
                                noise=idn["noise_fraction"])
-        ds = sysid.run_experiment(seed=effective["seed"], duration=seconds, setup=setup,
-                                  progress=ctx.progress)
-        res = sysid.identify(ds, order=idn["order"], arx_orders=orders, progress=ctx.progress)
+        if idn["dataset"]:
+            ds, setup = sysid.load_dataset(idn["dataset"]), None
+            seconds_used = min(e.n_samples for e in ds.experiments) / ds.rate_hz
+        else:
+            ds = sysid.run_experiment(seed=effective["seed"], duration=seconds, setup=setup,
+                                      progress=ctx.progress)
+            seconds_used = seconds
+        res = sysid.identify(ds, order=idn["order"], arx_orders=orders, progress=ctx.progress,
+                             feedthrough="free")
         pairs = [p - 1 for p in idn["pairs"]]
-        return SimpleNamespace(model=pipeline._subset(res.model, pairs),
-                               lab_plant=pipeline._subset(sysid.true_plant(setup), pairs),
-                               result=res, dataset=ds, setup=setup, seconds=seconds,
+        return SimpleNamespace(model=_pairs_of(pipeline, res.model, pairs, idn["dataset"]),
+                               lab_plant=None if setup is None else
+                               pipeline._subset(sysid.true_plant(setup), pairs),
+                               result=res, dataset=ds, setup=setup, seconds=seconds_used,
                                arx_orders=orders)
 
     return ctx.memo(key, make)
+
+
+def _file_stamp(path: str) -> tuple[str, int, int]:
+    from pathlib import Path
+
+    st = Path(path).stat()
+    return str(path), int(st.st_size), int(st.st_mtime_ns)
+
+
+def _pairs_of(pipeline, model, pairs: list[int], dataset: str):
+    """The identified model restricted to ``d`` and the pairs (a user dataset: checked)."""
+    ins, outs = list(model.input_labels), list(model.output_labels)
+    need_io = ["d"] + [f"u{p + 1}" for p in pairs] + [f"y{p + 1}" for p in pairs]
+    absent = [x for x in need_io if x not in ins + outs]
+    if absent:
+        raise ScenarioError(f"[identification] dataset {dataset!r}: the identified model has "
+                            f"no channel(s) {absent} for [identification] pairs (inputs "
+                            f"{ins}, outputs {outs})")
+    return pipeline._subset(model, pairs)
+
+
+def check_sysid_files(s: dict, where: str) -> int:
+    """Resolve and check ``[plant] file`` (model-file) and ``[identification] dataset``.
+
+    Paths are relative to the scenario file; returns the model file's number of
+    actuators (0 without a model file).
+    """
+    from pathlib import Path
+
+    def resolve(value: str, key: str) -> str:
+        p = Path(value)
+        if not p.is_absolute() and where and not where.startswith("<"):
+            p = Path(where).parent / p
+        if not p.is_file():
+            raise ScenarioError(f"{key} = {value!r}: no such file ({p})")
+        return str(p)
+
+    n = 0
+    idn = s["identification"]
+    if idn["dataset"]:
+        idn["dataset"] = resolve(idn["dataset"], "[identification] dataset")
+    if s["plant"]["source"] == "model-file":
+        if not s["plant"]["file"]:
+            raise ScenarioError("[plant] source = 'model-file' needs file = \"...\" (a model "
+                                "written by ftavc identify: model.npz or model.mat)")
+        s["plant"]["file"] = resolve(s["plant"]["file"], "[plant] file")
+        n = sysid_model_file(s)[1]
+    return n
+
+
+def sysid_model_file(s: dict):
+    """``([plant] file`` model, its number of actuators); file errors as ScenarioError."""
+    from ..exceptions import ModelError
+    from ..sysid.modelfile import n_actuators, study_model
+
+    try:
+        sys = study_model(s["plant"]["file"])
+    except ModelError as exc:
+        raise ScenarioError(f"[plant] file: {exc}") from None
+    return sys, n_actuators(sys)
 
 
 def identification_seed(s: dict) -> int:
@@ -151,8 +233,8 @@ def simulated_plant(s: dict, ctx) -> tuple[control.StateSpace, dict]:
     """The plant the run simulates, and facts about it."""
     plant = s["plant"]
     info: dict[str, Any] = {"source": plant["source"]}
-    if plant["source"] == "beam":
-        beam = beam_of(plant, plant["n_modes"])
+    if plant["source"] in ("beam", "plate", "modal-file"):
+        beam = _structure(s, plant["n_modes"])
         sys = beam.statespace()
         if plant["mismatch_mode"]:
             sys = _mismatch(sys, beam, plant["mismatch_mode"], plant["mismatch_factor"])
@@ -162,12 +244,21 @@ def simulated_plant(s: dict, ctx) -> tuple[control.StateSpace, dict]:
         if plant["antialiasing_hz"]:
             sys = add_antialiasing(sys, plant["antialiasing_hz"], plant["antialiasing_order"])
         info["states"] = sys.nstates
+        info["modes"] = int(beam.n_modes)
         info["natural_frequencies_hz"] = [round(float(f), 3)
                                           for f in beam.natural_frequencies_hz[:9]]
+        return sys, info
+    if plant["source"] == "model-file":
+        sys = sysid_model_file(s)[0]
+        info.update(states=sys.nstates, file=plant["file"])
         return sys, info
     ident = identified(s, ctx)
     if plant["source"] == "identified":
         sys = ident.model
+    elif ident.lab_plant is None:
+        raise ScenarioError("[plant] source = 'lab' simulates the virtual laboratory's true "
+                            "plant: with [identification] dataset there is none (use source = "
+                            "'identified')")
     else:
         sys = ident.lab_plant
     info["states"] = sys.nstates
@@ -179,15 +270,17 @@ def design_models(s: dict, ctx, section: str) -> control.StateSpace:
     plant = s["plant"]
     sec = s[section]
     rate = s["controller"]["sample_rate_hz"]
-    if plant["source"] == "beam":
+    if plant["source"] in ("beam", "plate", "modal-file"):
         n = sec["design_modes"] or plant["n_modes"]
-        sys = beam_of(plant, n).statespace()
+        sys = _structure(s, n).statespace()
         aa = s["controller"]["antialiasing_hz"]
         if aa:
             sys = add_antialiasing(sys, aa, plant["antialiasing_order"])
         if rate:
             sys = discretize(sys, 1.0 / rate)
         return sys
+    if plant["source"] == "model-file":
+        return sysid_model_file(s)[0]
     return identified(s, ctx).model
 
 
@@ -390,6 +483,8 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
         kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else "ignore",
                               "q": f["completion_q"], "r": f["completion_r"]}
         kw["augment"] = {"auto": "auto", "always": True, "never": False}[f["augment"]]
+        if f["higher_order"]:
+            kw["higher_order"] = True
         if f["detection_hz"]:
             kw["detection_hz"] = f["detection_hz"]
         if f["feedthrough_alpha"]:

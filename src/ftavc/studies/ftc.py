@@ -14,17 +14,21 @@ from typing import Any
 
 import numpy as np
 
-from ..models import discretize, input_indices
+from ..exceptions import ModelError
+from ..models import discretize, frequency_response, input_indices
 from ..modes import FaultMode, all_modes
-from ..plotting import figure, frf_db, save
+from ..plotting import freq_grid, natural_frequencies_of
 from . import build
+from .figures import frf_modes_figure
 from .runner import Context, RunData, StudyOutput
 
 __all__ = ["execute"]
 
 
 def _sampled(s: dict) -> bool:
-    return bool(s["controller"]["sample_rate_hz"]) or s["plant"]["source"] != "beam"
+    return bool(s["controller"]["sample_rate_hz"]) or s["plant"]["source"] in ("identified",
+                                                                               "lab",
+                                                                               "model-file")
 
 
 def _ideal_schedule(s: dict) -> list:
@@ -77,23 +81,64 @@ def _noise_rms(s: dict, plant, lib, mon, ctx: Context) -> Any:
     return rms * yrms
 
 
-def _thresholds(s: dict, plant, lib, mon, noise_rms, ctx: Context):
-    v = s["supervisor"]
-    if not v["calibrate"]:
-        return v["threshold"], None
-    key = build.design_key("calib", s["plant"], s["controller"], s["fdi"], s["supervisor"],
-                           s["disturbance"], s["noise"], s["identification"], s["run"])
+def _thresholds(s: dict, plant, lib, mon, noise_rms, ctx: Context, calib_plant=None,
+                calib_mon=None):
+    """Residual thresholds of the run: the one rule of every study (``[thresholds]``).
+
+    ``rule = "false_alarm_rate"``: ``calibration_runs`` fault-free runs of the run's own
+    set-up (disturbance, noise; on the simulated plant or, ``calibrate_on =
+    "design_model"``, on the residual generator's design model), each with a seed
+    derived from ``[run] seed`` (:func:`~ftavc.studies.runner.derive_seed`, never the
+    run's own), give the thresholds of :func:`ftavc.evaluation.calibrate_thresholds` for
+    ``false_alarm_per_hour`` (GEV of the ``window``-second block maxima), never below
+    ``floor``. ``rule = "fixed"``: ``[supervisor] threshold``.
+
+    Returns ``(thresholds, calibration facts or None)``.
+    """
+    th = s["thresholds"]
+    if th["rule"] == "fixed":
+        return s["supervisor"]["threshold"], None
+    from ..evaluation import calibrate_thresholds
+    from .runner import derive_seed
+
+    key = build.design_key("calib-far", s["plant"], s["controller"], s["fdi"], s["supervisor"],
+                           s["thresholds"], s["disturbance"], s["noise"],
+                           build.identification_seed(s)
+                           if s["plant"]["source"] in ("identified", "lab") else None,
+                           s["identification"], s["run"])
+    p = plant if calib_plant is None else calib_plant
+    m = mon if calib_mon is None else calib_mon
+    duration = th["calibration_duration"] or s["run"]["duration"]
 
     def calib():
         sup = build.supervisor_of(s, 1e30)
-        res = _simulate(s, plant, lib, mon, sup, [], seed=s["run"]["seed"] + 7919,
-                        noise_rms=noise_rms)
-        keep = res.t >= s["run"]["settle"]
-        return np.max(np.abs(res.residual[keep]), axis=0)
+        arrays, dt = [], None
+        for i in range(th["calibration_runs"]):
+            res = _simulate(s, p, lib, m, sup, [], seed=derive_seed(s["run"]["seed"],
+                                                                   "calibration", i),
+                            noise_rms=noise_rms, duration=duration)
+            keep = res.t >= s["run"]["settle"]
+            arrays.append(np.abs(np.asarray(res.residual, float)[keep]))
+            dt = float(res.t[1] - res.t[0])
+        peak = np.max(np.vstack(arrays), axis=0)
+        try:
+            cal = calibrate_thresholds(arrays, dt, false_alarm_rate_per_hour=th[
+                "false_alarm_per_hour"], window=min(th["window"], duration / 5),
+                n_bootstrap=0)
+        except ModelError as exc:  # e.g. a residual that is exactly constant (zero)
+            return peak, peak, (f"no tail to fit ({exc}); the fault-free residual peaks "
+                                "are used, never below the floor")
+        return cal.thresholds, peak, cal.statement
 
-    peak = ctx.memo(key, calib)
-    thr = np.maximum(v["calibrate"] * peak, max(v["calibrate_floor"], 1e-12))
-    return [float(x) for x in thr], [float(x) for x in peak]
+    thr_fa, peak, statement = ctx.memo(key, calib)
+    thr = np.maximum(np.asarray(thr_fa, float), max(th["floor"], 1e-300))
+    facts = {"rule": "false_alarm_rate", "false_alarm_per_hour": th["false_alarm_per_hour"],
+             "calibration_runs": th["calibration_runs"], "calibrate_on": th["calibrate_on"],
+             "calibration_peak_residual": [float(x) for x in peak],
+             "far_thresholds": [float(x) for x in thr_fa], "floor": th["floor"],
+             "floor_active": [bool(x) for x in np.asarray(thr_fa) < th["floor"]],
+             "statement": statement}
+    return [float(x) for x in thr], facts
 
 
 def _controller_stability(plant, lib) -> dict[str, bool]:
@@ -124,16 +169,11 @@ def _frf_study(s: dict, plant, lib, out_dir, name: str) -> tuple[dict, list]:
     lo, hi = s["disturbance"]["band_hz"]
     band = (f >= max(lo, 1.0)) & (f <= min(hi, fmax))
     rms = {k: float(np.sqrt(np.mean(np.abs(v[band]) ** 2))) for k, v in H.items()}
-    fig, ax = figure(figsize=(7.5, 4.2))
-    for k, v in H.items():
-        ax.semilogx(f, frf_db(v), lw=1.0 if k != "open loop" else 1.4,
-                    color="0.4" if k == "open loop" else None,
-                    ls="--" if k == "open loop" else "-", label=k)
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("|d -> y1| (dB re 1 V/V)")
-    ax.set_title(f"{name}: closed loop disturbance -> sensor 1, per fault mode")
-    ax.legend(ncol=3)
-    paths = save(fig, out_dir / "frf_modes", ("png",))
+    fl = freq_grid(1.0, fmax, 2000)  # the figure: log-spaced, dense at low frequency
+    paths = frf_modes_figure(fl, build.frf_by_mode(pu, lib, fl),
+                             f"{name}: closed loop, disturbance -> sensor 1, per fault mode",
+                             out_dir / "frf_modes", band_hz=(lo, hi),
+                             natural_hz=natural_frequencies_of(plant))
     single = [k for k in rms if k not in ("none", "open loop") and "+" not in k]
     multi = [k for k in rms if "+" in k]
     order_ok = bool(single) and all(rms["none"] < rms[k] for k in single) and all(
@@ -144,6 +184,7 @@ def _frf_study(s: dict, plant, lib, out_dir, name: str) -> tuple[dict, list]:
                                   for k, v in rms.items() if k != "open loop"}}
     if "u1" in rms and "u2" in rms:
         metrics["u2_failure_worse_than_u1"] = bool(rms["u2"] > rms["u1"])
+    metrics.update(_reconfiguration_gain(pu, lib, f[band]))
     return metrics, [(p_, "closed-loop frequency responses disturbance -> sensor 1 for every "
                           "fault mode and open loop (dissertation Figures 2-2 / 3-3 / 5-11)")
                      for p_ in paths]
@@ -173,7 +214,11 @@ def execute(sc, ctx: Context) -> StudyOutput:
             bar.update()
             ctx.stage("calibration")
             noise_rms = _noise_rms(s, plant, lib, mon, ctx)
-            thr, peak = _thresholds(s, plant, lib, mon, noise_rms, ctx)
+            cplant = cmon = None
+            if s["thresholds"]["calibrate_on"] == "design_model":
+                cplant = fmodel
+                cmon, _ = build.residual_generator(s, ctx, fmodel, lib)
+            thr, calib = _thresholds(s, plant, lib, mon, noise_rms, ctx, cplant, cmon)
             sup = build.supervisor_of(s, thr)
             faults = build.fault_events(s)
             bar.update()
@@ -203,12 +248,15 @@ def execute(sc, ctx: Context) -> StudyOutput:
                 "controllers_stable_on_plant": all(stab.values()),
                 "thresholds": list(np.atleast_1d(res.threshold_on)),
             }
-            if peak is not None:
-                metrics["calibration_peak_residual"] = peak
+            if calib is not None:
+                metrics["calibration_peak_residual"] = calib["calibration_peak_residual"]
+                metrics["calibration_peak_max"] = max(calib["calibration_peak_residual"])
+                metrics["threshold_floor_active"] = any(calib["floor_active"])
             if noise_rms is not None:
                 metrics["sensor_noise_rms"] = list(np.atleast_1d(noise_rms))
             design = {"plant": pinfo, "controllers": crec, "controller_stable": stab,
-                      "fdi": finfo, "monitor_states": _monitor_states(mon)}
+                      "fdi": finfo, "monitor_states": _monitor_states(mon),
+                      "thresholds": calib or {"rule": "fixed"}}
             runs.append(RunData(v["name"], arrays, metrics=metrics, design=design,
                                 description=v["description"], settle=s["run"]["settle"],
                                 bound=s["run"]["bound"],
@@ -222,6 +270,42 @@ def execute(sc, ctx: Context) -> StudyOutput:
     finally:
         bar.close()
     return StudyOutput(runs=runs, metrics=study_metrics, figures=figures, notes=notes)
+
+
+def _reconfiguration_gain(pu, lib: dict, f: np.ndarray) -> dict:
+    """What switching the controller buys: for every fault mode, the band RMS of d -> y1
+    with the nominal controller after the mode's actuators are lost (their commands go
+    nowhere) over the band RMS with the mode's own controller, in dB (> 0: the
+    reconfigured controller attenuates more). An unstable loop counts as ``inf`` dB."""
+    K0 = lib.get(FaultMode())
+    if K0 is None or f.size == 0:
+        return {}
+    gains: dict[str, float] = {}
+    iu = input_indices(pu, "u")
+    for m, K in lib.items():
+        if not m.failed:
+            continue
+        D = np.array(K0.D, float)
+        C = np.array(K0.C, float).reshape(K0.noutputs, K0.nstates)
+        for a in m.failed:
+            if a < len(iu):
+                D[a], C[a] = 0.0, 0.0
+        import control
+
+        lost = control.ss(K0.A, K0.B, C, D, K0.dt, inputs=list(K0.input_labels),
+                          outputs=list(K0.output_labels))
+        cl_lost = build.closed_loop(pu, lost)
+        if not build.is_stable(cl_lost):
+            gains[m.name] = float("inf")
+            continue
+        r_lost, r_own = (float(np.sqrt(np.mean(np.abs(frequency_response(
+            cl, f, inputs=[0], outputs=[0])[:, 0, 0]) ** 2)))
+            for cl in (cl_lost, build.closed_loop(pu, K)))
+        gains[m.name] = float(20 * np.log10(r_lost / r_own))
+    if not gains:
+        return {}
+    return {"reconfiguration_gain_db": gains,
+            "reconfiguration_gain_min_db": min(gains.values())}
 
 
 def _model_facts(model, finfo: dict) -> dict:

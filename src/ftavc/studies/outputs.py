@@ -1,4 +1,14 @@
-"""What every study run writes: ``timeseries.npz``, ``summary.json``, figures.
+"""What every study run writes (``timeseries.npz``, ``summary.json``, figures) and how.
+
+Every ftavc command that writes a directory (``model``, ``identify``, ``study``,
+``run``, ``demo``) writes it through :class:`StagedOutput`: the files go into a
+temporary sibling directory, a completion marker (:data:`MARKER`, holding the command
+and the ftavc version) is written last, and the directory is renamed into place. An
+interrupted or failed command therefore leaves nothing that looks complete; an earlier
+ftavc result at ``--out`` is replaced whole (never mixed with the new files); any other
+non-empty directory is refused unless ``force``. Single data files are written by
+:func:`atomic_file` (temporary file + ``os.replace``) and are never overwritten
+without ``force``.
 
 ``timeseries.npz`` layout (one file per run; the primary run's is ``timeseries.npz``,
 the others ``timeseries_<variant>.npz``):
@@ -24,18 +34,24 @@ key                 shape           meaning
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
-from collections.abc import Mapping
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..plotting import figure, save
+from .. import __version__
+from ..exceptions import OutputError
 
 __all__ = ["REQUIRED_ARRAYS", "save_timeseries", "load_timeseries", "jsonable", "write_json",
-           "run_figure"]
+           "run_figure", "MARKER", "StagedOutput", "atomic_file", "check_output_dir",
+           "check_output_file", "is_ftavc_result"]
 
 REQUIRED_ARRAYS = ("t", "mode", "mode_codes", "mode_names", "residual", "threshold",
                    "fault_active", "fault_names", "fault_bits")
@@ -53,8 +69,22 @@ def save_timeseries(path: str | Path, arrays: Mapping[str, Any]) -> Path:
         if a.dtype.kind in "OU":
             a = np.asarray([str(x) for x in np.ravel(a)], dtype=str).reshape(a.shape)
         out[k] = a
-    np.savez_compressed(path, **out)
+    _savez_reproducible(path, out)
     return path
+
+
+def _savez_reproducible(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
+    """``np.savez_compressed`` with fixed zip timestamps: same arrays, same bytes."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for k, a in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(a), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{k}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, buf.getvalue())
 
 
 def save_timeseries_mat(path: str | Path, arrays: Mapping[str, Any]) -> Path:
@@ -75,6 +105,9 @@ def save_timeseries_mat(path: str | Path, arrays: Mapping[str, Any]) -> Path:
             a = a.astype(np.uint8)
         out[k] = a
     scipy.io.savemat(path, out, do_compression=True, oned_as="column")
+    # the v5 header's 116 text bytes hold the creation time: fix them (reproducible bytes)
+    with open(path, "r+b") as fh:
+        fh.write(b"MATLAB 5.0 MAT-file, written by ftavc".ljust(116, b" "))
     return path
 
 
@@ -115,60 +148,232 @@ def write_json(path: str | Path, obj: Any) -> Path:
     return path
 
 
-def _decimate(n: int, limit: int = 8000) -> slice:
-    return slice(None, None, max(1, n // limit))
-
-
 def run_figure(arrays: Mapping[str, Any], title: str, path: str | Path,
                sensor: int = 0) -> list[Path]:
-    """The dissertation's four-panel time history (Figures 2-5, 3-5, 3-8, 4-5, 5-9).
+    """The four-panel time history of a run (moved to :func:`ftavc.studies.figures.run_figure`;
+    imported lazily so matplotlib loads only when a figure is drawn)."""
+    from .figures import run_figure as _run_figure
 
-    (a) injected faults, (b) a sensor signal, (c) continuous residuals with thresholds,
-    (d) fault mode.
+    return _run_figure(arrays, title, path, sensor)
+
+
+# --------------------------------------------------------------------------------------
+# Safe outputs: validation before work, staged directories, atomic data files
+# --------------------------------------------------------------------------------------
+
+MARKER = ".ftavc-complete.json"
+"""Completion marker written last into every ftavc result directory."""
+
+_TMP_TAG = ".ftavc-tmp-"
+_OLD_TAG = ".ftavc-old-"
+
+
+def is_ftavc_result(path: str | Path) -> bool:
+    """True if ``path`` is a directory holding a completed ftavc result (its marker)."""
+    return (Path(path) / MARKER).is_file()
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe_writable(directory: Path, target: Path, option: str) -> None:
+    """Create and remove a temporary directory in ``directory`` (the real test)."""
+    if not directory.is_dir():
+        raise OutputError(f"{option} {target}: {directory} is a file, not a directory")
+    try:
+        probe = tempfile.mkdtemp(prefix=".ftavc-probe-", dir=directory)
+    except OSError as exc:
+        raise OutputError(f"{option} {target}: cannot write in {directory}: "
+                          f"{exc.strerror or exc}") from None
+    os.rmdir(probe)
+
+
+def _protected(path: Path) -> str | None:
+    """Why replacing ``path`` whole would be destructive (home, cwd or its ancestors)."""
+    try:
+        real = path.resolve()
+        cwd = Path.cwd().resolve()
+    except OSError:
+        return None
+    if real == Path(real.anchor) or real == Path.home().resolve():
+        return "it is the home or root directory"
+    if real == cwd or real in cwd.parents:
+        return "it is the current directory or one of its parents"
+    return None
+
+
+def check_output_dir(out: str | Path, force: bool = False, option: str = "--out") -> Path:
+    """Validate a result directory before any expensive work; returns it as a Path.
+
+    Refuses (:class:`~ftavc.exceptions.OutputError`, naming the path and the reason) an
+    existing file, a location that cannot be written, and an existing non-empty
+    directory that is not an earlier ftavc result (unless ``force``). An empty
+    directory or an earlier ftavc result is accepted: it will be replaced whole.
     """
-    t = np.asarray(arrays["t"])
-    sl = _decimate(t.size)
-    fa = np.asarray(arrays["fault_active"], float)
-    names = [str(x) for x in arrays["fault_names"]]
-    r = np.asarray(arrays["residual"], float)
-    thr = np.atleast_1d(np.asarray(arrays["threshold"], float))
-    mode = np.asarray(arrays["mode"])
-    codes = [int(c) for c in arrays["mode_codes"]]
-    mnames = [str(x) for x in arrays["mode_names"]]
-    y = np.asarray(arrays.get("y", np.zeros((t.size, 0))), float)
-    fig, ax = figure(4, 1, figsize=(7.5, 7.5), sharex=True)
-    colors = ["C0", "C1", "C2", "C3", "C4", "C5"]
-    for j, nm in enumerate(names):
-        ax[0].step(t[sl], fa[sl, j] * (1 - 0.08 * j), where="post", color=colors[j % 6],
-                   label=nm)
-    ax[0].set_ylabel("fault injected")
-    ax[0].set_ylim(-0.1, 1.2)
-    ax[0].set_yticks([0, 1], ["off", "on"])  # traces offset slightly so they stay apart
-    ax[0].legend(ncol=max(1, len(names)), loc="upper left")
-    ax[0].set_title(title)
-    if y.size:
-        ax[1].plot(t[sl], y[sl, sensor], lw=0.6, color="0.25")
-        ax[1].set_ylabel(f"sensor y{sensor + 1} (V)")
-    for j, nm in enumerate(names):
-        if r.size:
-            ax[2].plot(t[sl], r[sl, j], lw=0.8, color=colors[j % 6], label=f"r {nm}")
-        if j < thr.size:
-            ax[2].axhline(thr[j], color=colors[j % 6], ls="--", lw=0.8)
-    ax[2].set_ylabel("continuous residual")
-    if r.size and thr.size and np.all(np.isfinite(r)) and np.all(np.isfinite(thr)):
-        top = float(np.max(np.abs(r)))
-        low = float(np.min(thr))
-        if low > 0 and top / low > 10:  # keep every threshold crossing visible
-            if float(np.min(r)) >= 0:
-                ax[2].set_yscale("log")
-                ax[2].set_ylim(bottom=low / 30)
+    out = Path(out)
+    if out.exists() or out.is_symlink():
+        if not out.is_dir():
+            raise OutputError(f"{option} {out}: is an existing file; give a directory")
+        if any(out.iterdir()) and not is_ftavc_result(out):
+            why = _protected(out)
+            if why:
+                raise OutputError(f"{option} {out}: refusing to replace it ({why}); give a "
+                                  "new directory")
+            if not force:
+                raise OutputError(
+                    f"{option} {out}: is a non-empty directory that is not an ftavc result "
+                    f"(no {MARKER}); give a new or empty directory, or pass --force to "
+                    "replace it whole")
+        _probe_writable(_nearest_existing(out.parent.absolute()), out, option)
+        return out
+    _probe_writable(_nearest_existing(out.absolute()), out, option)
+    return out
+
+
+def check_output_file(path: str | Path, force: bool = False, option: str = "--out",
+                      suffixes: Sequence[str] | None = None) -> Path:
+    """Validate a data-file destination before any expensive work; returns it.
+
+    Refuses a wrong suffix (when ``suffixes`` is given), an existing directory, an
+    existing file (unless ``force``) and a location that cannot be written.
+    """
+    path = Path(path)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise OutputError(f"{option} {path}: unsupported file type {path.suffix or '(none)'!r}"
+                          f"; use one of {', '.join(suffixes)}")
+    if path.is_dir():
+        raise OutputError(f"{option} {path}: is an existing directory; give a file name")
+    if path.exists() and not force:
+        raise OutputError(f"{option} {path}: file exists; pass --force to overwrite it")
+    _probe_writable(_nearest_existing(path.absolute().parent), path, option)
+    return path
+
+
+def _make_parents(directory: Path) -> list[Path]:
+    """``mkdir -p directory``; returns the directories created (deepest last)."""
+    created = []
+    p = directory
+    while not p.exists():
+        created.append(p)
+        p = p.parent
+    directory.mkdir(parents=True, exist_ok=True)
+    return created[::-1]
+
+
+def _remove_empty(created: list[Path]) -> None:
+    for p in reversed(created):
+        with contextlib.suppress(OSError):
+            p.rmdir()
+
+
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o777 & ~mask
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | Path, force: bool = False,
+                option: str = "--out") -> Iterator[Path]:
+    """Write one file atomically: yields a temporary sibling path (same suffix).
+
+    On normal exit the temporary file replaces ``path`` (``os.replace``); on any
+    exception, including ``KeyboardInterrupt``, it is removed and ``path`` is untouched.
+    """
+    path = check_output_file(path, force=force, option=option)
+    created = _make_parents(path.absolute().parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}{_TMP_TAG}", suffix=path.suffix,
+                               dir=path.absolute().parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        if path.exists() and not force:  # appeared while we worked
+            raise OutputError(f"{option} {path}: file exists; pass --force to overwrite it")
+        os.chmod(tmp_path, _umask_mode() & 0o666)
+        os.replace(tmp_path, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+        _remove_empty(created)
+        raise
+
+
+class StagedOutput:
+    """A result directory written in a temporary sibling and published when complete.
+
+    ::
+
+        staged = StagedOutput(out, command="study m2-high-order")  # validates now
+        with staged:
+            write_everything_into(staged.path)
+        files = [staged.final_path(p) for p in written]
+
+    Construction validates ``out`` (:func:`check_output_dir`). Entering creates the
+    hidden sibling ``.<name>.ftavc-tmp-XXXX`` (:attr:`path`); a normal exit writes
+    :data:`MARKER` (command, ftavc version, file list) last and renames the sibling to
+    ``out``, replacing an earlier result whole. Any exception (also Ctrl-C) removes the
+    sibling, so nothing that looks complete is left behind and ``out`` is untouched.
+    """
+
+    def __init__(self, out: str | Path, command: str, force: bool = False,
+                 option: str = "--out"):
+        self.final = check_output_dir(out, force=force, option=option)
+        self.command = command
+        self.force = force
+        self.option = option
+        self.path: Path | None = None
+        self._created: list[Path] = []
+
+    def final_path(self, p: str | Path) -> Path:
+        """Where a file written under :attr:`path` ends up after publishing."""
+        p = Path(p)
+        if self.path is None:
+            return p
+        try:
+            return self.final / p.relative_to(self.path)
+        except ValueError:
+            return p
+
+    def __enter__(self) -> StagedOutput:
+        parent = self.final.absolute().parent
+        self._created = _make_parents(parent)
+        self.path = Path(tempfile.mkdtemp(prefix=f".{self.final.name}{_TMP_TAG}", dir=parent))
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        assert self.path is not None
+        if exc_type is not None:
+            shutil.rmtree(self.path, ignore_errors=True)
+            _remove_empty(self._created)
+            return
+        try:
+            self._publish()
+        except BaseException:
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise
+
+    def _publish(self) -> None:
+        stage, final = self.path, self.final
+        files = sorted(str(p.relative_to(stage)) for p in stage.rglob("*") if p.is_file())
+        (stage / MARKER).write_text(json.dumps(
+            {"command": self.command, "ftavc_version": __version__, "files": files},
+            indent=2) + "\n", encoding="utf-8")
+        os.chmod(stage, _umask_mode())
+        old = None
+        if final.exists() or final.is_symlink():
+            check_output_dir(final, force=self.force, option=self.option)  # changed meanwhile?
+            if final.is_dir() and not any(final.iterdir()):
+                final.rmdir()
             else:
-                ax[2].set_yscale("symlog", linthresh=low)
-    ax[2].legend(ncol=max(1, len(names)), loc="upper left")
-    pos = {c: i for i, c in enumerate(codes)}
-    ax[3].step(t[sl], [pos.get(int(c), -1) for c in mode[sl]], where="post", color="k")
-    ax[3].set_yticks(range(len(codes)), mnames)
-    ax[3].set_ylim(-0.5, len(codes) - 0.5)
-    ax[3].set_ylabel("fault mode")
-    ax[3].set_xlabel("time (s)")
-    return save(fig, path, ("png",))
+                old = Path(tempfile.mkdtemp(prefix=f".{final.name}{_OLD_TAG}",
+                                            dir=final.absolute().parent))
+                os.rmdir(old)
+                os.rename(final, old)
+        os.rename(stage, final)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)

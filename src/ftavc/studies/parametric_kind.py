@@ -1,6 +1,6 @@
 """Study kind ``parametric``: a mass added to the beam, RLS vs Beard-Jones (Chapter VI).
 
-Runs :func:`ftavc.fdi.parametric.run_added_mass_scenario` (issue 8): the plant switches
+Runs :func:`ftavc.studies.parametric_runner.run_added_mass_scenario` (issue 8): the plant switches
 to the added-mass model at ``[parametric] onset``; continuous RLS on the modal
 parameters (eq. 6-7, 6-8) drives the system-library automaton (Figure 6-3, 6-4) and a
 Beard-Jones filter on the dominant direction of Delta A (eq. 6-9..6-11) switches the
@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..models import input_indices
-from ..plotting import figure, frf_db, save
+from ..plotting import freq_grid, natural_frequencies_of
 from . import build
 from .runner import Context, RunData, StudyOutput
 
@@ -30,6 +30,8 @@ __all__ = ["execute"]
 def execute(sc, ctx: Context) -> StudyOutput:
     s = sc.primary["settings"]
     par = build.need("ftavc.fdi.parametric", what="parametric faults (issue 8)")
+    from . import parametric_runner
+    from .runner import derive_seed
     p = s["parametric"]
     if p["mass_fraction"] <= 0:
         from ..exceptions import ScenarioError
@@ -56,6 +58,16 @@ def execute(sc, ctx: Context) -> StudyOutput:
                                   for i, b in enumerate(s["disturbance"]["band_hz"])),
         "noise_fraction": noise_fraction, "seed": s["run"]["seed"],
     }
+    th = s["thresholds"]
+    if th["rule"] != "false_alarm_rate":
+        from ..exceptions import ScenarioError
+
+        raise ScenarioError("[thresholds] rule: a 'parametric' study calibrates its "
+                            "Beard-Jones threshold (rule = 'false_alarm_rate')")
+    kw.update(calibration_seeds=[derive_seed(s["run"]["seed"], "calibration", i)
+                                 for i in range(th["calibration_runs"])],
+              false_alarm_per_hour=th["false_alarm_per_hour"],
+              calibration_window=th["window"], threshold_floor=th["floor"])
     if p["rls_alpha"]:
         kw["alpha"] = p["rls_alpha"]
     if p["threshold"]:
@@ -64,16 +76,17 @@ def execute(sc, ctx: Context) -> StudyOutput:
     try:
         ctx.stage("simulate + detect")
         key = build.design_key("parametric", s["plant"], kw)
-        out = ctx.memo(key, lambda: par.run_added_mass_scenario(beam, **kw))
+        out = ctx.memo(key, lambda: parametric_runner.run_added_mass_scenario(beam, **kw))
         bar.update()
         ctx.stage("isolation analysis")
         L = beam.beam.length
-        positions = [0.2 * L, 0.35 * L, 0.5 * L, 0.65 * L, 0.8 * L]
+        # five candidate positions, no two mirror images (z and L - z give the same
+        # frequency signature on a uniform pinned beam: that pair could never be told apart)
+        positions = [f * L for f in ISOLATION_FRACTIONS]
         iso = ctx.memo(build.design_key("iso", s["plant"], p["mass_fraction"]),
                        lambda: par.isolation_analysis(beam, positions, p["mass_fraction"]))
         bar.update()
         runs, metrics = _runs(out, kw, s)
-        metrics.update(_isolation(iso, beam))
         lib = out["library"]
         f_nom = lib.frequencies_hz()[0]
         f_add = lib.frequencies_hz()[1]
@@ -95,6 +108,8 @@ def execute(sc, ctx: Context) -> StudyOutput:
                 metrics["rls_modes_1_3_error_pct"] = [
                     float(100 * abs(final[i] / f_add[i] - 1)) for i in (0, 2)]
                 metrics["rls_modes_1_3_error_max_pct"] = max(metrics["rls_modes_1_3_error_pct"])
+            metrics["rls_signature_error_deg"] = _angle_deg(rel_est, rel_true)
+        metrics.update(_isolation(iso, metrics.get("rls_signature_error_deg")))
         ctx.stage("figures")
         figures = _frf_figure(lib, out["controllers"], ctx.out)
         bar.update()
@@ -102,8 +117,12 @@ def execute(sc, ctx: Context) -> StudyOutput:
         bar.close()
     notes = [f"mass {p['mass_fraction'] * 100:g}% of the beam at {p['position']:g} m, added at "
              f"{p['onset']:g} s; RLS alpha = {kw.get('alpha', 2.0)}, RLS threshold "
-             f"{kw.get('rls_threshold', 0.02)} (relative frequency change); BJ threshold "
-             "calibrated on a fault-free run (2 x its peak)"]
+             f"{kw.get('rls_threshold', 0.02)} (relative frequency change: the size of the "
+             "parameter change to detect); BJ threshold for "
+             f"{th['false_alarm_per_hour']:g} false alarm(s) per hour from "
+             f"{th['calibration_runs']} fault-free runs (seeds derived from the run seed)"]
+    if out.get("bj_calibration") is not None:
+        notes.append(str(out["bj_calibration"].statement))
     return StudyOutput(runs=runs, metrics=metrics, figures=figures, notes=notes)
 
 
@@ -138,11 +157,12 @@ def _runs(out: dict, kw: dict, s: dict) -> tuple[list[RunData], dict]:
             "u_cmd": np.asarray(run.u), **extra,
         }
         delay = rec.get("delay")
-        m = {"detection_delay_reported": None if delay is None or (
-            isinstance(delay, float) and math.isnan(delay)) else float(delay),
+        m = {"detection_delay_reported": math.inf if delay is None or not math.isfinite(
+            float(delay)) else float(delay),
              "switches_reported": int(rec.get("n_switches", 0)),
              "final_mode": rec.get("final_mode"),
-             "prefix_identical": rec.get("prefix_identical")}
+             "prefix_rel_diff": rec.get("prefix_rel_diff"),
+             "prefix_consistent": rec.get("prefix_consistent")}
         if method == "rls":
             m["alarm_delay"] = rec.get("alarm_delay")
         metrics[f"{method}_detection_delay"] = m["detection_delay_reported"]
@@ -155,45 +175,72 @@ def _runs(out: dict, kw: dict, s: dict) -> tuple[list[RunData], dict]:
     return runs, metrics
 
 
-def _isolation(iso: dict, beam) -> dict:
+ISOLATION_FRACTIONS = (0.1, 0.25, 0.4, 0.5, 0.7)
+"""Candidate mass positions (fractions of the length): no two are mirror images."""
+
+
+def _angle_deg(a: Any, b: Any) -> float:
+    a, b = np.ravel(np.asarray(a, float)), np.ravel(np.asarray(b, float))
+    c = abs(float(a @ b)) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-300)
+    return float(np.degrees(np.arccos(min(1.0, c))))
+
+
+def _isolation(iso: dict, rls_error_deg: float | None) -> dict:
+    """Could the mass's position be isolated among the candidates? A rule that can say yes.
+
+    * Beard-Jones: ``P`` positions are isolable only if their output directions ``C f``
+      are independent, ``rank(C F) = P`` -- impossible for more positions than sensors.
+      The rank is decided by the largest gap of the singular values (a gap of 1e6 or
+      more below the largest), not by a round-off tolerance.
+    * RLS: two positions can be told apart if the angle between their frequency
+      signatures (relative changes ``f_n' / f_n - 1``) exceeds twice the angular error
+      of the RLS estimate of the true signature (measured in this run).
+    """
     fc = np.asarray(iso["freq_cos"], float)
     bc = np.asarray(iso["bj_cos"], float)
     off = ~np.eye(fc.shape[0], dtype=bool)
+    P = fc.shape[0]
+    sv = np.linalg.svd(np.asarray(iso["bj_output_direction"], float), compute_uv=False)
+    rank = int(np.sum(sv > 1e-6 * sv[0])) if sv.size and sv[0] > 0 else 0
+    angles = np.degrees(np.arccos(np.clip(fc[off], 0.0, 1.0)))
     out = {
         "isolation_positions_m": [float(x) for x in iso["positions"]],
         "rls_signature_max_cos": float(np.max(fc[off])),
+        "rls_signature_min_angle_deg": float(np.min(angles)),
         "bj_direction_max_cos": float(np.max(bc[off])),
-        "bj_rank_all_positions": int(iso["bj_rank"]),
+        "bj_rank_all_positions": rank,
+        "bj_direction_singular_values": [float(x) for x in sv],
         "n_sensors": int(iso["n_sensors"]),
+        "n_positions": P,
         "mass_vs_actuator_max_cos": float(np.max(iso["actuator_cos"])),
     }
-    # BJ can isolate P positions only if their output directions are independent
-    # (rank = P <= number of sensors); RLS signatures that are (nearly) parallel
-    # cannot tell the positions apart either.
-    P = fc.shape[0]
-    out["location_isolable"] = bool(out["bj_rank_all_positions"] >= P and
-                                    out["rls_signature_max_cos"] < 0.99)
+    out["bj_location_isolable"] = bool(rank >= P)
+    if rls_error_deg is not None and math.isfinite(rls_error_deg):
+        out["rls_location_isolable"] = bool(out["rls_signature_min_angle_deg"]
+                                            > 2.0 * rls_error_deg)
+    else:
+        out["rls_location_isolable"] = None
+    out["location_isolable"] = bool(out["bj_location_isolable"]
+                                    or out["rls_location_isolable"])
     return out
 
 
 def _frf_figure(lib, controllers, out_dir) -> list:
-    f = np.linspace(1.0, 200.0, 2000)
-    fig, ax = figure(figsize=(7.5, 4.2))
-    for i, case in enumerate(lib.names):
+    from ..models import frequency_response
+    from .figures import parametric_frf_figure
+
+    f = freq_grid(1.0, 200.0, 2000)
+    curves = {}
+    for case in lib.names:
         sys = lib.statespace(case)
         pu = build.select_io(sys, [sys.input_labels[j] for j in input_indices(sys, "d")
                                    + input_indices(sys, "u")])
         H = build.frf_by_mode(pu, {}, f)["open loop"]
         cl = build.closed_loop(pu, controllers[case])
-        from ..models import frequency_response
-
-        Hc = frequency_response(cl, f, inputs=[0], outputs=[0])[:, 0, 0]
-        ax.semilogx(f, frf_db(H), ls="--", color=f"C{i}", lw=1.0, label=f"{case}, open loop")
-        ax.semilogx(f, frf_db(Hc), color=f"C{i}", lw=1.3, label=f"{case}, its controller")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("|d -> y1| (dB re 1 V/V)")
-    ax.set_title("Figure 6-2: nominal and added-mass beam, open and closed loop")
-    ax.legend()
-    paths = save(fig, out_dir / "frf_parametric", ("png",))
+        curves[case] = (H, frequency_response(cl, f, inputs=[0], outputs=[0])[:, 0, 0])
+    paths = parametric_frf_figure(
+        f, curves, "Figure 6-2: nominal and added-mass beam, open and closed loop",
+        out_dir / "frf_parametric",
+        natural_hz=natural_frequencies_of(lib.statespace(lib.names[0])))
     return [(p, "disturbance -> sensor 1, nominal and added mass, open loop and with the "
                 "matching controller (Figure 6-2)") for p in paths]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -15,7 +16,13 @@ from .. import __version__
 from ..exceptions import ScenarioError
 from .claims import check_claims
 from .events import evaluate_run
-from .outputs import run_figure, save_timeseries, save_timeseries_mat, write_json
+from .outputs import (
+    StagedOutput,
+    run_figure,
+    save_timeseries,
+    save_timeseries_mat,
+    write_json,
+)
 from .report import write_report
 from .schema import Scenario, load_scenario, parse_scenario
 
@@ -63,6 +70,13 @@ class StudyResult:
     summary: dict
     passed: bool
     files: list[Path]
+    verdict: str = "PASS"
+    runtime_s: float = 0.0
+
+    @property
+    def exit_code(self) -> int:
+        """0 PASS, 3 DEVIATION (only declared deviations failed), 1 FAIL."""
+        return VERDICTS[self.verdict]
 
 
 class Context:
@@ -87,10 +101,10 @@ class Context:
             self._bar.refresh()
 
     def bar(self, total: int, desc: str):
-        from tqdm.auto import tqdm
+        """A progress bar on a terminal, plain periodic lines in a log (``_progress``)."""
+        from .._progress import progress_bar
 
-        self._bar = tqdm(total=total, desc=desc, disable=not self.progress, leave=True,
-                         unit="step", dynamic_ncols=True)
+        self._bar = progress_bar(total=total, desc=desc, enabled=self.progress, unit="step")
         return self._bar
 
 
@@ -131,9 +145,10 @@ def get_scenario(name_or_path: str | Path) -> Scenario:
 
 
 def run_study(name: str, out: str | Path, seed: int | None = None, quick: bool = False,
-              progress: bool = True) -> StudyResult:
+              progress: bool = True, force: bool = False) -> StudyResult:
     """Run the shipped study ``name`` (``ftavc study NAME``)."""
-    return run_scenario(get_scenario(name), out, seed=seed, quick=quick, progress=progress)
+    return run_scenario(get_scenario(name), out, seed=seed, quick=quick, progress=progress,
+                        force=force)
 
 
 def _kind_module(kind: str):
@@ -151,17 +166,39 @@ def _kind_module(kind: str):
 
 
 def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | None = None,
-                 quick: bool = False, progress: bool = True) -> StudyResult:
+                 quick: bool = False, progress: bool = True,
+                 force: bool = False) -> StudyResult:
     """Run a scenario and write ``summary.json``, ``timeseries*.npz``, figures, ``report.html``.
 
     Returns the summary and whether the claim held. A claim that fails is reported
     (``passed = False``, FAIL in the report), not raised.
+
+    ``out`` is validated before any work and written atomically
+    (:class:`~ftavc.studies.outputs.StagedOutput`): the files go to a hidden sibling
+    directory that is renamed to ``out`` only when complete. An earlier ftavc result at
+    ``out`` is replaced whole; any other non-empty directory raises
+    :class:`~ftavc.exceptions.OutputError` unless ``force``.
     """
     if not isinstance(scenario, Scenario):
         scenario = get_scenario(scenario)
+    staged = StagedOutput(out, command=f"study {scenario.name}", force=force)
+    with staged:
+        res = _run_staged(scenario, staged.path, seed, quick, progress)
+    res.out = staged.final
+    res.files = [staged.final_path(p) for p in res.files]
+    return res
+
+
+def _run_staged(scenario: Scenario, out: Path, seed: int | None, quick: bool,
+                progress: bool) -> StudyResult:
+    """The body of :func:`run_scenario`, writing into the staging directory ``out``."""
+    if not isinstance(scenario, Scenario):
+        scenario = get_scenario(scenario)
     sc = scenario.with_seed(seed)
+    changes: list[str] = []
     if quick:
-        sc = sc.quick()
+        full, sc = sc, sc.quick()
+        changes = quick_changes(full, sc)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ctx = Context(out, progress=progress)
@@ -184,6 +221,13 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
                           residual=a["residual"], threshold=a["threshold"], y=a.get("y"),
                           settle=r.settle, bound=r.bound)
         metrics = dict(ev["metrics"])
+        if metrics.get("missed"):
+            # a missed fault has an infinite delay: no delay bound can hold
+            metrics["max_detection_delay"] = math.inf
+            metrics["mean_detection_delay"] = math.inf
+        first = min((e["onset"] for e in ev["events"]), default=math.inf)
+        metrics["false_alarms_before_first_fault"] = sum(
+            fa["time"] < first for fa in ev["false_alarm_list"])
         metrics.update(r.metrics)
         if "simulator_bounded" in r.metrics and "bounded" in ev["metrics"]:
             metrics["bounded"] = bool(ev["metrics"]["bounded"] and r.metrics["simulator_bounded"])
@@ -199,9 +243,8 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
                                "residual with thresholds, fault mode)"))
     claim = sc.settings["claim"]
     checks = check_claims(claim["checks"], runs, result.metrics, primary)
-    passed = bool(checks) and all(c["passed"] for c in checks)
-    deviations = [c["metric"] for c in checks if c.get("deviation") and not c["passed"]]
-    unexpected = [c["metric"] for c in checks if not c["passed"] and not c.get("deviation")]
+    verdict, deviations, unexpected = claim_verdict(checks)
+    passed = verdict == "PASS"
     prim = runs.get(primary, {})
     study = sc.settings["study"]
     summary = {
@@ -211,9 +254,12 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
         "figures": study["figures"],
         "kind": sc.kind,
         "seed": sc.settings["run"]["seed"],
-        "quick": bool(quick),
+        "seeds": derived_seeds(sc),
+        "quick": bool(changes),  # --quick given *and* it shortened something
+        **({"quick_changes": changes} if quick else {}),
         "ftavc_version": __version__,
         "scenario_file": sc.source,
+        **scenario_identity(sc, prim),
         "primary_run": primary,
         "events": prim.get("events", []),
         "false_alarms": prim.get("metrics", {}).get("false_alarms"),
@@ -221,17 +267,153 @@ def run_scenario(scenario: Scenario | str | Path, out: str | Path, seed: int | N
         "bounded": prim.get("metrics", {}).get("bounded"),
         "metrics": result.metrics,
         "runs": runs,
-        "claim": {"text": claim["text"], "passed": passed, "checks": checks,
-                  "failed_known_deviations": deviations, "failed_unexpected": unexpected},
+        "claim": {"text": claim["text"], "verdict": verdict, "passed": passed,
+                  "checks": checks, "failed_known_deviations": deviations,
+                  "failed_unexpected": unexpected},
         "notes": result.notes,
-        "runtime_s": round(time.perf_counter() - t0, 3),
     }
+    timing = split_wall_times(summary)
     files.append(write_json(out / "summary.json", summary))
+    # wall-clock times only here: summary.json and the data files are reproducible
+    files.append(write_json(out / "timing.json", {"runtime_s": round(
+        time.perf_counter() - t0, 3), "ftavc_version": __version__, "measured": timing}))
     (out / "scenario.toml").write_text(sc.text, encoding="utf-8")
     files.append(out / "scenario.toml")
     files.append(write_report(out / "report.html", summary, sc.text, figures))
     files += [p for p, _ in result.figures if p not in files]
-    return StudyResult(out=out, summary=summary, passed=passed, files=files)
+    return StudyResult(out=out, summary=summary, passed=passed, files=files, verdict=verdict,
+                       runtime_s=round(time.perf_counter() - t0, 3))
+
+
+WALL_TIME_KEYS = frozenset({"time_s", "time_total_s", "identification_time_s", "runtime_s",
+                            "timings", "elapsed_s", "wall_time_s"})
+"""Keys that hold wall-clock times: moved from summary.json to timing.json."""
+
+
+def split_wall_times(d: Any, where: str = "") -> dict[str, Any]:
+    """Remove every wall-clock entry (:data:`WALL_TIME_KEYS`) from ``d`` in place and
+    return them by dotted path (for ``timing.json``)."""
+    found: dict[str, Any] = {}
+    if isinstance(d, dict):
+        for k in list(d):
+            path = f"{where}.{k}" if where else str(k)
+            if k in WALL_TIME_KEYS:
+                found[path] = d.pop(k)
+            else:
+                found.update(split_wall_times(d[k], path))
+    elif isinstance(d, list):
+        for i, x in enumerate(d):
+            found.update(split_wall_times(x, f"{where}[{i}]"))
+    return found
+
+
+def quick_changes(full: Scenario, quick: Scenario) -> list[str]:
+    """What ``--quick`` shortens in a scenario (empty: it changes nothing)."""
+    out = []
+    for v0, v1 in zip(full.variants, quick.variants):
+        d0, d1 = v0["settings"]["run"]["duration"], v1["settings"]["run"]["duration"]
+        if d1 != d0:
+            out.append(f"run {v0['name']}: {d0:g} s -> {d1:g} s")
+    s0, s1 = full.primary["settings"], quick.primary["settings"]
+    if sc_identifies(full):
+        i0, i1 = s0["identification"], s1["identification"]
+        before = (i0["seconds"] or 60.0, list(i0["arx_orders"] or [12, 16, 20]))
+        after = (i1["quick_seconds"], list(i1["quick_arx_orders"]))
+        if after != before:
+            out.append(f"identification: {before[0]:g} s records, ARX orders {before[1]} -> "
+                       f"{after[0]:g} s, {after[1]}")
+    return out
+
+
+def sc_identifies(sc: Scenario) -> bool:
+    """Whether a scenario runs the identification experiments (plant or kind)."""
+    return sc.kind == "sysid" or any(v["settings"]["plant"]["source"] != "beam"
+                                     for v in sc.variants)
+
+
+VERDICTS = {"PASS": 0, "DEVIATION": 3, "FAIL": 1}
+"""Study verdicts and the exit codes of ``ftavc study / run / demo`` (2: invalid input)."""
+
+
+def claim_verdict(checks: list[dict]) -> tuple[str, list[str], list[str]]:
+    """``(verdict, failed declared deviations, failed undeclared checks)`` of a claim.
+
+    ``PASS``: every check holds; ``DEVIATION``: only checks that declare a known
+    deviation from the dissertation failed; ``FAIL``: an undeclared check failed (or
+    there is no check at all: a claim that checks nothing cannot hold).
+    """
+    deviations = [c["metric"] for c in checks if c.get("deviation") and not c["passed"]]
+    unexpected = [c["metric"] for c in checks if not c["passed"] and not c.get("deviation")]
+    if not checks or unexpected:
+        return "FAIL", deviations, unexpected
+    return ("DEVIATION" if deviations else "PASS"), deviations, unexpected
+
+
+def derive_seed(seed: int, purpose: str, index: int = 0) -> int:
+    """Seed of one random source of a scenario, derived from the run seed.
+
+    ``numpy.random.SeedSequence(seed, spawn_key=(tag(purpose), index))``: independent
+    streams per purpose (``"identification"``, ``"calibration"``, ...) and per index,
+    reproducible from ``seed``; never equal to the run's own stream.
+    """
+    tag = int.from_bytes(purpose.encode("utf-8")[:8].ljust(8, b"\0"), "little")
+    ss = np.random.SeedSequence(int(seed), spawn_key=(tag, int(index)))
+    return int(ss.generate_state(1, np.uint32)[0])
+
+
+def derived_seeds(sc: Scenario) -> dict[str, Any]:
+    """The seeds every random source of ``sc`` uses (recorded in summary.json)."""
+    s = sc.primary["settings"]
+    out: dict[str, Any] = {"run": s["run"]["seed"]}
+    ident = ("identified", "lab")
+    if s["plant"]["source"] in ident or sc.kind == "sysid" or any(
+            v["settings"]["plant"]["source"] in ident for v in sc.variants):
+        from .build import identification_seed
+
+        out["identification"] = identification_seed(s)
+    th = s.get("thresholds", {})
+    if th.get("rule") == "false_alarm_rate":
+        out["calibration"] = [derive_seed(s["run"]["seed"], "calibration", i)
+                              for i in range(th["calibration_runs"])]
+    return out
+
+
+def scenario_identity(sc: Scenario, prim: dict) -> dict[str, Any]:
+    """``derived_from`` / ``edited_keys`` when ``sc`` is an edited copy of a shipped study,
+    and the simulated plant of the primary run."""
+    out: dict[str, Any] = {}
+    plant = prim.get("design", {}).get("plant")
+    if plant is not None:
+        out["plant"] = plant
+    shipped = _shipped()
+    if sc.source == f"{sc.name}.toml" and sc.name in shipped:
+        return out  # the shipped study itself
+    if sc.name in shipped:
+        base = parse_scenario(shipped[sc.name].read_text(encoding="utf-8"),
+                              source=f"{sc.name}.toml")
+        edited = _differences(base.raw, sc.raw)
+        if edited:
+            out["derived_from"] = sc.name
+            out["edited_keys"] = edited
+            out["study"] = Path(sc.source).stem
+            if "study.title" not in edited:
+                out["title"] = (f"{Path(sc.source).name}: edited copy of study {sc.name} "
+                                f"({', '.join(edited[:6])}"
+                                f"{' ...' if len(edited) > 6 else ''})")
+    return out
+
+
+def _differences(a: Any, b: Any, where: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b), key=str):
+            out += _differences(a.get(k, _ABSENT), b.get(k, _ABSENT),
+                                f"{where}.{k}" if where else str(k))
+        return out
+    return [] if a == b else [where]
+
+
+_ABSENT = object()
 
 
 def mode_arrays(codes: list[int], names: list[str]) -> dict[str, np.ndarray]:

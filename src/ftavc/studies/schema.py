@@ -11,10 +11,12 @@ Sections
 ``[study]``        name, title, description, kind, figures (dissertation figures reproduced)
 ``[plant]``        the simulated structure (beam preset, modes, patch positions, damping,
                    mismatch, or the identified model)
+``[plate]``        geometry and patches of the plate (``[plant] source = "plate"``)
 ``[identification]`` virtual laboratory and ARX settings (identified plants, ``sysid``)
 ``[controller]``   controller library: SOF (Levine-Athans) or H2, weights, design model
 ``[fdi]``          residual generator: Beard-Jones or parity, design model, eigenvalues
-``[supervisor]``   thresholds, hysteresis, debounce, latching/probing
+``[supervisor]``   hysteresis, debounce, latching/probing (a fixed threshold)
+``[thresholds]``   the one threshold rule: a false-alarm target on fault-free runs
 ``[faults]``       the injected fault events (actuator, kind, onset, clearance)
 ``[parametric]``   a plant change (added mass) for parametric-fault studies
 ``[disturbance]``  band-limited white noise on the disturbance patch
@@ -22,6 +24,8 @@ Sections
 ``[run]``          duration, simulation step, seed, the ``--quick`` duration
 ``[[variant]]``    named runs, each a set of overrides of the keys above
 ``[claim]``        what the study asserts, as checks on the metrics it writes
+``[campaign]``     many-seed campaign (``ftavc campaign``): runs, random fault times /
+                   magnitudes / actuators, calibration, the statistical claim
 
 Actuators are numbered from 1 in scenario files (``actuator = 1`` is ``u1``), as in
 the dissertation; the library uses 0-based indices internally.
@@ -30,6 +34,7 @@ the dissertation; the library uses 0-based indices internally.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import tomllib
 from collections.abc import Mapping
@@ -70,8 +75,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "plant": {
         "source": Key("str", "beam", "simulated plant: the Rayleigh-Ritz beam, the identified "
-                      "model, or the virtual laboratory (high-order beam with anti-aliasing)",
-                      choices=("beam", "identified", "lab")),
+                      "model, the virtual laboratory (high-order beam with anti-aliasing), the "
+                      "Rayleigh-Ritz plate of [plate], or a modal-data file (docs/modal-"
+                      "structure.md), or an identified model file (model-file: ftavc "
+                      "identify's model.npz/.mat)", choices=("beam", "identified", "lab",
+                                                             "plate", "modal-file",
+                                                             "model-file")),
+        "file": Key("str", "", "source = 'modal-file': the modal data (.npz/.mat/.json/.csv); "
+                    "source = 'model-file': the identified model (.npz/.mat); "
+                    "path relative to the scenario file"),
         "preset": Key("str", "m1", "transducer layout", choices=("m1", "m4", "sysid6")),
         "n_modes": Key("int", 20, "assumed modes of the simulated beam", min=1, max=200),
         "pairs": Key("floats", [], "override the collocated pair centres (m); empty = preset"),
@@ -89,6 +101,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                "(0 = none)", min=0.0),
         "antialiasing_order": Key("int", 4, "Butterworth order", min=1, max=10),
     },
+    "plate": {  # [plant] source = "plate" (docs/plate.md)
+        "preset": Key("str", "plate4", "plate layout (geometry and patches) the keys below "
+                      "override", choices=("plate4",)),
+        "size": Key("floats", [], "plate [a, b] along x and y (m); empty = preset"),
+        "thickness": Key("float", 0.0, "plate thickness (m; 0 = preset)", min=0.0),
+        "pairs_x": Key("floats", [], "x of the collocated pair centres (m); empty = preset"),
+        "pairs_y": Key("floats", [], "y of the pair centres (m), one per pairs_x"),
+        "disturbance": Key("floats", [], "[x, y] of the disturbance patch centre (m)"),
+        "patch_size": Key("floats", [], "[along x, along y] of every patch (m); empty = "
+                          "0.055 x 0.027"),
+    },
     "identification": {
         "pairs": Key("ints", [1, 3, 5], "which of the six identification pairs (1-based) "
                      "form the control/FDI model (0.25/0.54/0.87 m by default)"),
@@ -102,11 +125,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "identified model (Hz)", min=0.0, min_exclusive=True),
         "seconds": Key("float", 0.0, "record length per experiment (s; 0 = 60, quick: 6)",
                        min=0.0),
-        "seed": Key("int", 0, "seed of the virtual laboratory", min=0),
+        "seed": Key("int", -1, "seed of the virtual laboratory's experiments (-1 = derived "
+                    "from [run] seed, so that --seed reseeds them too)", min=-1),
         "quick_seconds": Key("float", 6.0, "record length per experiment with --quick (s)",
                              min=0.0, min_exclusive=True),
         "quick_arx_orders": Key("ints", [10], "candidate ARX orders with --quick"),
         "quick": Key("bool", False, "use the quick_* settings (set by --quick)"),
+        "dataset": Key("str", "", "identify from this recording (.npz/.mat/.csv/.h5, path "
+                       "relative to the scenario file) instead of the virtual laboratory "
+                       "(docs/sysid.md)"),
     },
     "controller": {
         "type": Key("str", "sof", "controller family", choices=("sof", "h2", "none")),
@@ -155,19 +182,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             min=0.0, min_exclusive=True),
         "feedthrough_alpha": Key("float", 0.0, "first-order fault dynamics alpha of eq. 3-15 "
                                  "(0 = the module's default)"),
+        "higher_order": Key("bool", False, "Beard-Jones: detection space span{f, A f, ..} for "
+                            "faults with C f = 0 (strain sensing: the actuators drive "
+                            "velocities the sensors do not read directly)"),
         "augment": Key("str", "auto", "append a fault state mu per actuator (eq. 3-16): "
                        "when the model has feed-through D (auto), always, or never (d_i "
                        "ignored)", choices=("auto", "always", "never")),
     },
     "supervisor": {
         "threshold": Key("float|floats", 0.5, "continuous-residual threshold(s), in the "
-                         "residual's units (fault units for Beard-Jones)", min=0.0,
-                         min_exclusive=True),
-        "calibrate": Key("float", 0.0, "if > 0: thresholds = calibrate x the peak continuous "
-                         "residual of a fault-free calibration run (other seed)", min=0.0),
-        "calibrate_floor": Key("float", 0.0, "lower bound of calibrated thresholds (a "
-                               "noise-free, model-exact calibration run gives round-off "
-                               "level peaks)", min=0.0),
+                         "residual's units (fault units for Beard-Jones); used only with "
+                         "[thresholds] rule = 'fixed'", min=0.0, min_exclusive=True),
         "hysteresis": Key("float", 0.5, "release level as a fraction of the threshold",
                           min=0.0, max=1.0, min_exclusive=True),
         "debounce": Key("float", 0.002, "time over the threshold before a fault is declared "
@@ -188,6 +213,26 @@ SCHEMA: dict[str, dict[str, Key]] = {
                            "(s)", min=0.0),
         "probe_amplitude": Key("float", 0.0, "dither amplitude (V; 0 = the supervisor's "
                                "default)", min=0.0),
+    },
+    "thresholds": {
+        "rule": Key("str", "false_alarm_rate", "how the residual thresholds are set: from a "
+                    "false-alarm target on fault-free calibration runs (every shipped "
+                    "study), or [supervisor] threshold as given",
+                    choices=("false_alarm_rate", "fixed")),
+        "false_alarm_per_hour": Key("float", 1.0, "target false-alarm rate (alarm onsets per "
+                                    "hour of fault-free operation, all residuals together)",
+                                    min=0.0, min_exclusive=True),
+        "calibration_runs": Key("int", 8, "fault-free calibration runs, each with its own seed "
+                                "derived from [run] seed (never equal to it)", min=2, max=200),
+        "calibration_duration": Key("float", 0.0, "length of each calibration run (s; 0 = "
+                                    "[run] duration)", min=0.0),
+        "window": Key("float", 0.1, "block length of the block maxima (s) of the GEV fit",
+                      min=0.0, min_exclusive=True),
+        "floor": Key("float", 1e-6, "resolution: thresholds never go below it (a noise-free, "
+                     "model-exact calibration run gives round-off residuals)", min=0.0),
+        "calibrate_on": Key("str", "plant", "calibration runs on the simulated plant, or on "
+                            "the residual generator's design model (what the designer of a "
+                            "truncated filter has)", choices=("plant", "design_model")),
     },
     "faults": {
         "kind": Key("str", "additive", "default kind of every event",
@@ -229,6 +274,29 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "claim": {
         "text": Key("str", "", "the claim, in words"),
         "checks": Key("checks", [], "list of {metric, op, value | ref, factor, why}"),
+    },
+    "campaign": {  # ftavc campaign (docs/campaign.md)
+        "variant": Key("str", "", "the variant a campaign runs (empty = the primary one)"),
+        "runs": Key("int", 200, "faulty runs (--runs overrides)", min=1),
+        "calibration_runs": Key("int", 50, "fault-free calibration runs (own seeds)", min=3),
+        "false_alarm_per_hour": Key("float", 0.0, "false-alarm target of the frozen "
+                                    "thresholds (0 = [thresholds] false_alarm_per_hour)",
+                                    min=0.0),
+        "window": Key("float", 0.0, "block length of the calibration's block maxima (s; 0 "
+                      "= [thresholds] window)", min=0.0),
+        "duration": Key("float", 0.0, "length of every run (s; 0 = [run] duration)",
+                        min=0.0),
+        "onset_shift": Key("floats", [], "[lo, hi]: every run shifts all fault times by one "
+                           "uniform draw in [lo, hi] s (empty = as in [faults])"),
+        "magnitude": Key("floats", [], "[lo, hi]: every event's magnitude is a uniform draw "
+                         "(empty = as in [faults])"),
+        "actuators": Key("ints", [], "if given: every run injects only the first [faults] "
+                         "event, on an actuator drawn uniformly from this list (1-based)"),
+        "scales": Key("floats", [0.25, 4.0], "ROC: threshold scales from .. to (log-spaced)"),
+        "n_scales": Key("int", 25, "ROC: number of threshold scales", min=2, max=200),
+        "text": Key("str", "", "the statistical claim, in words"),
+        "checks": Key("checks", [], "checks on campaign.json (metric = a dotted path, "
+                      "e.g. 'faults.u1.isolation_rate_ci.0')"),
     },
 }
 
@@ -398,12 +466,25 @@ def _validate_body(data: Mapping[str, Any], where: str) -> dict:
                 table[k] = _checks(f"[{sec}] {k}", raw.get(k, []))
         out[sec] = table
     _cross_checks(out, where)
+    if "threshold" in data.get("supervisor", {}) and out["thresholds"]["rule"] != "fixed":
+        raise ScenarioError("[supervisor] threshold is used only with [thresholds] rule = "
+                            "'fixed' (the default rule sets the thresholds from "
+                            "false_alarm_per_hour on fault-free runs); add [thresholds] "
+                            "rule = 'fixed' or remove the threshold")
     return out
 
 
 def _cross_checks(s: dict, where: str) -> None:
     plant, ctrl, fdi = s["plant"], s["controller"], s["fdi"]
     npairs = len(plant["pairs"]) or {"m1": 3, "m4": 3, "sysid6": 6}[plant["preset"]]
+    if plant["source"] in ("plate", "modal-file"):
+        from .structures import check_structure
+
+        npairs = check_structure(s, where)
+    if plant["source"] == "model-file" or s["identification"]["dataset"]:
+        from .build import check_sysid_files  # identified model / recording of the user's
+
+        npairs = check_sysid_files(s, where) or npairs
     if plant["source"] in ("identified", "lab"):
         npairs = len(s["identification"]["pairs"])
         for i, p in enumerate(s["identification"]["pairs"]):
@@ -422,7 +503,7 @@ def _cross_checks(s: dict, where: str) -> None:
         raise ScenarioError(f"[plant] mismatch_mode = {plant['mismatch_mode']}: must be "
                             f"0..n_modes = {plant['n_modes']}")
     for sec, d in (("controller", ctrl), ("fdi", fdi)):
-        if d["design_modes"] > plant["n_modes"] and plant["source"] == "beam":
+        if d["design_modes"] > plant["n_modes"] and plant["source"] in ("beam", "plate"):
             raise ScenarioError(f"[{sec}] design_modes = {d['design_modes']}: must be 0..n_modes"
                                 f" = {plant['n_modes']} (0 = same as the plant)")
     band = s["disturbance"]["band_hz"]
@@ -482,9 +563,9 @@ class Scenario:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ScenarioError(f"seed = {seed!r}: must be an integer >= 0")
         out = copy.deepcopy(self)
-        out.settings["run"]["seed"] = seed
-        for v in out.variants:
-            v["settings"]["run"]["seed"] = seed
+        for st in [out.settings] + [v["settings"] for v in out.variants]:
+            st["run"]["seed"] = seed
+            st["identification"]["seed"] = -1  # derived from the run seed (build.identified)
         return out
 
     def quick(self) -> Scenario:
@@ -524,6 +605,10 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    if not raw:
+        raise ScenarioError(f"{source}: the scenario is empty (no section, no key); a scenario "
+                            "names at least what it runs and what it claims (ftavc study NAME "
+                            "--print shows a complete one)")
     where = source
     try:
         body = {k: v for k, v in raw.items() if k != "variant"}
@@ -576,6 +661,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
                         and settings["study"]["kind"] == "ftc"):
                     raise ScenarioError(f"[claim] checks[{i}]: {path!r} names variant {head!r};"
                                         " variants: " + ", ".join(sorted(names)))
+        check_metric_names(settings, names)
     except ScenarioError as exc:
         msg = str(exc)
         raise ScenarioError(msg if msg.startswith(source) else f"{source}: {msg}") from None
@@ -587,11 +673,116 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
                     raw=raw)
 
 
+
+# --------------------------------------------------------------------------------------
+# Claim metric names: a typo is an invalid scenario (exit 2), found before the run
+# --------------------------------------------------------------------------------------
+
+KNOWN_METRICS: set[str] = {
+    "alarm_delay", "arx_order", "arx_orders_tried", "attenuation_db", "bj_calibration",
+    "bj_detection_delay", "bj_direction_max_cos", "bj_direction_singular_values",
+    "bj_location_isolable", "bj_rank_all_positions", "bj_threshold", "bounded",
+    "calibration_peak_max", "calibration_peak_residual", "controllers_stable_on_plant",
+    "cross_alarms", "cross_talk", "D_norm", "delay_median_s", "delay_p95_s", "description",
+    "design", "detected", "detection_delay_reported", "detection_rate", "events",
+    "expected_mode_sequence", "false_alarm_list", "false_alarms",
+    "false_alarms_before_first_fault", "false_alarms_per_hour", "filter_augmented",
+    "filter_fixed_eigenvalues", "filter_states", "final_mode", "fit_all_median_pct",
+    "fit_all_min_pct", "fit_d_to_y_min_pct", "fit_d_to_y_pct", "frf_order_ok", "frf_rms_d_y1",
+    "identification_time_s", "identified_peaks_hz", "isolated", "isolation_positions_m",
+    "location_isolable", "mass_vs_actuator_max_cos", "max_detection_delay",
+    "max_peak_error_modes_3_to_9_pct", "max_pole", "max_spectral_radius", "mean_detection_delay",
+    "metrics", "missed", "mode_sequence", "mode_sequence_ok", "model_D_norm", "model_discrete",
+    "model_states", "n_sensors", "nominal_residual_peak_ratio", "order", "peak_errors_pct",
+    "peaks_3_to_9_within_2pct", "peaks_within_2pct", "prefix_consistent", "prefix_identical",
+    "prefix_rel_diff", "rate_hz", "reconfiguration_gain_min_db", "record_s_per_experiment",
+    "rls_detection_delay", "rls_final_frequencies_hz", "rls_location_isolable",
+    "rls_mode2_change_pct", "rls_modes_1_3_error_max_pct", "rls_modes_1_3_error_pct",
+    "rls_relative_change", "rls_signature_error_deg", "rls_signature_max_cos",
+    "rls_signature_min_angle_deg", "sensor_noise_rms", "simulator_bounded", "stable", "switches",
+    "switches_reported", "threshold_floor_active", "thresholds", "timeseries",
+    "true_frequencies_added_mass_hz", "true_frequencies_nominal_hz", "true_peaks_hz",
+    "true_relative_change", "u2_failure_worse_than_u1", "y1_rms_by_mode", "y_peak", "y_rms",
+}
+"""Top-level metric names the study kinds write (run and study level) and run-record keys.
+
+A claim check's metric (after its ``<variant>.`` or ``study.`` prefix) must be one of
+these or a metric named by a shipped scenario's checks; nested parts (``.none``,
+``.0``) are not checked. A kind that adds a metric adds its name here."""
+
+KIND_RUNS = {"parametric": ("rls", "bj"), "sysid": ("main",)}
+"""Run names of the kinds whose runs are not the scenario's variants."""
+
+
+@functools.lru_cache(maxsize=1)
+def _shipped_metric_names() -> frozenset[str]:
+    from importlib import resources
+
+    names: set[str] = set()
+    for p in (resources.files("ftavc.studies") / "scenarios").iterdir():
+        if not p.name.endswith(".toml"):
+            continue
+        try:
+            raw = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, OSError, UnicodeDecodeError):
+            continue
+        claim = raw.get("claim", {})
+        checks = claim.get("checks", []) if isinstance(claim, Mapping) else []
+        for c in checks if isinstance(checks, list) else []:
+            for key in ("metric", "ref"):
+                v = c.get(key) if isinstance(c, Mapping) else None
+                if isinstance(v, str) and v:
+                    names.update(v.split("."))
+    return frozenset(names)
+
+
+def _metric_name(path: str, runs: set[str]) -> str:
+    parts = path.split(".")
+    if len(parts) > 1 and (parts[0] in runs or parts[0] == "study"):
+        return parts[1]
+    return parts[0]
+
+
+def check_metric_names(settings: Mapping[str, Any], run_names: set[str]) -> None:
+    """Raise :class:`ScenarioError` for a claim check whose metric name is unknown.
+
+    Suggests the closest known names (a typo such as ``main.detcted``).
+    """
+    import difflib
+
+    kind = settings["study"]["kind"]
+    runs = set(KIND_RUNS.get(kind, ())) | set(run_names)
+    known = KNOWN_METRICS | _shipped_metric_names()
+    for i, c in enumerate(settings["claim"]["checks"]):
+        for key in ("metric", "ref"):
+            path = c.get(key) or ""
+            if not path:
+                continue
+            name = _metric_name(path, runs)
+            if name in known:
+                continue
+            close = difflib.get_close_matches(name, sorted(known), n=3, cutoff=0.6)
+            hint = (f"; did you mean {', '.join(repr(x) for x in close)}?" if close
+                    else "; see docs/studies.md for the metrics each kind writes")
+            raise ScenarioError(f"[claim] checks[{i}] {key} = {path!r}: unknown metric "
+                                f"{name!r}{hint}")
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     p = Path(path)
+    if p.is_dir():
+        raise ScenarioError(f"scenario {str(p)!r} is a directory, not a .toml file")
     try:
-        text = p.read_text(encoding="utf-8")
+        data = p.read_bytes()
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario {str(p)!r}: {exc.strerror}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"scenario {str(p)!r} is not a text (UTF-8 TOML) file: byte "
+                            f"{exc.start} is 0x{data[exc.start]:02x}") from None
+    if "\x00" in text:
+        raise ScenarioError(f"scenario {str(p)!r} is not a text (TOML) file: it contains NUL "
+                            f"bytes (first at byte {text.index(chr(0))})")
     return parse_scenario(text, source=str(p))

@@ -40,7 +40,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
         ctx.stage("validation")
         exps = res.validation["experiments"]
         fit = np.asarray(res.validation["fit"], float)
-        d_row = next(i for i, e in enumerate(exps) if e["excited"].startswith("d"))
+        d_row = next((i for i, e in enumerate(exps) if e["excited"] in ("d", "all", "")), 0)
         d_fit = fit[d_row]
         reson = info.get("resonances", [])
         errs = [abs(r["error_pct"]) if r.get("error_pct") is not None else np.inf
@@ -71,13 +71,13 @@ def execute(sc, ctx: Context) -> StudyOutput:
         bar.update()
         ctx.stage("figures")
         figures = []
-        true_sys = sysid.true_plant(setup)
         from ..models import discretize
 
-        true_d = discretize(true_sys, model.dt)
+        models = {"identified (36 states)": model}
+        if setup is not None:  # the virtual laboratory (not a user's dataset)
+            models["true model (ZOH)"] = discretize(sysid.true_plant(setup), model.dt)
         for k in (1, 4):
-            paths = sysid.frf_figure(ds, {"identified (36 states)": model,
-                                          "true model (ZOH)": true_d},
+            paths = sysid.frf_figure(ds, models,
                                      "d", f"y{k}", ctx.out / f"frf_d_y{k}", fmax=band,
                                      true_hz=in_band)
             figures += [(p, f"disturbance -> sensor {k}: measured (H1), identified and true "

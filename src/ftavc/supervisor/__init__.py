@@ -1,4 +1,4 @@
-"""Hybrid supervisor: residual conditioning, thresholds, fault-mode automaton.
+"""Hybrid supervisor: residual conditioning, thresholds, fault-mode automaton, signal guard.
 
 See :mod:`ftavc.supervisor.core` and ``docs/simulation.md``.
 """
@@ -12,9 +12,14 @@ from .core import (
     scan_kernel,
     thresholds_from_nominal,
 )
+from .guard import DEFAULT_FULL_SCALE, Guard, consecutive_flags, full_scale_from
 
 __all__ = [
+    "DEFAULT_FULL_SCALE",
     "BoundSupervisor",
+    "Guard",
+    "consecutive_flags",
+    "full_scale_from",
     "Conditioning",
     "Probing",
     "Supervisor",

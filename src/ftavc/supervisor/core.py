@@ -170,6 +170,14 @@ class Supervisor:
         not reverted by then). Detection delay grows by at most ``min_dwell``. This is
         the dwell the switching-stability guarantee
         (:func:`ftavc.analysis.switching.check_switching_stability`) relies on.
+    guard_holdoff : float
+        Seconds during which the discrete residual is frozen after a step whose sensor
+        (or disturbance) sample the signal guard replaced (:class:`ftavc.supervisor.Guard`).
+        When the hold-off has elapsed, the DC baseline of every channel not declared
+        faulty is re-anchored to the current raw residual: a replaced sample of a
+        vibrating sensor is a real mismatch for the filter, which its marginal modes at
+        ``z = 1`` (strain-rate sensing) would otherwise keep as a permanent offset and a
+        false declaration. Blind for the replaced samples plus the hold-off.
     probing : Probing
     conditioning : Conditioning
     """
@@ -184,18 +192,35 @@ class Supervisor:
     policy: str = "follow"
     blanking: float = 0.0
     min_dwell: float = 0.0
+    guard_holdoff: float = 0.02
     probing: Probing = field(default_factory=Probing)
     conditioning: Conditioning = field(default_factory=Conditioning)
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ModelError(f"policy must be one of {POLICIES}, got {self.policy!r}")
-        if not 0 < self.hysteresis <= 1:
+        if not np.isfinite(self.hysteresis) or not 0 < self.hysteresis <= 1:
             raise ModelError(f"hysteresis must be in (0, 1], got {self.hysteresis}")
-        if self.debounce < 0 or self.clear_debounce < 0 or self.blanking < 0:
-            raise ModelError("debounce, clear_debounce and blanking must be non-negative")
+        if (self.debounce < 0 or self.clear_debounce < 0 or self.blanking < 0
+                or self.guard_holdoff < 0):
+            raise ModelError("debounce, clear_debounce, blanking and guard_holdoff must be "
+                             "non-negative")
         if not (np.isfinite(self.min_dwell) and self.min_dwell >= 0):
             raise ModelError(f"min_dwell must be finite and non-negative, got {self.min_dwell}")
+        for name in ("threshold", "threshold_off"):
+            value = getattr(self, name)
+            if value is None and name == "threshold_off":
+                continue
+            try:
+                arr = np.atleast_1d(np.asarray(value, dtype=float))
+            except (TypeError, ValueError):
+                raise ModelError(f"{name} must be a number or a sequence of numbers, "
+                                 f"got {value!r}") from None
+            if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise ModelError(f"{name} must be finite and positive, got {value!r}")
+        for name in ("hysteresis", "debounce", "clear_debounce", "blanking", "guard_holdoff"):
+            if not np.isfinite(getattr(self, name)):
+                raise ModelError(f"{name} must be finite, got {getattr(self, name)!r}")
 
     # ------------------------------------------------------------------ binding
     def bind(self, fault_names: Sequence[str] | None, n_faults: int) -> BoundSupervisor:
@@ -297,8 +322,10 @@ class SupervisorState:
         n_blank = int(round(spec.blanking / dt))
         # dwell in samples; 1e-9 guards e.g. 0.03 / 1e-3 = 29.999999999999996
         n_dwell = int(np.ceil(spec.min_dwell / dt - 1e-9)) if spec.min_dwell > 0 else 0
+        n_guard = int(round(spec.guard_holdoff / dt))
         self.ipar = np.array([n_on, n_rel, int(spec.policy == "latch"),
-                              int(spec.policy == "probe"), n_blank, n_dwell], dtype=np.int64)
+                              int(spec.policy == "probe"), n_blank, n_dwell, n_guard],
+                             dtype=np.int64)
         pr = spec.probing
         a_li = 1.0 - np.exp(-dt / (pr.lockin_time if pr.lockin_time else pr.dwell / 10))
         self.fpar = np.r_[self.fpar, 2 * np.pi * pr.frequency_hz * dt, a_li]
@@ -307,7 +334,7 @@ class SupervisorState:
         self.act_bits = np.array([1 << a for a in bound.actuators], dtype=np.int64)
         self.fstate = np.zeros((9, k))
         self.istate = np.zeros((3, k), dtype=np.int64)
-        self.mode_arr = np.zeros(4, dtype=np.int64)
+        self.mode_arr = np.zeros(5, dtype=np.int64)
         self.reset(mode)
 
     def reset(self, mode: FaultMode | None = None) -> None:
@@ -315,9 +342,7 @@ class SupervisorState:
         mode = mode or FaultMode()
         self.fstate[:] = 0.0
         self.istate[:] = 0
-        self.mode_arr[1] = 0
-        self.mode_arr[2] = 0
-        self.mode_arr[3] = 0
+        self.mode_arr[1:] = 0
         for c, a in enumerate(self.bound.actuators):
             self.istate[0, c] = int(a in mode.failed)
             self.fstate[4, c] = self.bound.dither_amplitude[c] if self.istate[0, c] else 0.0
@@ -339,16 +364,22 @@ class SupervisorState:
         self.mode_arr[3] = self.ipar[5]
 
     def scan(self, raw: np.ndarray, out_c: np.ndarray, out_bits: np.ndarray,
-             out_mode: np.ndarray, forced: bool = False) -> int:
-        """Run the automaton over ``raw`` (samples x faults); see :func:`scan_kernel`."""
+             out_mode: np.ndarray, forced: bool = False,
+             guarded: np.ndarray | None = None) -> int:
+        """Run the automaton over ``raw`` (samples x faults); see :func:`scan_kernel`.
+
+        ``guarded[i] != 0`` marks a sample whose sensor input the guard replaced.
+        """
+        g = (np.zeros(raw.shape[0], dtype=np.int64) if guarded is None
+             else np.ascontiguousarray(guarded, dtype=np.int64))
         return int(scan_kernel(raw, self.fstate, self.istate, self.mode_arr, self.fpar,
                                self.ipar, self.th, self.act_bits, forced, out_c, out_bits,
-                               out_mode))
+                               out_mode, g))
 
 
 @numba.njit(cache=True, nogil=True)
 def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
-                out_c, out_bits, out_mode):  # pragma: no cover - compiled
+                out_c, out_bits, out_mode, guarded):  # pragma: no cover - compiled
     """Process samples until the fault mode changes.
 
     For each sample ``i`` the continuous residual, the discrete residual (after the
@@ -356,8 +387,10 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     the first ``i`` at which the mode code changes (the new mode applies from
     ``i + 1``), or ``-1``. With ``forced`` the mode never changes (external schedule)
     but bits and residuals are still evaluated. ``mode_arr = [mode code, sample
-    counter, blanking samples left, dwell samples left]``; the counter gives the phase
-    of the probing dither. A switch at sample ``i`` sets the dwell to ``n_dwell``; the
+    counter, blanking samples left, dwell samples left, re-anchor pending]``; the
+    counter gives the phase of the probing dither. ``guarded[i] != 0`` (a sensor sample
+    replaced by the guard) starts a blanking of ``n_guard`` samples; the first sample
+    after it re-anchors the DC baseline of every channel whose bit is 0. A switch at sample ``i`` sets the dwell to ``n_dwell``; the
     next switch can happen at sample ``j >= i + n_dwell`` (while the dwell runs, a
     changed discrete residual stays pending and is applied at the first allowed sample).
 
@@ -365,7 +398,7 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     lock-in Q, lock-in DC block, I stage 1, Q stage 1]``,
     ``istate = [bit, on-counter, release-counter]``. Parameters:
     ``fpar = [use_dc, a_dc, use_lp, a_lp, a_ms, freeze, omega_dt, a_lockin]``,
-    ``ipar = [n_on, n_release, latch, probe, n_blank, n_dwell]``,
+    ``ipar = [n_on, n_release, latch, probe, n_blank, n_dwell, n_guard]``,
     ``th = [on, off, release, dither amp]``.
     """
     n, k = raw.shape
@@ -383,6 +416,7 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     probe = ipar[3] == 1
     n_blank = ipar[4]
     n_dwell = ipar[5]
+    n_guard = ipar[6]
     mode = mode_arr[0]
     for i in range(n):
         code = 0
@@ -390,15 +424,28 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
         mode_arr[1] += 1
         sn = np.sin(ph)
         cs = np.cos(ph)
+        if guarded[i] != 0 and n_guard > 0:
+            if mode_arr[2] < n_guard:
+                mode_arr[2] = n_guard
+            mode_arr[4] = 1
         blank = mode_arr[2] > 0
+        anchor = False
         if blank:
             mode_arr[2] -= 1
+        elif mode_arr[4] == 1:
+            anchor = True
+            mode_arr[4] = 0
         if mode_arr[3] > 0:
             mode_arr[3] -= 1
         for c in range(k):
             r = raw[i, c]
             if not np.isfinite(r):
                 r = 0.0
+            if anchor and istate[0, c] == 0:
+                fstate[0, c] = r
+                fstate[1, c] = 0.0
+                fstate[2, c] = 0.0
+                fstate[3, c] = 0.0
             if use_dc:
                 v = r - fstate[0, c]
                 if not (freeze and istate[0, c] == 1):

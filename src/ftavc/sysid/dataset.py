@@ -23,16 +23,20 @@ field              type / shape               meaning
 
 * **NPZ**: arrays ``u``, ``y``, ``experiment``, ``rate_hz``, ``band_hz`` and a JSON string
   ``header`` with ``input_labels``, ``output_labels``, ``excited``, ``units``, ``meta``.
-* **CSV**: comment lines ``# key: <JSON>`` (``rate_hz``, ``band_hz``, ``excited``,
-  ``units``, ``meta``), then a header row ``experiment,<inputs...>,<outputs...>`` and
-  one row per sample. Sample times are implied by the rate (``t = k / rate_hz`` within
-  each experiment).
+* **CSV**: comment lines ``# key: <JSON>`` (``rate_hz``, ``samples`` - the row count,
+  so that a truncated file is an error -, ``band_hz``, ``excited``, ``units``,
+  ``meta``), then a header row ``experiment,<inputs...>,<outputs...>`` and one row per
+  sample. Sample times are implied by the rate (``t = k / rate_hz`` within each
+  experiment).
 * **MATLAB .mat** (``scipy.io.savemat``): variables ``u``, ``y``, ``experiment``,
   ``rate_hz``, ``band_hz``, cell arrays ``input_labels``, ``output_labels``, ``excited``
   and a JSON string ``header`` (units, meta).
 
-Readers check the schema and raise :class:`ftavc.exceptions.ModelError` naming the
-problem: missing channels or fields, NaN/Inf samples, mismatched lengths, records too
+This module holds the schema and the writers. The readers
+(:mod:`ftavc.sysid.readers`) also take plain laboratory files (just ``u``, ``y`` and a
+rate ``rate_hz`` / ``fs`` / ``dt``; HDF5 with ``h5py``), check the schema and raise
+:class:`ftavc.exceptions.DatasetError` (a ``ModelError``) naming the problem: missing
+channels or fields, NaN/Inf samples, mismatched lengths, records too
 short for the requested orders. Persistence of excitation is checked by the ARX fit
 itself (rank and condition of the stacked regressor, :func:`ftavc.sysid.fit_arx`).
 """
@@ -253,6 +257,7 @@ def save_dataset(ds: Dataset, path: str | Path) -> Path:
         with open(path, "w", newline="") as fh:
             for key in ("schema", "rate_hz", "band_hz", "excited", "units", "meta"):
                 fh.write(f"# {key}: {json.dumps(head[key])}\n")
+            fh.write(f"# samples: {u.shape[0]}\n")
             w = csv.writer(fh)
             w.writerow(["experiment", *ds.input_labels, *ds.output_labels])
             data = np.column_stack([idx, u, y])
@@ -262,135 +267,9 @@ def save_dataset(ds: Dataset, path: str | Path) -> Path:
 
 
 # ---------------------------------------------------------------------- readers
-def _from_flat(u, y, idx, header: dict[str, Any], source: str) -> Dataset:
-    for key in ("rate_hz", "input_labels", "output_labels"):
-        if header.get(key) is None:
-            raise ModelError(f"{source}: missing field {key!r}")
-    u = np.asarray(u, float)
-    y = np.asarray(y, float)
-    nu, ny = len(header["input_labels"]), len(header["output_labels"])
-    if u.ndim == 1:
-        u = u.reshape(-1, 1)
-    if y.ndim == 1:
-        y = y.reshape(-1, 1)
-    if u.shape[1] != nu:
-        raise ModelError(f"{source}: u has {u.shape[1]} columns but {nu} input labels "
-                         f"{header['input_labels']}")
-    if y.shape[1] != ny:
-        raise ModelError(f"{source}: y has {y.shape[1]} columns but {ny} output labels "
-                         f"{header['output_labels']}")
-    if u.shape[0] != y.shape[0]:
-        raise ModelError(f"{source}: u has {u.shape[0]} rows but y has {y.shape[0]}")
-    if idx is None:
-        idx = np.zeros(u.shape[0], dtype=int)
-    idx = np.asarray(idx).ravel()
-    if not np.all(np.isfinite(idx)):
-        raise ModelError(f"{source}: the experiment column has a non-finite entry")
-    idx = idx.astype(int)
-    if idx.shape[0] != u.shape[0]:
-        raise ModelError(f"{source}: experiment index has {idx.shape[0]} rows, signals "
-                         f"{u.shape[0]}")
-    ids = list(dict.fromkeys(idx.tolist()))
-    excited = list(header.get("excited") or [""] * len(ids))
-    if len(excited) != len(ids):
-        raise ModelError(f"{source}: {len(ids)} experiments but {len(excited)} 'excited' entries")
-    exps = []
-    for k, i in enumerate(ids):
-        sel = idx == i
-        exps.append(Experiment(u[sel], y[sel], str(excited[k]).strip()))
-    band = header.get("band_hz")
-    if band is not None:
-        band = tuple(float(v) for v in np.ravel(band))
-        if len(band) != 2:
-            raise ModelError(f"{source}: band_hz must have two entries, got {band}")
-        if not np.all(np.isfinite(band)):
-            band = None
-    return Dataset(tuple(exps), float(header["rate_hz"]), tuple(header["input_labels"]),
-                   tuple(header["output_labels"]), band, dict(header.get("units") or {}),
-                   dict(header.get("meta") or {}))
-
-
-def _cellstr(v) -> list[str]:
-    arr = np.atleast_1d(np.asarray(v, dtype=object)).ravel()
-    out = []
-    for item in arr:
-        item = np.asarray(item).ravel()
-        out.append(str(item[0]) if item.size else "")
-    return out
-
-
 def load_dataset(path: str | Path, inputs: Sequence[str] | None = None,
                  outputs: Sequence[str] | None = None) -> Dataset:
-    """Read a dataset (NPZ, CSV or .mat by suffix) and check it against the schema.
+    """Read a dataset file: see :func:`ftavc.sysid.readers.load_dataset`."""
+    from .readers import load_dataset as _load
 
-    Parameters
-    ----------
-    path : path-like
-    inputs, outputs : sequence of str, optional
-        Channels that must be present (a missing one raises ``ModelError``).
-    """
-    path = Path(path)
-    if not path.exists():
-        raise ModelError(f"dataset file {str(path)!r} does not exist")
-    suffix = path.suffix.lower()
-    src = path.name
-    if suffix == ".npz":
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in ("u", "y", "header") if k not in z.files]
-            if missing:
-                raise ModelError(f"{src}: missing array(s) {missing} (has {z.files})")
-            header = json.loads(str(z["header"]))
-            ds = _from_flat(z["u"], z["y"], z["experiment"] if "experiment" in z.files else None,
-                            header, src)
-    elif suffix == ".mat":
-        m = scipy.io.loadmat(path)
-        missing = [k for k in ("u", "y", "rate_hz", "input_labels", "output_labels") if k not in m]
-        if missing:
-            raise ModelError(f"{src}: missing variable(s) {missing}")
-        header = json.loads(str(np.asarray(m["header"]).ravel()[0])) if "header" in m else {}
-        header["rate_hz"] = float(np.asarray(m["rate_hz"]).ravel()[0])
-        header["input_labels"] = _cellstr(m["input_labels"])
-        header["output_labels"] = _cellstr(m["output_labels"])
-        if "excited" in m:
-            header["excited"] = _cellstr(m["excited"])
-        if "band_hz" in m:
-            header["band_hz"] = np.asarray(m["band_hz"], float).ravel().tolist()
-        ds = _from_flat(m["u"], m["y"], m.get("experiment"), header, src)
-    elif suffix == ".csv":
-        header: dict[str, Any] = {}
-        with open(path) as fh:
-            pos = 0
-            line = fh.readline()
-            while line.startswith("#"):
-                key, _, val = line[1:].partition(":")
-                try:
-                    header[key.strip()] = json.loads(val)
-                except json.JSONDecodeError as exc:
-                    raise ModelError(f"{src}: bad header line {line.strip()!r} ({exc})") from None
-                pos = fh.tell()
-                line = fh.readline()
-            fh.seek(pos)
-            cols = [c.strip() for c in fh.readline().strip().split(",")]
-            try:
-                data = np.loadtxt(fh, delimiter=",", ndmin=2)
-            except ValueError as exc:
-                raise ModelError(f"{src}: cannot parse the samples ({exc})") from None
-        if "rate_hz" not in header:
-            raise ModelError(f"{src}: missing '# rate_hz: <value>' header line")
-        if data.shape[1] != len(cols):
-            raise ModelError(f"{src}: {len(cols)} column names but {data.shape[1]} columns")
-        ins = [c for c in cols if c and c[0] in "ud" and c != "experiment"]
-        outs = [c for c in cols if c.startswith("y")]
-        unknown = [c for c in cols if c not in ins + outs + ["experiment"]]
-        if unknown:
-            raise ModelError(f"{src}: unknown column(s) {unknown}; expected experiment, "
-                             "inputs d*/u*, outputs y*")
-        header["input_labels"], header["output_labels"] = ins, outs
-        ii = [cols.index(c) for c in ins]
-        oo = [cols.index(c) for c in outs]
-        idx = data[:, cols.index("experiment")] if "experiment" in cols else None
-        ds = _from_flat(data[:, ii], data[:, oo], idx, header, src)
-    else:
-        raise ModelError(f"dataset file must end in one of {FORMATS}, got {path.name!r}")
-    validate(ds, inputs, outputs)
-    return ds
+    return _load(path, inputs, outputs)

@@ -16,10 +16,21 @@ How it is simulated (exactly)
   map from the recorded input samples to the recorded output samples (no oversampling
   is needed and none is approximated). Modes above Nyquist alias exactly as they would
   in the laboratory, attenuated by the anti-aliasing filters.
-* Excitation: Gaussian white noise (``numpy.random.default_rng(seed)``) filtered by an
-  8th-order digital Butterworth low-pass at ``band_hz`` (600 Hz), scaled to
-  ``amplitude`` V RMS; the shaping filter is stored in ``meta`` so that the
-  identification can weight its model reduction by the excitation spectrum.
+* Excitation (``LabSetup.excitation``), scaled to ``amplitude`` V RMS:
+
+  - ``"noise"`` (default): Gaussian white noise (``numpy.random.default_rng(seed)``)
+    filtered by an 8th-order digital Butterworth low-pass at ``band_hz`` (600 Hz); the
+    shaping filter is stored in ``meta`` so that the identification can weight its
+    model reduction by the excitation spectrum;
+  - ``"multisine"``: random-phase multisine, equal amplitudes on every FFT line of a
+    ``period_s`` period up to ``band_hz`` (periodic, crest factor ~3.5);
+  - ``"chirp"``: logarithmic sweep from ``chirp_f0_hz`` to ``band_hz`` over
+    ``period_s``, repeated (one input at a time only: time-shifted copies of one sweep
+    make the input spectral matrix rank one, so MIMO H1 could not separate the inputs).
+
+  ``simultaneous=True`` drives every listed input at once with independent signals in
+  one experiment (``excited = "all"``), the usual MIMO practice; the default excites
+  one input per experiment.
 * Sensor noise: white noise entering **before** the anti-aliasing filter (amplifier
   noise; held at the sample rate and filtered exactly with the sensor), scaled per
   experiment and per sensor to ``noise`` (default 1 %) of that sensor's noise-free RMS.
@@ -60,6 +71,12 @@ class LabSetup:
     noise: float = 0.01
     noise_stage: str = "sensor"
     settle_s: float = 2.0
+    excitation: str = "noise"
+    period_s: float = 4.0
+    chirp_f0_hz: float = 2.0
+
+
+EXCITATIONS = ("noise", "multisine", "chirp")
 
 
 def true_plant(setup: LabSetup = LabSetup(), antialiasing: bool = True) -> control.StateSpace:
@@ -85,9 +102,75 @@ def _bandlimited(rng: np.random.Generator, n: int, sos: np.ndarray, amplitude: f
     return amplitude * x / np.sqrt(np.mean(x[n_settle:] ** 2))
 
 
+def multisine(rng: np.random.Generator, n: int, rate_hz: float, band_hz: float,
+              period_s: float, amplitude: float, f_lo: float = 0.0) -> np.ndarray:
+    """Random-phase multisine: flat amplitude on the lines ``k / period`` in ``(f_lo, band]``.
+
+    ``n`` samples of the periodic signal (period ``round(period_s * rate_hz)`` samples),
+    RMS ``amplitude``.
+    """
+    P = int(round(period_s * rate_hz))
+    f = np.fft.rfftfreq(P, 1 / rate_hz)
+    lines = (f > max(f_lo, 0.0)) & (f <= band_hz)
+    if not lines.any():
+        raise ModelError(f"multisine: no frequency line of a {period_s:g} s period lies in "
+                         f"({f_lo:g}, {band_hz:g}] Hz")
+    X = np.zeros(f.size, complex)
+    X[lines] = np.exp(2j * np.pi * rng.random(int(lines.sum())))
+    x = np.fft.irfft(X, P)
+    x = np.tile(x, -(-n // P))[:n]
+    return amplitude * x / np.sqrt(np.mean(x**2))
+
+
+def chirp(n: int, rate_hz: float, f0: float, f1: float, period_s: float,
+          amplitude: float) -> np.ndarray:
+    """Logarithmic sweep ``f0 -> f1`` over ``period_s``, repeated; RMS ``amplitude``."""
+    if not 0 < f0 < f1:
+        raise ModelError(f"chirp: need 0 < f0 < f1, got f0={f0}, f1={f1}")
+    P = int(round(period_s * rate_hz))
+    t = np.arange(P) / rate_hz
+    x = sig.chirp(t, f0, period_s, f1, method="logarithmic", phi=-90)
+    x = np.tile(x, -(-n // P))[:n]
+    return amplitude * x / np.sqrt(np.mean(x**2))
+
+
+def _excitation(rng, kind: str, n: int, n_settle: int, sos, fs: float, setup: LabSetup,
+                index: int = 0) -> np.ndarray:
+    """One input's excitation over ``n_settle + n`` samples (``kind`` of :class:`LabSetup`)."""
+    if kind == "noise":
+        return _bandlimited(rng, n, sos, setup.amplitude, n_settle)
+    if kind == "multisine":
+        return multisine(rng, n + n_settle, fs, setup.band_hz, setup.period_s,
+                         setup.amplitude)
+    return chirp(n + n_settle, fs, setup.chirp_f0_hz, setup.band_hz, setup.period_s,
+                 setup.amplitude)
+
+
+def _check_setup(setup: LabSetup, duration: float, lvl: float, fs: float,
+                 simultaneous: bool) -> None:
+    if not np.isfinite(fs) or fs <= 0:
+        raise ModelError(f"rate_hz must be a positive number, got {fs}")
+    if not np.isfinite(duration) or duration <= 0:
+        raise ModelError(f"duration must be positive, got {duration}")
+    if not np.isfinite(lvl) or lvl < 0:
+        raise ModelError(f"noise must be non-negative, got {lvl}")
+    if setup.noise_stage not in ("sensor", "adc"):
+        raise ModelError(f"noise_stage must be 'sensor' or 'adc', got {setup.noise_stage!r}")
+    if setup.excitation not in EXCITATIONS:
+        raise ModelError(f"excitation must be one of {EXCITATIONS}, got {setup.excitation!r}")
+    if setup.excitation == "chirp" and simultaneous:
+        raise ModelError("chirp excitation is one input at a time: time-shifted copies of "
+                         "one sweep make the input spectral matrix rank one (use "
+                         "'multisine' or 'noise' for simultaneous excitation)")
+    if setup.excitation != "noise" and not 0 < setup.period_s <= duration:
+        raise ModelError(f"period_s must lie in (0, duration = {duration:g}] s, got "
+                         f"{setup.period_s}")
+
+
 def run_experiment(seed: int = 0, duration: float = 60.0, rate_hz: float | None = None,
                    noise: float | None = None, inputs: Sequence[str] | None = None,
-                   setup: LabSetup | None = None, progress: bool = False) -> Dataset:
+                   setup: LabSetup | None = None, progress: bool = False,
+                   simultaneous: bool = False) -> Dataset:
     """Run the identification tests on the virtual beam and return the dataset.
 
     Parameters
@@ -105,21 +188,20 @@ def run_experiment(seed: int = 0, duration: float = 60.0, rate_hz: float | None 
     setup : LabSetup
     progress : bool
         Show a tqdm progress bar over experiments.
+    simultaneous : bool
+        Excite every input of ``inputs`` at once (independent signals) in one
+        experiment labelled ``excited = "all"``.
 
     Returns
     -------
     Dataset
-        One experiment per excited input (the others held at 0 V), outputs in V.
+        One experiment per excited input (the others held at 0 V), outputs in V; or
+        one experiment with every input excited (``simultaneous``).
     """
     setup = setup or LabSetup()
     fs = float(rate_hz if rate_hz is not None else setup.rate_hz)
     lvl = float(setup.noise if noise is None else noise)
-    if not np.isfinite(duration) or duration <= 0:
-        raise ModelError(f"duration must be positive, got {duration}")
-    if lvl < 0:
-        raise ModelError(f"noise must be non-negative, got {lvl}")
-    if setup.noise_stage not in ("sensor", "adc"):
-        raise ModelError(f"noise_stage must be 'sensor' or 'adc', got {setup.noise_stage!r}")
+    _check_setup(setup, duration, lvl, fs, simultaneous)
     plant = true_plant(setup, antialiasing=False)
     labels_in = list(plant.input_labels)
     labels_out = list(plant.output_labels)
@@ -139,14 +221,17 @@ def run_experiment(seed: int = 0, duration: float = 60.0, rate_hz: float | None 
     n_settle = int(round(setup.settle_s * fs))
     rng = np.random.default_rng(seed)
     exps = []
-    it = excite
+    groups = [excite] if simultaneous else [[name] for name in excite]
+    it = groups
     if progress:
         from tqdm import tqdm
-        it = tqdm(excite, desc="virtual lab", unit="exp")
-    for name in it:
-        j = labels_in.index(name)
+        it = tqdm(groups, desc="virtual lab", unit="exp")
+    for group in it:
         u = np.zeros((n + n_settle, len(labels_in)))
-        u[:, j] = _bandlimited(rng, n, sos, setup.amplitude, n_settle)
+        for name in group:
+            u[:, labels_in.index(name)] = _excitation(rng, setup.excitation, n, n_settle, sos,
+                                                      fs, setup)
+        name = "all" if simultaneous else group[0]
         y = simulate(sysd, u)[n_settle:]
         u = u[n_settle:]
         rms = np.sqrt(np.mean(y**2, axis=0))
@@ -164,9 +249,10 @@ def run_experiment(seed: int = 0, duration: float = 60.0, rate_hz: float | None 
         "preset": setup.preset,
         "n_modes": int(setup.n_modes),
         "antialiasing": f"{setup.aa_order}-pole Butterworth at {setup.aa_cutoff_hz:g} Hz",
-        "excitation": f"Gaussian white noise, {setup.band_order}th-order digital Butterworth "
-                      f"low-pass at {setup.band_hz:g} Hz, {setup.amplitude:g} V RMS",
-        "excitation_filter_order": int(setup.band_order),
+        "excitation": _describe(setup, simultaneous),
+        "excitation_kind": setup.excitation,
+        "excitation_filter_order": int(setup.band_order) if setup.excitation == "noise"
+        else 16,
         "noise": f"{100 * lvl:g}% of each sensor's RMS, {setup.noise_stage} stage",
         "noise_fraction": lvl,
         "simulation": "exact ZOH discretisation at the sample rate (DAC hold), 84 states",
@@ -175,3 +261,17 @@ def run_experiment(seed: int = 0, duration: float = 60.0, rate_hz: float | None 
     }
     return Dataset(tuple(exps), fs, tuple(labels_in), tuple(labels_out),
                    (0.0, float(setup.band_hz)), {}, meta)
+
+
+def _describe(setup: LabSetup, simultaneous: bool) -> str:
+    how = "all inputs at once" if simultaneous else "one input at a time"
+    if setup.excitation == "noise":
+        kind = (f"Gaussian white noise, {setup.band_order}th-order digital Butterworth "
+                f"low-pass at {setup.band_hz:g} Hz")
+    elif setup.excitation == "multisine":
+        kind = (f"random-phase multisine, flat to {setup.band_hz:g} Hz, period "
+                f"{setup.period_s:g} s")
+    else:
+        kind = (f"logarithmic chirp {setup.chirp_f0_hz:g}-{setup.band_hz:g} Hz, period "
+                f"{setup.period_s:g} s")
+    return f"{kind}, {setup.amplitude:g} V RMS, {how}"

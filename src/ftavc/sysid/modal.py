@@ -30,18 +30,14 @@ import scipy.signal as sig
 
 from ..exceptions import ModelError
 from .dataset import Dataset
-from .validation import h1_estimate
+from .validation import frf_estimates
 
 __all__ = ["add_modes", "find_modes"]
 
 
 def _h1_all(data: Dataset, nperseg: int) -> list[tuple[np.ndarray, ...]]:
-    out = []
-    for e in data.experiments:
-        if e.excited in data.input_labels:
-            j = list(data.input_labels).index(e.excited)
-            out.append(h1_estimate(e, j, data.rate_hz, nperseg))
-    return out
+    """H1 of every excited input: per-input H1 or MIMO H1 (simultaneous excitation)."""
+    return [h for est in frf_estimates(data, nperseg).values() for h in est]
 
 
 def _lscf(h1s: list[tuple[np.ndarray, ...]], band: tuple[float, float], na: int) -> np.ndarray:
@@ -53,7 +49,7 @@ def _lscf(h1s: list[tuple[np.ndarray, ...]], band: tuple[float, float], na: int)
         sel = (f >= lo) & (f <= hi)
         if sel.sum() < 2 * nb + 2:
             continue
-        f, H, coh = f[sel], H[sel], np.clip(coh[sel], 0.0, 0.999)
+        f, H, coh = f[sel], np.nan_to_num(H[sel]), np.clip(np.nan_to_num(coh[sel]), 0.0, 0.999)
         s = 1j * f / hi
         Oa = s[:, None] ** np.arange(na + 1)
         Ob = s[:, None] ** np.arange(nb + 1)
@@ -245,7 +241,8 @@ def _tsqr_lstsq(blocks, p: int | None = None) -> np.ndarray:
 
 
 def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | None = None,
-              input_labels: Sequence[str] | None = None, method: str = "auto"
+              input_labels: Sequence[str] | None = None, method: str = "auto",
+              direct: bool = True, fit_b: bool | str = "auto"
               ) -> tuple[control.StateSpace, dict[str, Any]]:
     """Output-error refit of ``B, D`` then ``C, D`` for fixed poles (``A`` kept).
 
@@ -253,7 +250,9 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     ``(C, D)`` given ``B``: each is one linear least-squares problem on the
     simulation error over the first ``starts[i]`` samples of every experiment (the
     estimation data). The column ``j`` of ``B`` and ``D`` is fitted on the experiments
-    exciting input ``j``. Poles, hence resonance frequencies and stability, are
+    exciting input ``j`` (alone, or with others: experiments marked ``"all"``, where the
+    response to the other columns, with their current values, is subtracted first: one
+    Gauss-Seidel sweep over the columns). Poles, hence resonance frequencies and stability, are
     unchanged; the fit % (a simulation criterion) can only improve on the data used.
 
     The regressors are the responses to every state direction. ``method="modal"``
@@ -266,6 +265,12 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     ``method="simulate"`` simulates the ``n`` state directions one by one (reference,
     ``n`` times the cost). Both then solve the stacked problems by the
     equilibrated normal equations with iterative refinement (QR fallback).
+    ``direct=False`` fixes ``D = 0`` (no feed-through parameters in either step);
+    ``fit_b``: ``"auto"`` (default) fits the ``(B, D)`` columns on one-at-a-time
+    experiments only (a simultaneous record would need the Gauss-Seidel sweep, several
+    times the cost for a gain below 0.1 fit points on the laboratory data); ``True``
+    uses simultaneous records too; ``False`` skips the step (``C, D`` only: one linear
+    problem).
     """
     from .simulate import modal_input_gains, modal_responses, real_modal_form, simulate
 
@@ -275,6 +280,8 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     B = np.asarray(sys.B, float).copy()
     C = np.asarray(sys.C, float).copy()
     D = np.asarray(sys.D, float).copy()
+    if not direct:
+        D[:] = 0.0
     n, ny = A.shape[0], C.shape[0]
     form = None if method == "simulate" else real_modal_form(A)
     if method == "modal" and form is None:
@@ -288,10 +295,11 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     # (B, D) given (A, C), per excited input
     refit_cols = []
     paths = []
-    for j, lab in enumerate(labels):
+    shared = ("all", "") if fit_b is True else ()
+    for j, lab in enumerate(labels if fit_b else []):
         parts = []  # (u_j (N, 1), target y - rest (N, ny))
         for exc, u, y in segs:
-            if exc != lab or not np.any(u[:, j]):
+            if (exc != lab and exc not in shared) or not np.any(u[:, j]):
                 continue
             others = np.delete(np.arange(B.shape[1]), j)
             rest = 0.0
@@ -303,29 +311,30 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
             continue
         th = None
         if form is not None:
-            th = _bd_modal(form, C, parts)
+            th = _bd_modal(form, C, parts, direct)
         if th is not None:
             B[:, j] = form.T @ th[:n]
             paths.append("modal")
         else:
-            th = _tsqr_lstsq([(_bd_regressor(A, C, uj, sys.dt), Y.reshape(-1))
-                              for uj, Y in parts])[:, 0]
+            th = _tsqr_lstsq([(_bd_regressor(A, C, uj, sys.dt)[:, :n + (ny if direct else 0)],
+                               Y.reshape(-1)) for uj, Y in parts])[:, 0]
             B[:, j] = th[:n]
             paths.append("simulate")
-        D[:, j] = th[n:]
+        if direct:
+            D[:, j] = th[n:]
         refit_cols.append(lab)
     # (C, D) given (A, B): states by simulation
     used = np.zeros(n + B.shape[1], bool)
     used[:n] = True
     for _, u, _ in segs:
-        used[n:] |= np.any(u != 0, axis=0)
+        used[n:] |= np.any(u != 0, axis=0) & direct
     if form is not None:
         G = modal_input_gains(form, B)
     else:
         sx = control.ss(A, B, np.eye(n), np.zeros((n, B.shape[1])), sys.dt)
     blocks = []
     for _, u, y in segs:
-        nz = np.flatnonzero(np.any(u != 0, axis=0))
+        nz = np.flatnonzero(np.any(u != 0, axis=0)) if direct else np.zeros(0, int)
         if form is not None:
             # modal states xi (x = T xi): regress on xi, C = C_xi T^-1 (a bijection)
             Z = modal_responses(form, u, G, extra=nz.size)
@@ -360,7 +369,7 @@ def _bd_regressor(A, C, uj, dt) -> np.ndarray:
     return RT.reshape(n + ny, N * ny).T
 
 
-def _bd_modal(form, C: np.ndarray, parts) -> np.ndarray | None:
+def _bd_modal(form, C: np.ndarray, parts, direct: bool = True) -> np.ndarray | None:
     """(B, D) column refit in modal coordinates without forming the regressor.
 
     Parameters ``p`` (``B_j = T p``) and ``d`` (``D_j``). With ``xi`` (N, n) the modal
@@ -372,7 +381,7 @@ def _bd_modal(form, C: np.ndarray, parts) -> np.ndarray | None:
     (``O(N n^2)``, no ``N ny x n`` array), and solved like :func:`_tsqr_lstsq`:
     equilibrated Cholesky with iterative refinement on explicit residuals
     ``R^T (Y - R x)``. Returns ``None`` when ``cond^2 eps`` is too large (the caller
-    then forms the regressor and uses QR).
+    then forms the regressor and uses QR). ``direct=False``: no ``d`` (``D_j = 0``).
     """
     from .simulate import modal_responses
 
@@ -402,6 +411,8 @@ def _bd_modal(form, C: np.ndarray, parts) -> np.ndarray | None:
     G[:n, n:] = cross
     G[n:, :n] = cross.T
     G[n:, n:] = uu * np.eye(ny)
+    if not direct:
+        G = G[:n, :n]
 
     def rhs(E_list):
         r = np.zeros(n + ny)
@@ -409,10 +420,10 @@ def _bd_modal(form, C: np.ndarray, parts) -> np.ndarray | None:
             Ky = x.T @ E  # (n, ny)
             r[:n] += np.einsum("ci,aci,cia->c", SG, CT[:, Q], Ky[S])
             r[n:] += u @ E
-        return r
+        return r if direct else r[:n]
 
     def predict(th, x, u):
-        p, d = th[:n], th[n:]
+        p, d = th[:n], (th[n:] if direct else np.zeros(ny))
         P = np.zeros((n, n))
         for c in range(n):
             for i in range(2):

@@ -1,36 +1,42 @@
-"""From a dataset to a 36-state discrete model with ``D != 0`` (Ch. III-V identification chain).
+"""From a dataset to a 36-state discrete model (Ch. III-V identification chain), in named steps.
 
-``identify`` = MIMO ARX with direct term on the estimation part of every experiment
+``identify`` = (decimation to the band of interest, :mod:`ftavc.sysid.rates`) -> MIMO
+ARX with direct term on the estimation part of every experiment
 (:func:`ftavc.sysid.fit_arx`, one factorisation for all candidate orders) -> block
 observer realisation -> input-weighted balanced reduction to ``order`` states
 (:func:`ftavc.sysid.weighted_balanced_reduction`, weight = the excitation spectrum)
--> simulation fit on the held-out part. The ARX order is chosen by validation fit of
-the *reduced* model (``select="fit"``, default) or by an information criterion of the
-ARX fit (``"aic"``, ``"bic"``, ``"fpe"``); every candidate's numbers are in the table.
+-> weak low-band modes added and fixed-pole refit (:mod:`ftavc.sysid.modal`) ->
+(back to the recording's rate) -> feed-through kept only when the held-out data
+support it -> simulation fit on the held-out part. The ARX order is chosen by
+validation fit of the *reduced* model (``select="fit"``, default) or by an information
+criterion of the ARX fit (``"aic"``, ``"bic"``, ``"fpe"``); every candidate's numbers
+are in the table.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import control
 import numpy as np
-import scipy.io
 
-from .._validation import is_discrete
 from ..exceptions import ModelError
 from .arx import ArxFit, ArxModel, fit_arx, order_table
 from .dataset import Dataset
 from .lab import LabSetup, run_experiment, true_plant
+from .modelfile import load_model, save_model, scenario_snippet
+from .rates import decimate_dataset, decimation_factor, to_rate, with_band
 from .reduction import excitation_weight, weighted_balanced_reduction
 from .validation import compare_resonances, resonances, validate_model
 
-__all__ = ["IdentificationResult", "identify", "save_model", "virtual_lab_model"]
+__all__ = ["IdentificationResult", "identify", "load_model", "save_model", "scenario_snippet",
+           "virtual_lab_model"]
+
+FEEDTHROUGH = ("auto", "free", "zero")
+D_TOLERANCE_PTS = 0.25  # held-out fit points D must gain to be kept (feedthrough="auto")
 
 
 @dataclass
@@ -54,6 +60,7 @@ class IdentificationResult:
         rows = [{k: (_r(v) if isinstance(v, float | np.floating) else v)
                  for k, v in r.items() if k != "model"} for r in self.table]
         return {"order": self.model.nstates, "arx_order": self.arx.na,
+                "rate_hz": 1.0 / float(self.model.dt),
                 "dt": float(self.model.dt), "validation": exps, "candidates": rows,
                 **{k: v for k, v in self.info.items() if k not in ("hsv",)}}
 
@@ -69,13 +76,15 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
              select: str = "fit", val_fraction: float = 0.3, weighted: bool = True,
              method: str = "truncate", solver: str = "auto",
              low_band: tuple[float, float] | None = (3.0, 70.0), refine: bool | None = None,
-             arx_fit: ArxFit | None = None, progress: bool = False) -> IdentificationResult:
+             arx_fit: ArxFit | None = None, progress: bool = False,
+             decimate: int | str = "auto", feedthrough: str = "auto") -> IdentificationResult:
     """Identify a discrete state-space model of ``order`` states from ``data``.
 
     Parameters
     ----------
     data : Dataset
-        Experiments (each usually excites one input); all inputs and outputs used.
+        Experiments exciting one input each, several at once (``excited = "all"``) or a
+        mix; all inputs and outputs used.
     order : int
         States of the final model (36, as in the dissertation).
     arx_orders : sequence of int
@@ -91,112 +100,165 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
     method : {"truncate", "residualize"}
     solver : passed to :func:`fit_arx`.
     low_band : (f_lo, f_hi) or None
-        Band (Hz) searched for weak, lightly damped modes in the H1 estimates
-        (:func:`ftavc.sysid.modal.find_modes`); those the reduced model lacks are added
-        as modal blocks (the main model then gets ``order - 2 k`` states, and its
-        ``B, D, C`` are refitted, see ``refine``). Default ``(3, 70)``: recovers the
-        6.5 / 26 / 58.6 Hz modes of the laboratory beam. ``None`` switches it off
-        (faster; the 6.5 and 26 Hz modes are then missing): see ``docs/sysid.md``.
+        Band (Hz) searched for weak, lightly damped modes in the H1 estimates (per-input
+        or MIMO, :func:`ftavc.sysid.modal.find_modes`); those the reduced model lacks are
+        added as modal blocks (the main model then gets ``order - 2 k`` states, and its
+        ``B, D, C`` are refitted, see ``refine``). ``None`` switches it off.
     refine : bool, optional
-        Output-error refit of ``(B, D)`` and ``(C, D)`` of the selected model for fixed
-        poles (:func:`ftavc.sysid.modal.refine_io`) on the estimation data. Default
-        (``None``): only when modes were added by ``low_band`` (there the main model has
-        fewer states and the refit recovers the fit, poles unchanged).
+        Output-error refit of ``(B, D)`` and ``(C, D)`` for fixed poles
+        (:func:`ftavc.sysid.modal.refine_io`). Default: only when modes were added.
     arx_fit : ArxFit, optional
         A factorisation from :func:`fit_arx` on ``data.split(1 - val_fraction)[0]``
-        with ``na = nb = max(arx_orders)``, to reuse (e.g. to compare reductions).
+        with ``na = nb = max(arx_orders)``, to reuse (only without decimation).
     progress : bool
         tqdm progress bars.
+    decimate : "auto" or int
+        Identify at ``rate / q`` and map the model back (:mod:`ftavc.sysid.rates`);
+        ``"auto"``: ``q = floor(rate / (4 band_hi))`` (2 at 5 kHz with a 600 Hz band,
+        1 at 2.5 kHz).
+    feedthrough : {"auto", "free", "zero"}
+        ``auto``: compare the held-out fit with the fitted ``D`` and with ``D = 0``
+        (``C`` refitted) and keep ``D`` only when it gains at least
+        ``D_TOLERANCE_PTS`` points (the data support it); ``free``: keep it; ``zero``:
+        ``D = 0``.
+
+    A dataset without ``band_hz`` (a plain recording) gets the band of its inputs'
+    spectrum (:func:`ftavc.sysid.rates.estimate_band`, recorded in ``info``).
     """
+    _check_arguments(data, select, arx_orders, feedthrough)
+    t0 = time.perf_counter()
+    data = with_band(data)  # a plain recording: band from the input spectrum
+    q = decimation_factor(data, decimate)
+    if q > 1 and arx_fit is not None:
+        raise ModelError("arx_fit cannot be reused with decimation (pass decimate=1)")
+    kw = dict(order=order, arx_orders=arx_orders, select=select, val_fraction=val_fraction,
+              weighted=weighted, method=method, solver=solver, low_band=low_band,
+              refine=refine, arx_fit=arx_fit, progress=progress)
+    if q == 1:
+        res = _identify_at_rate(data, **kw)
+        est, starts = _estimation(data, val_fraction)
+        red, v, dinfo = _choose_feedthrough(res.model, None, data, starts, feedthrough,
+                                            res.validation)
+        res.info["decimation"] = 1
+    else:
+        res = _identify_at_rate(decimate_dataset(data, q), **kw)
+        est, starts = _estimation(data, val_fraction)
+        free = to_rate(res.model, q, data, starts, direct=True)
+        zero = to_rate(res.model, q, data, starts, direct=False) if feedthrough != "free" \
+            else None
+        red, v, dinfo = _choose_feedthrough(free, zero, data, starts, feedthrough)
+        res.info.update({"decimation": q, "identified_at_hz": data.rate_hz / q,
+                         "val_fit_mean_at_identified_rate": float(
+                             np.nanmean(res.validation["fit"]))})
+    res.model = _labelled(red, data, order)
+    res.validation = v
+    res.info.update(_model_facts(res.model, data, est), feedthrough=dinfo,
+                    band_hz=None if data.band_hz is None else list(data.band_hz),
+                    band_hz_estimated=data.meta.get("band_hz_estimated") is not None,
+                    time_total_s=time.perf_counter() - t0)
+    return res
+
+
+def _check_arguments(data, select, arx_orders, feedthrough) -> None:
     if not isinstance(data, Dataset):
         raise ModelError(f"data must be a Dataset, got {type(data).__name__}")
     if select not in ("fit", "aic", "bic", "fpe"):
         raise ModelError(f"select must be 'fit', 'aic', 'bic' or 'fpe', got {select!r}")
+    if feedthrough not in FEEDTHROUGH:
+        raise ModelError(f"feedthrough must be one of {FEEDTHROUGH}, got {feedthrough!r}")
     orders = sorted({int(o) for o in arx_orders})
     if not orders or orders[0] < 1:
         raise ModelError(f"arx_orders must be positive integers, got {arx_orders!r}")
-    nu = data.n_inputs
+
+
+def _estimation(data: Dataset, val_fraction: float) -> tuple[Dataset, list[int]]:
+    est, _ = data.split(1 - val_fraction)
+    return est, [e.n_samples for e in est.experiments]
+
+
+def _identify_at_rate(data: Dataset, order, arx_orders, select, val_fraction, weighted, method,
+                      solver, low_band, refine, arx_fit, progress) -> IdentificationResult:
+    """The chain at the data's own rate: ARX -> candidates -> best -> low modes / refit."""
     t0 = time.perf_counter()
-    est, val = data.split(1 - val_fraction)
+    orders = sorted({int(o) for o in arx_orders})
+    est, starts = _estimation(data, val_fraction)
+    fit = _arx_factorisation(est, orders, arx_fit, solver, progress)
+    t_fit = time.perf_counter() - t0
+    table = order_table(fit, orders)
+    weight = _reduction_weight(data, weighted)
+    low_modes: list[dict[str, Any]] = []
+    if low_band is not None:
+        from .modal import find_modes
+        low_modes = find_modes(est, tuple(low_band))
+    best = _best_candidate(table, fit, data, starts, order, weight, method, low_modes, select,
+                           est, progress)
+    row, red, rinfo, v = best
+    do_refine = bool(rinfo.get("modes", {}).get("added")) if refine is None else bool(refine)
+    if do_refine:
+        from .modal import refine_io
+        red, _ = refine_io(red, est)
+        v = validate_model(red, data, starts)
+        row["val_fit_mean_refined"] = float(np.nanmean(v["fit"]))
+    info: dict[str, Any] = {
+        "arx_order": row["model"].na, "arx_states": row["arx_states"], "select": select,
+        "weighted": weight is not None, "method": method, "refined": do_refine,
+        "solver": fit.info.get("solver"), "regressor_cond": fit.info.get("cond"),
+        "estimation_rows": fit.n_rows, "hsv": rinfo["hsv"][: order + 10].tolist(),
+        "time_arx_s": t_fit,
+        "low_band_modes": [{k: x for k, x in m.items() if k != "pole"} for m in low_modes],
+        "added_modes": rinfo.get("modes", {}).get("added", []),
+    }
+    return IdentificationResult(red, row["model"], table, v, info, fit)
+
+
+def _arx_factorisation(est: Dataset, orders: list[int], arx_fit: ArxFit | None, solver: str,
+                       progress: bool) -> ArxFit:
+    """One ARX least-squares factorisation at the largest candidate order (eq. 3-4)."""
     nmax = orders[-1]
     short = min(e.n_samples for e in est.experiments)
     if short <= nmax + 1:
         raise ModelError(f"records too short: the shortest estimation record has {short} "
                          f"samples, ARX order {nmax} needs more than {nmax + 1}")
-    if arx_fit is not None:
-        if arx_fit.model.na != nmax or arx_fit.model.nb != nmax:
-            raise ModelError(f"arx_fit has orders ({arx_fit.model.na}, {arx_fit.model.nb}); "
-                             f"max(arx_orders) is {nmax}")
-        if arx_fit.n_rows != sum(e.n_samples - nmax for e in est.experiments):
-            raise ModelError("arx_fit was not computed on this dataset's estimation part")
-        fit = arx_fit
-    else:
-        fit = fit_arx(est, nmax, solver=solver, progress=progress)
-    t_fit = time.perf_counter() - t0
-    table = order_table(fit, orders)
-    weight = None
-    if weighted:
-        if data.band_hz is None:
-            raise ModelError("dataset has no band_hz: cannot weight the reduction by the "
-                             "excitation spectrum (set band_hz or use weighted=False)")
-        if data.band_hz[1] < 0.999 * data.rate_hz / 2 or data.band_hz[0] > 0:
-            filt_order = int(data.meta.get("excitation_filter_order", 8))
-            weight = excitation_weight(data.band_hz, data.rate_hz, nu, filt_order)
-    starts = [e.n_samples for e in est.experiments]
-    low_modes: list[dict[str, Any]] = []
-    if low_band is not None:
-        from .modal import find_modes
-        low_modes = find_modes(est, tuple(low_band))
+    if arx_fit is None:
+        return fit_arx(est, nmax, solver=solver, progress=progress)
+    if arx_fit.model.na != nmax or arx_fit.model.nb != nmax:
+        raise ModelError(f"arx_fit has orders ({arx_fit.model.na}, {arx_fit.model.nb}); "
+                         f"max(arx_orders) is {nmax}")
+    if arx_fit.n_rows != sum(e.n_samples - nmax for e in est.experiments):
+        raise ModelError("arx_fit was not computed on this dataset's estimation part")
+    return arx_fit
+
+
+def _reduction_weight(data: Dataset, weighted: bool) -> control.StateSpace | None:
+    """Input weight of the reduction: the excitation spectrum (``None``: unweighted)."""
+    if not weighted:
+        return None
+    if data.band_hz is None:
+        raise ModelError("dataset has no band_hz: cannot weight the reduction by the "
+                         "excitation spectrum (set band_hz or use weighted=False)")
+    if data.band_hz[1] < 0.999 * data.rate_hz / 2 or data.band_hz[0] > 0:
+        filt_order = int(data.meta.get("excitation_filter_order", 8))
+        return excitation_weight(data.band_hz, data.rate_hz, data.n_inputs, filt_order)
+    return None
+
+
+def _best_candidate(table, fit, data, starts, order, weight, method, low_modes, select, est,
+                    progress):
+    """Realise, reduce and validate every candidate ARX order; the best by ``select``."""
+    nmax = fit.model.na
     it = table
     if progress:
         from tqdm import tqdm
         it = tqdm(table, desc="realise, reduce, validate", unit="order")
     best = None
     for row in it:
-        n = row["order"]
-        arx = fit.model if n == nmax else row["model"]
-        arx = ArxModel(arx.A, arx.B, data.dt, data.input_labels, data.output_labels, arx.info)
-        row["model"] = arx
-        ss = arx.statespace()
-        rho = float(np.abs(np.linalg.eigvals(np.asarray(ss.A))).max())
-        row["arx_states"] = ss.nstates
-        row["arx_max_pole"] = rho
-        row["arx_val_fit_mean"] = None
-        row["val_fit_mean"] = row["val_fit_min"] = None
-        if rho >= 1:
-            row["note"] = "ARX model unstable: skipped"
+        arx = fit.model if row["order"] == nmax else row["model"]
+        row["model"] = ArxModel(arx.A, arx.B, data.dt, data.input_labels, data.output_labels,
+                                arx.info)
+        got = _candidate(row, data, starts, order, weight, method, low_modes, est)
+        if got is None:
             continue
-        row["arx_val_fit_mean"] = float(np.nanmean(validate_model(ss, data, starts)["fit"]))
-        if ss.nstates < order:
-            row["note"] = f"ARX realisation has {ss.nstates} < {order} states: skipped"
-            continue
-        try:
-            red, rinfo = weighted_balanced_reduction(ss, order, weight, method=method)
-            missing = _missing(red, low_modes)
-            main = red
-            while missing and order - 2 * len(missing) >= 1:
-                # a smaller main model may lose further modes of the low band: add those too
-                main, rinfo = weighted_balanced_reduction(ss, order - 2 * len(missing), weight,
-                                                          method=method)
-                more = _missing(main, [m for m in low_modes if m not in missing])
-                if not more or order - 2 * (len(missing) + len(more)) < 1:
-                    break
-                missing = sorted(missing + more, key=lambda m: m["f_hz"])
-            row["added_modes_hz"] = [round(m["f_hz"], 3) for m in missing]
-            if missing and main is not red:
-                from .modal import add_modes
-                red, minfo = add_modes(main, missing, est)
-                mp = float(np.abs(np.linalg.eigvals(np.asarray(red.A))).max())
-                rinfo = {**rinfo, "stable": mp < 1, "max_pole": mp, "modes": minfo}
-        except ModelError as exc:
-            row["note"] = f"reduction failed: {exc}"
-            continue
-        if not rinfo["stable"]:
-            row["note"] = f"reduced model unstable (max |z| = {rinfo['max_pole']:.6f}): skipped"
-            continue
-        v = validate_model(red, data, starts)
-        row["val_fit_mean"] = float(np.nanmean(v["fit"]))
-        row["val_fit_min"] = float(np.nanmin(v["fit"]))
+        red, rinfo, v = got
         key = {"fit": -row["val_fit_mean"], "aic": row["aic"], "bic": row["bic"],
                "fpe": row["fpe"]}[select]
         if best is None or key < best[0]:
@@ -204,36 +266,108 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
     if best is None:
         notes = "; ".join(f"n={r['order']}: {r.get('note', '?')}" for r in table)
         raise ModelError(f"no candidate ARX order gave a stable {order}-state model ({notes})")
-    _, row, red, rinfo, v = best
-    arx = row["model"]
-    do_refine = bool(rinfo.get("modes", {}).get("added")) if refine is None else bool(refine)
-    if do_refine:
-        from .modal import refine_io
-        red, _ = refine_io(red, est)
-        v = validate_model(red, data, starts)
-        row["val_fit_mean_refined"] = float(np.nanmean(v["fit"]))
-    red = control.ss(red.A, red.B, red.C, red.D, data.dt, inputs=list(data.input_labels),
-                     outputs=list(data.output_labels), name=f"identified{order}")
+    return best[1:]
+
+
+def _candidate(row, data, starts, order, weight, method, low_modes, est):
+    """One ARX order: realisation (eq. 4-2), weighted reduction, low modes, validation."""
+    ss = row["model"].statespace()
+    rho = float(np.abs(np.linalg.eigvals(np.asarray(ss.A))).max())
+    row.update(arx_states=ss.nstates, arx_max_pole=rho, arx_val_fit_mean=None,
+               val_fit_mean=None, val_fit_min=None)
+    if rho >= 1:
+        row["note"] = "ARX model unstable: skipped"
+        return None
+    row["arx_val_fit_mean"] = float(np.nanmean(validate_model(ss, data, starts)["fit"]))
+    if ss.nstates < order:
+        row["note"] = f"ARX realisation has {ss.nstates} < {order} states: skipped"
+        return None
+    try:
+        red, rinfo = _reduce_with_low_modes(ss, order, weight, method, low_modes, est, row)
+    except ModelError as exc:
+        row["note"] = f"reduction failed: {exc}"
+        return None
+    if not rinfo["stable"]:
+        row["note"] = f"reduced model unstable (max |z| = {rinfo['max_pole']:.6f}): skipped"
+        return None
+    v = validate_model(red, data, starts)
+    row["val_fit_mean"] = float(np.nanmean(v["fit"]))
+    row["val_fit_min"] = float(np.nanmin(v["fit"]))
+    return red, rinfo, v
+
+
+def _reduce_with_low_modes(ss, order, weight, method, low_modes, est, row):
+    """Reduce to ``order`` states, or to ``order - 2 k`` plus the ``k`` missing low modes."""
+    red, rinfo = weighted_balanced_reduction(ss, order, weight, method=method)
+    missing = _missing(red, low_modes)
+    main = red
+    while missing and order - 2 * len(missing) >= 1:
+        # a smaller main model may lose further modes of the low band: add those too
+        main, rinfo = weighted_balanced_reduction(ss, order - 2 * len(missing), weight,
+                                                  method=method)
+        more = _missing(main, [m for m in low_modes if m not in missing])
+        if not more or order - 2 * (len(missing) + len(more)) < 1:
+            break
+        missing = sorted(missing + more, key=lambda m: m["f_hz"])
+    row["added_modes_hz"] = [round(m["f_hz"], 3) for m in missing]
+    if missing and main is not red:
+        from .modal import add_modes
+        red, minfo = add_modes(main, missing, est)
+        mp = float(np.abs(np.linalg.eigvals(np.asarray(red.A))).max())
+        rinfo = {**rinfo, "stable": mp < 1, "max_pole": mp, "modes": minfo}
+    return red, rinfo
+
+
+def _choose_feedthrough(free, zero, data, starts, mode, v_free=None):
+    """Keep ``D`` only when the held-out data support it (``feedthrough="auto"``).
+
+    ``zero`` is the same model with ``D = 0`` and ``C`` refitted by output-error least
+    squares on the estimation data (made here when ``None``). Returns the chosen model,
+    its validation and a record of both fits.
+    """
+    from .modal import refine_io
+
+    v_free = validate_model(free, data, starts) if v_free is None else v_free
+    f_free = float(np.nanmedian(v_free["fit"]))
+    rec: dict[str, Any] = {"mode": mode, "val_fit_median_with_D": f_free,
+                           "D_norm_fitted": float(np.linalg.norm(np.asarray(free.D)))}
+    if mode == "free":
+        rec["kept"] = True
+        return free, v_free, rec
+    if zero is None:
+        zero, _ = refine_io(free, data, starts, direct=False, fit_b=False)
+    v_zero = validate_model(zero, data, starts)
+    f_zero = float(np.nanmedian(v_zero["fit"]))
+    keep = mode == "auto" and f_free >= f_zero + D_TOLERANCE_PTS
+    rec.update(val_fit_median_without_D=f_zero, tolerance_pts=D_TOLERANCE_PTS, kept=keep)
+    return (free, v_free, rec) if keep else (zero, v_zero, rec)
+
+
+def _labelled(red: control.StateSpace, data: Dataset, order: int) -> control.StateSpace:
+    return control.ss(red.A, red.B, red.C, red.D, data.dt, inputs=list(data.input_labels),
+                      outputs=list(data.output_labels), name=f"identified{order}")
+
+
+def _model_facts(model: control.StateSpace, data: Dataset, est: Dataset) -> dict[str, Any]:
+    """Stability, feed-through size and share, resonances (against the truth if known)."""
+    mp = float(np.abs(np.linalg.eigvals(np.asarray(model.A))).max())
+    D = np.asarray(model.D)
+    u = np.vstack([e.u for e in est.experiments])
+    y = np.vstack([e.y for e in est.experiments])
+    ystd = np.where(y.std(axis=0) > 0, y.std(axis=0), np.nan)
     info: dict[str, Any] = {
-        "arx_order": arx.na, "arx_states": row["arx_states"], "select": select,
-        "weighted": weight is not None, "method": method, "refined": do_refine,
-        "solver": fit.info.get("solver"), "regressor_cond": fit.info.get("cond"),
-        "estimation_rows": fit.n_rows, "stable": bool(rinfo["stable"]),
-        "max_pole": rinfo["max_pole"], "D_norm": float(np.linalg.norm(np.asarray(red.D))),
-        "hsv": rinfo["hsv"][: order + 10].tolist(), "time_arx_s": t_fit,
-        "low_band_modes": [{k: v for k, v in m.items() if k != "pole"} for m in low_modes],
-        "added_modes": rinfo.get("modes", {}).get("added", []),
-        "time_total_s": time.perf_counter() - t0,
+        "stable": mp < 1, "max_pole": mp, "D_norm": float(np.linalg.norm(D)),
+        "D_rms_share": (np.std(u @ D.T, axis=0) / ystd).tolist(),
     }
     ftrue = data.meta.get("natural_frequencies_hz")
     fmax = data.band_hz[1] if data.band_hz else None
     if ftrue:
         nin = [f for f in ftrue if fmax is None or f <= fmax]
-        info["resonances"] = compare_resonances(red, nin, fmax=fmax)
-    f_id, z_id = resonances(red, fmax=fmax)
+        info["resonances"] = compare_resonances(model, nin, fmax=fmax)
+    f_id, z_id = resonances(model, fmax=fmax)
     info["identified_resonances_hz"] = f_id.tolist()
     info["identified_damping"] = z_id.tolist()
-    return IdentificationResult(red, arx, table, v, info, fit)
+    return info
 
 
 def _missing(red: control.StateSpace, modes: list[dict[str, Any]], tol: float = 0.03
@@ -241,26 +375,6 @@ def _missing(red: control.StateSpace, modes: list[dict[str, Any]], tol: float = 
     """Modes with no lightly damped pole of ``red`` within ``tol`` (relative)."""
     f, _ = resonances(red, zeta_max=0.25)
     return [m for m in modes if f.size == 0 or np.min(np.abs(f / m["f_hz"] - 1)) > tol]
-
-
-def save_model(sys: control.StateSpace, path: str | Path, info: dict[str, Any] | None = None
-               ) -> list[Path]:
-    """Write ``sys`` as ``<path>.npz`` and ``<path>.mat`` (A, B, C, D, dt, labels)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
-    dt = float(sys.dt) if is_discrete(sys) else 0.0
-    head = json.dumps({"input_labels": list(sys.input_labels),
-                       "output_labels": list(sys.output_labels), "dt": dt,
-                       "info": info or {}}, default=str)
-    p1 = path.with_suffix(".npz")
-    np.savez(p1, A=A, B=B, C=C, D=D, dt=dt, header=head)
-    p2 = path.with_suffix(".mat")
-    scipy.io.savemat(p2, {"A": A, "B": B, "C": C, "D": D, "dt": dt,
-                          "input_labels": np.array(list(sys.input_labels), dtype=object),
-                          "output_labels": np.array(list(sys.output_labels), dtype=object),
-                          "header": head})
-    return [p1, p2]
 
 
 def _subset(sys: control.StateSpace, pairs: Sequence[int]) -> control.StateSpace:
@@ -290,7 +404,9 @@ def virtual_lab_model(pairs: Sequence[int] = (0, 2, 4), order: int = 36, seed: i
     (:func:`identify`), and restricts it to the disturbance and the pairs ``pairs``
     (0-based; the dissertation's 3x3 subset at ~0.25/0.54/0.87 m is ``(0, 2, 4)``).
     The kept channels are relabelled ``d, u1..uk`` / ``y1..yk`` in the order of
-    ``pairs`` (original pair numbers in ``.name`` and the report).
+    ``pairs`` (original pair numbers in ``.name`` and the report). The fitted
+    feed-through is kept (``feedthrough="free"``): the studies use the dissertation's
+    ``D != 0`` model and its Beard-Jones feed-through path (eq. 3-14..3-16).
 
     Cost (one BLAS thread): ``quick=False`` records 60 s per experiment (7 x 150 000
     samples), tries ARX orders 12/16/20 and runs the low-band mode search and refit
@@ -314,10 +430,10 @@ def virtual_lab_model(pairs: Sequence[int] = (0, 2, 4), order: int = 36, seed: i
     setup = LabSetup(rate_hz=rate_hz)
     if quick:
         ds = run_experiment(seed=seed, duration=6.0, setup=setup)
-        res = identify(ds, order=order, arx_orders=(10,), low_band=None)
+        res = identify(ds, order=order, arx_orders=(10,), low_band=None, feedthrough="free")
     else:
         ds = run_experiment(seed=seed, duration=60.0, setup=setup)
-        res = identify(ds, order=order)
+        res = identify(ds, order=order, feedthrough="free")
     report = res.fit_table()
     report["pairs"] = [p + 1 for p in pairs]
     report["quick"] = bool(quick)

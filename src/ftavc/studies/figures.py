@@ -1,0 +1,200 @@
+"""Figures of the studies: the four-panel time history and the frequency-response figures.
+
+Each figure has a builder that returns the matplotlib figure (``*_fig``, used by the
+tests through matplotlib introspection) and a writer that saves it (``run_figure``,
+``frf_modes_figure``, ``parametric_frf_figure``). All use the one style of
+:mod:`ftavc.plotting`: units on every axis, legends that cover no data, readable mode
+names, logarithmic frequency axes with the disturbance band and natural frequencies
+marked.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..plotting import (
+    RESIDUAL_UNIT,
+    figure,
+    frf_axes,
+    frf_db,
+    legend,
+    mark_band,
+    mark_natural_frequencies,
+    mode_label,
+    save,
+    styled,
+)
+
+__all__ = ["run_figure", "timeseries_fig", "frf_modes_figure", "frf_modes_fig",
+           "parametric_frf_figure", "parametric_frf_fig", "clean_title"]
+
+COLORS = ("C0", "C1", "C2", "C3", "C4", "C5")
+
+
+def _decimate(n: int, limit: int = 8000) -> slice:
+    return slice(None, None, max(1, n // limit))
+
+
+def clean_title(title: str) -> str:
+    """A figure title without internal run tags: ``"demo [main]"`` -> ``"demo"``,
+    ``"m3 [noisy]"`` -> ``"m3, run 'noisy'"``."""
+    m = re.fullmatch(r"(.*?)\s*\[([^\]]+)\]\s*", str(title))
+    if not m:
+        return str(title)
+    head, run = m.group(1), m.group(2)
+    return head if run == "main" else f"{head}, run '{run}'"
+
+
+def _intervals(t: np.ndarray, on: np.ndarray) -> list[tuple[float, float]]:
+    """``(start, width)`` of every interval where ``on`` is true (for ``broken_barh``)."""
+    on = np.asarray(on, bool)
+    if not on.any():
+        return []
+    d = np.diff(np.concatenate(([0], on.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    tt = np.append(t, t[-1] + (t[-1] - t[-2] if t.size > 1 else 0.0))
+    return [(float(tt[a]), float(tt[b] - tt[a])) for a, b in zip(starts, ends)]
+
+
+def _residual_scale(ax, r: np.ndarray, thr: np.ndarray) -> None:
+    """Log (or symlog) residual axis when the residual spans many decades above threshold."""
+    if not (r.size and thr.size and np.all(np.isfinite(r)) and np.all(np.isfinite(thr))):
+        return
+    top, low = float(np.max(np.abs(r))), float(np.min(thr))
+    if low > 0 and top / low > 10:  # keep every threshold crossing visible
+        if float(np.min(r)) >= 0:
+            ax.set_yscale("log")
+            ax.set_ylim(bottom=low / 30)
+        else:
+            ax.set_yscale("symlog", linthresh=low)
+
+
+@styled
+def timeseries_fig(arrays: Mapping[str, Any], title: str, sensor: int = 0):
+    """The dissertation's four-panel time history (Figures 2-5, 3-5, 3-8, 4-5, 5-9).
+
+    (a) injected faults, one row per fault, a bar while it is on; (b) a sensor signal
+    (V); (c) continuous residuals with their thresholds (fault units; both in the
+    legend); (d) the fault mode the supervisor declared, in words.
+    """
+    t = np.asarray(arrays["t"], float)
+    sl = _decimate(t.size)
+    fa = np.asarray(arrays["fault_active"], bool).reshape(t.size, -1)
+    names = [str(x) for x in arrays["fault_names"]]
+    r = np.asarray(arrays["residual"], float).reshape(t.size, -1)
+    thr = np.atleast_1d(np.asarray(arrays["threshold"], float))
+    mode = np.asarray(arrays["mode"])
+    codes = [int(c) for c in arrays["mode_codes"]]
+    mnames = [mode_label(str(x)) for x in arrays["mode_names"]]
+    y = np.asarray(arrays.get("y", np.zeros((t.size, 0))), float).reshape(t.size, -1)
+    fig, ax = figure(4, 1, figsize=(8.0, 7.5), sharex=True,
+                     gridspec_kw={"height_ratios": [1, 2, 2.5, 1.4]})
+    for j, nm in enumerate(names):
+        spans = _intervals(t, fa[:, j])
+        ax[0].broken_barh(spans, (j - 0.3, 0.6), color=COLORS[j % 6],
+                          label=f"{nm} fault injected")
+    ax[0].set_yticks(range(len(names)), names)
+    ax[0].set_ylim(-0.6, max(len(names), 1) - 0.4)
+    ax[0].set_ylabel("fault on")
+    ax[0].grid(axis="y", visible=False)
+    ax[0].set_title(clean_title(title))
+    legend(ax[0], outside=True)
+    if y.size:
+        ax[1].plot(t[sl], y[sl, sensor], lw=0.6, color="0.25", label=f"sensor y{sensor + 1}")
+        legend(ax[1], outside=True)
+    ax[1].set_ylabel(f"y{sensor + 1} (V)")
+    for j, nm in enumerate(names):
+        if r.size:
+            ax[2].plot(t[sl], r[sl, j], lw=0.8, color=COLORS[j % 6], label=f"residual {nm}")
+        if j < thr.size:
+            ax[2].axhline(thr[j], color=COLORS[j % 6], ls="--", lw=0.9,
+                          label=f"threshold {nm} ({thr[j]:.3g})")
+    ax[2].set_ylabel(f"residual ({RESIDUAL_UNIT})")
+    _residual_scale(ax[2], r, thr)
+    legend(ax[2], outside=True)
+    pos = {c: i for i, c in enumerate(codes)}
+    ax[3].step(t[sl], [pos.get(int(c), -1) for c in mode[sl]], where="post", color="k",
+               label="declared mode")
+    ax[3].set_yticks(range(len(codes)), mnames)
+    ax[3].set_ylim(-0.5, len(codes) - 0.5)
+    ax[3].set_ylabel("fault mode")
+    ax[3].set_xlabel("time (s)")
+    ax[3].set_xlim(float(t[0]), float(t[-1]))
+    legend(ax[3], outside=True)
+    return fig
+
+
+def run_figure(arrays: Mapping[str, Any], title: str, path: str | Path,
+               sensor: int = 0) -> list[Path]:
+    """Write :func:`timeseries_fig` of a run's arrays to ``path`` (PNG); returns the files."""
+    return save(timeseries_fig(arrays, title, sensor), path, ("png",))
+
+
+@styled
+def frf_modes_fig(f: np.ndarray, H: Mapping[str, np.ndarray], title: str,
+                  band_hz: Sequence[float] | None = None,
+                  natural_hz: Sequence[float] = (),
+                  ylabel: str = "|d -> y1| (dB re 1 V/V)"):
+    """Closed-loop frequency responses, one line per fault mode (Figures 2-2, 3-3, 5-11).
+
+    ``H`` maps mode names (``open loop``, ``none``, ``u1``, ...) to responses on ``f`` (Hz);
+    the legend reads "open loop", "no fault", "u1 failed", ...
+    """
+    f = np.asarray(f, float)
+    fig, ax = figure(figsize=(8.0, 4.2))
+    for k, v in H.items():
+        ol = k in ("open loop", "open_loop")
+        ax.plot(f, frf_db(v), lw=1.4 if ol else 1.0, color="0.4" if ol else None,
+                ls="--" if ol else "-", label=mode_label(k))
+    frf_axes(ax, ylabel)
+    ax.set_xlim(float(f[0]), float(f[-1]))
+    if band_hz is not None:
+        mark_band(ax, float(band_hz[0]), min(float(band_hz[1]), float(f[-1])),
+                  label=f"disturbance band {band_hz[0]:g}-{band_hz[1]:g} Hz")
+    mark_natural_frequencies(ax, natural_hz, float(f[-1]))
+    ax.set_title(title, pad=18)
+    legend(ax, outside=True)
+    return fig
+
+
+def frf_modes_figure(f, H, title: str, path: str | Path, band_hz=None,
+                     natural_hz: Sequence[float] = ()) -> list[Path]:
+    """Write :func:`frf_modes_fig` to ``path`` (PNG); returns the files."""
+    return save(frf_modes_fig(f, H, title, band_hz, natural_hz), path, ("png",))
+
+
+@styled
+def parametric_frf_fig(f: np.ndarray, curves: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                       title: str, band_hz: Sequence[float] | None = None,
+                       natural_hz: Sequence[float] = ()):
+    """Figure 6-2: for each system case, open loop (dashed) and with its own controller.
+
+    ``curves`` maps a case name (``nominal``, ``added_mass``) to ``(H_open, H_closed)``.
+    """
+    f = np.asarray(f, float)
+    fig, ax = figure(figsize=(8.0, 4.2))
+    for i, (case, (Ho, Hc)) in enumerate(curves.items()):
+        nm = mode_label(case)
+        ax.plot(f, frf_db(Ho), ls="--", color=f"C{i}", lw=1.0, label=f"{nm}, open loop")
+        ax.plot(f, frf_db(Hc), color=f"C{i}", lw=1.3, label=f"{nm}, its controller")
+    frf_axes(ax, "|d -> y1| (dB re 1 V/V)")
+    ax.set_xlim(float(f[0]), float(f[-1]))
+    if band_hz is not None:
+        mark_band(ax, float(band_hz[0]), min(float(band_hz[1]), float(f[-1])),
+                  label=f"disturbance band {band_hz[0]:g}-{band_hz[1]:g} Hz")
+    mark_natural_frequencies(ax, natural_hz, float(f[-1]), label="natural frequencies "
+                             "(nominal)")
+    ax.set_title(title, pad=18)
+    legend(ax, outside=True)
+    return fig
+
+
+def parametric_frf_figure(f, curves, title: str, path: str | Path, band_hz=None,
+                          natural_hz: Sequence[float] = ()) -> list[Path]:
+    """Write :func:`parametric_frf_fig` to ``path`` (PNG); returns the files."""
+    return save(parametric_frf_fig(f, curves, title, band_hz, natural_hz), path, ("png",))

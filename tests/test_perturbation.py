@@ -1,0 +1,246 @@
+"""Perturbation tests: the designs on "another machine" (issue 12 item 3).
+
+A different CPU / BLAS gives different rounding; these tests emulate it by repeating each
+design on (a) a random orthogonal similarity transform of the plant and (b) the plant with
+every entry perturbed by 1e-12 relative, and assert that
+
+* the defining property still holds on the perturbed plant (invariance ``(A - L C) F = F
+  Delta``, Riccati residual, closed-loop stability, ``W S = Z``, exact ARX recovery), and
+* the coordinate-free results agree with the unperturbed design to a stated tolerance:
+  eigenvalues fixed by the problem, transfer functions at a few frequencies, static gains
+  (outputs are unchanged by a state transform), fitted ARX coefficients.
+
+Orthogonal transforms are applied to the exactly balanced model (power-of-two diagonal
+similarity, :func:`ftavc.lti.balance`): an orthogonal mix of the raw ``[q, qdot]`` Ritz
+coordinates (entries 1..1e8) is a different, badly conditioned problem, not the same problem
+rounded differently.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+
+from ftavc.controllers import output_feedback, state_weight
+from ftavc.controllers.h2 import closed_loop_lft, generalized_plant, h2_design, h2_norm
+from ftavc.fdi import design_beard_jones, design_parity
+from ftavc.lti import balance, care_residual, dare_residual, scale_state
+from ftavc.models import discretize, modal_reduction, preset
+from ftavc.sysid import ArxModel, fit_arx, simulate
+
+DT = 2e-4
+EPS = 1e-12
+
+
+# ---------------------------------------------------------------- perturbations
+def _ss_like(sys, A, B, C, D):
+    kw = {"inputs": list(sys.input_labels), "outputs": list(sys.output_labels)}
+    return control.ss(A, B, C, D, sys.dt, **kw) if sys.isdtime() else control.ss(A, B, C, D, **kw)
+
+
+def _orthogonal(sys, seed: int):
+    """Random orthogonal similarity of the exactly balanced model."""
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    t = balance(A, B, C)
+    As, Bs, Cs = scale_state(t, A, B, C)
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal(A.shape))
+    return _ss_like(sys, Q.T @ As @ Q, Q.T @ Bs, Cs @ Q, D), t, Q
+
+
+def _perturbed(sys, seed: int, eps: float = EPS):
+    """Every nonzero entry multiplied by ``1 + eps * N(0, 1)``."""
+    rng = np.random.default_rng(seed)
+    mats = [np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D)]
+    return _ss_like(sys, *[m * (1 + eps * rng.standard_normal(m.shape)) for m in mats])
+
+
+def _points(sys, hz=(3.0, 17.0, 60.0, 240.0)):
+    w = 2 * np.pi * np.asarray(hz)
+    return np.exp(1j * w * sys.dt) if sys.isdtime() else 1j * w
+
+
+def _tf(sys, x):
+    A, B, C, D = (np.asarray(m, complex) for m in (sys.A, sys.B, sys.C, sys.D))
+    if A.shape[0] == 0:
+        return D
+    return C @ np.linalg.solve(x * np.eye(A.shape[0]) - A, B) + D
+
+
+def _rel(a, b) -> float:
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / max(np.linalg.norm(b), 1e-300))
+
+
+# ---------------------------------------------------------------- Beard-Jones
+def _fault_to_monitor(bj, x):
+    """Plant (design model, fault inputs) in series with the monitor, known inputs zero:
+    coordinate free (eq. 3-17: fault i drives only monitor output i)."""
+    dm, mon = bj.design_model, bj.monitor
+    fcols = [j for j, lab in enumerate(dm.input_labels) if lab.startswith("fault_")]
+    ycols = [mon.input_labels.index(lab) for lab in dm.output_labels]
+    A, F, C = np.asarray(dm.A), np.asarray(dm.B)[:, fcols], np.asarray(dm.C)
+    G, Ly = np.asarray(mon.A), np.asarray(mon.B)[:, ycols]
+    Cm, Dy = np.asarray(mon.C), np.asarray(mon.D)[:, ycols]
+    n, m = A.shape[0], G.shape[0]
+    Ab = np.block([[A, np.zeros((n, m))], [Ly @ C, G]])
+    Bb = np.vstack([F, np.zeros((m, F.shape[1]))])
+    Cb = np.hstack([Dy @ C, Cm])
+    return _tf(control.ss(Ab, Bb, Cb, np.zeros((Cb.shape[0], F.shape[1]))), x)
+
+
+def _invariance(bj) -> float:
+    """``|(A - L C) F - F Delta| / |F|`` recomputed from the design model and the gain."""
+    A, C = np.asarray(bj.design_model.A), np.asarray(bj.design_model.C)
+    F = bj.fault_directions
+    G = A - bj.gain @ C
+    return float(np.linalg.norm(G @ F - F @ np.diag(bj.detection_eigenvalues)) / np.linalg.norm(F))
+
+
+def _bj_plants():
+    b20 = preset("m1", n_modes=20).statespace()
+    strain = modal_reduction(preset("m1", n_modes=30, sensing="strain"), 18, "residualize")
+    return {"m1-20-ct": b20, "m1-20-dt": discretize(b20, DT), "strain36-dt": discretize(
+        strain, DT)}
+
+
+@pytest.fixture(scope="module")
+def bj_plants():
+    return _bj_plants()
+
+
+@pytest.mark.parametrize("case", ["m1-20-ct", "m1-20-dt", "strain36-dt"])
+def test_beard_jones_under_perturbation(case, bj_plants):
+    sys = bj_plants[case]
+    ref = design_beard_jones(sys, [0, 1])
+    pts = _points(sys)
+    T_ref = np.stack([_fault_to_monitor(ref, x) for x in pts])
+    if case.startswith("strain"):
+        assert ref.info["augmented_faults"] == ["u1", "u2"]  # feed-through: eq. 3-14..3-16
+    for other, label in ((_orthogonal(sys, 1)[0], "orthogonal"), (_perturbed(sys, 2), "1e-12")):
+        bj = design_beard_jones(other, [0, 1])
+        assert _invariance(bj) < 1e-9, (label, _invariance(bj))
+        rinfo = bj.info["riccati"]
+        assert rinfo["residual"] < 1e-8 and rinfo["closed_loop_margin"] > 0, label
+        mov = bj.movable_eigenvalues
+        assert np.all(np.abs(mov) < 1 if sys.isdtime() else mov.real < 0), label
+        # the same decisions: fixed eigenvalues (invariant zeros), their classification,
+        # the detection eigenvalues, and the isolating fault -> monitor map
+        assert bj.fixed_classification == ref.fixed_classification, label
+        assert bj.info["n_movable"] == ref.info["n_movable"], label
+        np.testing.assert_allclose(np.sort_complex(bj.fixed_eigenvalues),
+                                   np.sort_complex(ref.fixed_eigenvalues), rtol=1e-6, atol=1e-6)
+        np.testing.assert_array_equal(bj.detection_eigenvalues, ref.detection_eigenvalues)
+        T = np.stack([_fault_to_monitor(bj, x) for x in pts])
+        assert _rel(T, T_ref) < 1e-6, (label, _rel(T, T_ref))
+        offdiag = np.abs(T[:, 0, 1]).max() + np.abs(T[:, 1, 0]).max()
+        assert offdiag < 1e-6 * np.abs(T_ref).max(), (label, offdiag)
+
+
+# ---------------------------------------------------------------- SOF
+@pytest.mark.parametrize("discrete", [False, True])
+def test_sof_gain_invariant_under_state_transform(discrete):
+    sys = preset("m1", n_modes=3).statespace()
+    sys = discretize(sys, 1e-3) if discrete else sys
+    plant = sys[:, ["u1", "u2", "u3"]]
+    Q = state_weight(plant, 1.0)
+    ref = output_feedback(plant, Q, 1.0)
+    assert ref.converged
+    other, t, U = _orthogonal(plant, 3)
+    # same cost in the new coordinates: Q' = (T U)^T Q (T U), X0' = (T U)^-1 (T U)^-T
+    TU = t[:, None] * U
+    Qo = TU.T @ Q @ TU
+    Ti = np.linalg.inv(TU)
+    res_o = output_feedback(other, Qo, 1.0, X0=Ti @ Ti.T)
+    pert = output_feedback(_perturbed(plant, 4), Q, 1.0)
+    for res, label, tol in ((res_o, "orthogonal", 1e-5), (pert, "1e-12", 1e-6)):
+        assert res.converged, label
+        assert _rel(res.gain, ref.gain) < tol, (label, _rel(res.gain, ref.gain))
+        assert abs(res.cost - ref.cost) <= tol * abs(ref.cost), label
+    # closed-loop stability of the transformed design on its own plant
+    Acl = np.asarray(other.A) - np.asarray(other.B) @ res_o.gain @ np.asarray(other.C)
+    ev = np.linalg.eigvals(Acl)
+    assert np.all(np.abs(ev) < 1) if discrete else np.all(ev.real < 0)
+
+
+# ---------------------------------------------------------------- H2
+@pytest.mark.parametrize("discrete", [False, True])
+def test_h2_controller_invariant(discrete):
+    sys = preset("m1", n_modes=3).statespace()
+    sys = discretize(sys, 1e-3) if discrete else sys
+    P, nm, nc = generalized_plant(sys, noise=1e-2)
+    K, rec = h2_design(P, nm, nc, method="riccati" if not discrete else "auto")
+    pts = _points(sys)
+    K_ref = np.stack([_tf(K, x) for x in pts])
+    for other, label in ((_orthogonal(P, 5)[0], "orthogonal"), (_perturbed(P, 6), "1e-12")):
+        Ko, r = h2_design(other, nm, nc, method="riccati" if not discrete else "auto")
+        resid = dare_residual if discrete else care_residual
+        assert r["riccati_residual"]["X"] < 1e-9 and r["riccati_residual"]["Y"] < 1e-9, label
+        assert r["stability"]["stable"], label
+        assert abs(r["norm"] - rec["norm"]) <= 1e-7 * rec["norm"], label
+        assert abs(r["optimal_norm"] - r["norm"]) <= 1e-6 * r["norm"], label
+        Kx = np.stack([_tf(Ko, x) for x in pts])
+        assert _rel(Kx, K_ref) < 1e-6, (label, _rel(Kx, K_ref))
+        cl = closed_loop_lft(other, Ko, nm, nc)
+        assert abs(h2_norm(cl) - rec["norm"]) <= 1e-7 * rec["norm"], label
+        assert resid is not None
+
+
+# ---------------------------------------------------------------- parity
+@pytest.mark.parametrize("discrete", [False, True])
+def test_parity_generator_invariant(discrete):
+    sys = preset("m1", n_modes=3).statespace()
+    sys = discretize(sys, 1e-3) if discrete else sys
+    ref = design_parity(sys, [0, 1])
+    pts = _points(sys)
+    W_ref = np.stack([_tf(ref.generator, x) for x in pts])
+    iu = [list(sys.input_labels).index(f"u{i + 1}") for i in range(3)]
+    for other, label in ((_orthogonal(sys, 7)[0], "orthogonal"), (_perturbed(sys, 8), "1e-12")):
+        g = design_parity(other, [0, 1])
+        assert g.decoupled == ref.decoupled and g.fault_names == ref.fault_names, label
+        assert np.asarray(g.marginal_poles).size == np.asarray(ref.marginal_poles).size, label
+        W = np.stack([_tf(g.generator, x) for x in pts])
+        assert _rel(W, W_ref) < 1e-6, (label, _rel(W, W_ref))
+        # defining property on the perturbed plant: W S = [Z, 0] (monitored u1, u2 -> Z;
+        # the decoupled u3 -> 0)
+        Su = other[:, [other.input_labels[i] for i in iu]]
+        for x, Wx in zip(pts, W):
+            WS = Wx @ _tf(Su, x)
+            Zx = _tf(g.target, x)
+            assert np.linalg.norm(WS[:, :2] - Zx) <= 1e-6 * np.linalg.norm(Zx), label
+            assert np.linalg.norm(WS[:, 2]) <= 1e-6 * np.linalg.norm(Zx), label
+
+
+# ---------------------------------------------------------------- identification
+def _known_arx(seed=3, ny=2, nu=3, n=3):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, ny, ny)) * 0.5
+    B = rng.standard_normal((n + 1, ny, nu))
+    while True:
+        m = ArxModel(A, B, 1e-3)
+        if np.abs(np.linalg.eigvals(np.asarray(m.statespace().A))).max() < 0.9:
+            return m
+        A = A * np.array([0.8 ** (i + 1) for i in range(n)])[:, None, None]
+
+
+@pytest.mark.parametrize("solver", ["refined", "qr"])
+def test_arx_fit_under_data_perturbation(solver):
+    m = _known_arx()
+    ss = m.statespace()
+    rng = np.random.default_rng(1)
+    exps = []
+    for _ in range(2):
+        u = rng.standard_normal((1500, m.nu))
+        exps.append((u, simulate(ss, u)))
+    ref = fit_arx(exps, 3, solver=solver).model
+    prng = np.random.default_rng(9)
+    pert = [(u * (1 + EPS * prng.standard_normal(u.shape)),
+             y * (1 + EPS * prng.standard_normal(y.shape))) for u, y in exps]
+    fit = fit_arx(pert, 3, solver=solver).model
+    # exact recovery still holds, and the two fits agree to 1e-8 (measured 3e-9: the
+    # least-squares condition number times the 1e-12 data perturbation)
+    assert np.abs(fit.A - m.A).max() < 1e-8 and np.abs(fit.B - m.B).max() < 1e-8
+    assert np.abs(fit.A - ref.A).max() < 1e-8 and np.abs(fit.B - ref.B).max() < 1e-8
+    pts = np.exp(1j * 2 * np.pi * np.array([10.0, 50.0, 200.0]) * 1e-3)
+    G_ref = np.stack([_tf(ref.statespace(), x) for x in pts])
+    G = np.stack([_tf(fit.statespace(), x) for x in pts])
+    assert _rel(G, G_ref) < 1e-8
