@@ -80,7 +80,6 @@ def main() -> None:
          dare_residual(A, B, Q, R, Z, Xs) if err is None else np.nan, err)
     sysd = discretize(preset("m1", n_modes=40).statespace()[:, ["u1", "u2", "u3"]], 2e-4)
     A2, B2 = np.asarray(sysd.A), np.asarray(sysd.B)
-    t = 2.0 ** np.round(np.log2(np.abs(np.diag(A2)) + 1.0))
     n2 = A2.shape[0]
     Q2, R2 = np.eye(n2), np.eye(3)
     t1, (X, info), _ = _time(lambda: solve_dare(A2, B2, Q2, R2))
@@ -92,7 +91,6 @@ def main() -> None:
     t2, Xs, err = _time(lambda: sla.solve_discrete_lyapunov(A2, BB))
     _row("Stein (Gramian) 40-mode, 5 kHz", n2, t1, lyapunov_residual(A2, BB, Xl, True), t2,
          lyapunov_residual(A2, BB, Xs, True) if err is None else np.nan, err)
-    del t
 
 
 if __name__ == "__main__":

@@ -1,6 +1,16 @@
-"""Identification speed: 6 inputs x 6 outputs, 1e6 samples, 36-state model.
+"""Identification speed: 6 inputs x 6 outputs, 1e6 samples, 36-state model; and 7 x 6 at 5 kHz.
 
-Run: ``python benchmarks/sysid_speed.py [--samples 1000000] [--arx-order 12]``.
+Run: ``python benchmarks/sysid_speed.py [--samples 1000000] [--arx-order 12]``;
+``--only-5k`` runs just the simultaneous-excitation case below.
+
+**5 kHz, simultaneous excitation** (issue 19): the virtual laboratory with all seven
+inputs (``d, u1..u6``) excited at once by independent band-limited noise, six outputs,
+5 kHz, 1e5 and 1e6 samples. Timed: the whole default ``identify(ds, order=36)``
+(figures excluded: decimation to 2.5 kHz, ARX 12/16/20, reduction, MIMO-H1 low-band
+mode search, modes added, refit, mapping back to 5 kHz, feed-through decision), wall
+and process CPU time (the CPU time is what an unloaded machine would take, the machine
+being shared), against the obvious alternative measured in the same run: the same
+chain at the recording's rate (``decimate=1``), with its fit.
 
 Data: the virtual laboratory with the six actuators excited in turn (``u1..u6``,
 1e6 samples in all at 2.5 kHz, 1 % sensor noise). Timed:
@@ -33,7 +43,7 @@ import time
 
 import numpy as np
 
-from ftavc.sysid import arx_regressor, fit_arx, identify, refine_io, run_experiment
+from ftavc.sysid import LabSetup, arx_regressor, fit_arx, identify, refine_io, run_experiment
 
 
 def loop_regressor(u, y, n):
@@ -47,15 +57,50 @@ def loop_regressor(u, y, n):
     return np.array(rows)
 
 
+def _timed(fn):
+    t, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - t, time.process_time() - c
+
+
+def simultaneous_5k(samples: int) -> float:
+    """The 7-input, 6-output, 5 kHz, all-inputs-at-once case; returns the identify wall time."""
+    setup = LabSetup(rate_hz=5000.0)
+    ds, t_lab, _ = _timed(lambda: run_experiment(seed=0, duration=samples / 5000.0,
+                                                  setup=setup, simultaneous=True))
+    res, wall, cpu = _timed(lambda: identify(ds, order=36))
+    fit = float(np.median(res.validation["fit"]))
+    line = (f"5 kHz simultaneous, {ds.n_inputs} in x {ds.n_outputs} out, {ds.n_samples:.0e} "
+            f"samples (lab {t_lab:.1f} s): identify {wall:.2f} s wall, {cpu:.2f} s CPU; "
+            f"median held-out fit {fit:.1f} %, ||D|| {res.info['D_norm']:.3g} "
+            f"(kept: {res.info['feedthrough']['kept']})")
+    print(line)
+    alt, wall1, cpu1 = _timed(lambda: identify(ds, order=36, decimate=1))
+    print(f"  alternative, no decimation (ARX at 5 kHz): {wall1:.2f} s wall, {cpu1:.2f} s CPU "
+          f"(x{cpu1 / cpu:.2f} of the default), median fit "
+          f"{np.median(alt.validation['fit']):.1f} %, ||D|| {alt.info['D_norm']:.3g}")
+    return wall
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--arx-order", type=int, default=12)
     ap.add_argument("--skip-qr", action="store_true")
+    ap.add_argument("--only-5k", action="store_true")
     args = ap.parse_args()
     n = args.arx_order
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}, "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    # warm the numba kernels (compiled or loaded from the cache once per process)
+    identify(run_experiment(seed=1, duration=1.0, simultaneous=True), order=36,
+             arx_orders=(6,))
+    walls = {k: simultaneous_5k(k) for k in (100_000, 1_000_000)}
+    print(f"target <= 10 s at 1e6 (5 kHz simultaneous): {walls[1_000_000]:.1f} s wall -> "
+          f"{'met' if walls[1_000_000] <= 10 else 'NOT met'} at load "
+          f"{os.getloadavg()[0]:.1f} (compare the CPU time above on a shared machine)")
+    if args.only_5k:
+        return
     inputs = [f"u{i}" for i in range(1, 7)]
     t = time.perf_counter()
     full = run_experiment(seed=0, duration=args.samples / 6 / 2500.0, inputs=inputs)

@@ -29,4 +29,5 @@ def test_model_table_and_figure(tmp_path, capsys):
 
 def test_model_bad_modes_is_a_clear_error(capsys):
     assert main(["model", "--modes", "0"]) == 2
-    assert "n_modes must be at least 1" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--modes = 0" in err and "between 1 and" in err

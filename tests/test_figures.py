@@ -127,7 +127,7 @@ def test_beam_frf_figure_log_axis_and_labelled_modes(tmp_path):
     from ftavc.models import preset
 
     beam = preset("m1", n_modes=3)
-    fig = plotting.beam_frf_fig(beam, fmax=200.0)
+    fig = sf.beam_frf_fig(beam, fmax=200.0)
     ax = fig.axes[0]
     assert ax.get_xscale() == "log" and ax.get_xlabel() == "frequency (Hz)"
     assert "dB" in ax.get_ylabel()
@@ -139,7 +139,7 @@ def test_beam_frf_figure_log_axis_and_labelled_modes(tmp_path):
     # the grid resolves the low-frequency flank: many points below the first mode
     x = ax.lines[0].get_xdata()
     assert np.count_nonzero(x < fn[0]) > 300
-    files = plotting.beam_frf_figure(beam, tmp_path, fmax=200.0)
+    files = sf.beam_frf_figure(beam, tmp_path, fmax=200.0)
     assert [p.suffix for p in files] == [".png", ".svg"] and all(p.exists() for p in files)
 
 

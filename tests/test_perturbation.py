@@ -25,7 +25,9 @@ import pytest
 from ftavc.controllers import output_feedback, state_weight
 from ftavc.controllers.h2 import closed_loop_lft, generalized_plant, h2_design, h2_norm
 from ftavc.fdi import design_beard_jones, design_parity
-from ftavc.lti import balance, care_residual, dare_residual, scale_state
+from ftavc.exceptions import DesignError
+from ftavc.fdi._linalg import gap_rank
+from ftavc.lti import balance, scale_state
 from ftavc.models import discretize, modal_reduction, preset
 from ftavc.sysid import ArxModel, fit_arx, simulate
 
@@ -173,7 +175,6 @@ def test_h2_controller_invariant(discrete):
     K_ref = np.stack([_tf(K, x) for x in pts])
     for other, label in ((_orthogonal(P, 5)[0], "orthogonal"), (_perturbed(P, 6), "1e-12")):
         Ko, r = h2_design(other, nm, nc, method="riccati" if not discrete else "auto")
-        resid = dare_residual if discrete else care_residual
         assert r["riccati_residual"]["X"] < 1e-9 and r["riccati_residual"]["Y"] < 1e-9, label
         assert r["stability"]["stable"], label
         assert abs(r["norm"] - rec["norm"]) <= 1e-7 * rec["norm"], label
@@ -182,7 +183,6 @@ def test_h2_controller_invariant(discrete):
         assert _rel(Kx, K_ref) < 1e-6, (label, _rel(Kx, K_ref))
         cl = closed_loop_lft(other, Ko, nm, nc)
         assert abs(h2_norm(cl) - rec["norm"]) <= 1e-7 * rec["norm"], label
-        assert resid is not None
 
 
 # ---------------------------------------------------------------- parity
@@ -244,3 +244,37 @@ def test_arx_fit_under_data_perturbation(solver):
     G_ref = np.stack([_tf(ref.statespace(), x) for x in pts])
     G = np.stack([_tf(fit.statespace(), x) for x in pts])
     assert _rel(G, G_ref) < 1e-8
+
+
+# ---------------------------------------------------------------- sabotage: the checks can fail
+def test_checks_fail_when_sabotaged(bj_plants):
+    """The invariance / transfer checks above detect a wrong gain, and the rank guard refuses a
+    singular value sitting next to its tolerance instead of deciding on rounding."""
+    sys = bj_plants["m1-20-ct"]
+    bj = design_beard_jones(sys, [0, 1])
+    good = _invariance(bj)
+    bj.gain[:, 0] *= 1 + 1e-6  # a 1e-6 relative gain error
+    assert _invariance(bj) > 1e3 * max(good, 1e-15)
+    # the rank guard: clear gaps decide, a value within x100 of the tolerance refuses
+    assert gap_rank([1.0, 0.3, 1e-17], 1e-9, "M") == 2
+    assert gap_rank([1.0, 2e-7], 1e-9, "M") == 2
+    with pytest.raises(DesignError, match=r"rank of M is not clear.*1, 3e-09"):
+        gap_rank([1.0, 3e-9], 1e-9, "M")
+
+
+def test_detection_order_guard_refuses_ambiguous_cb():
+    """|C b| / (|C| |b|) = 1e-12 (at the detection-order tolerance): refused, not rounded."""
+    from ftavc.fdi import analyze_detectability
+
+    A = np.array([[0.0, 1.0], [-4.0, -0.4]])
+    C = np.array([[1e-12, 1.0], [1.0, 0.0]])
+    B = np.array([[0.0, 1.0], [1.0, 0.0]])
+    sys = control.ss(A, B, C, np.zeros((2, 2)), inputs=["u1", "u2"], outputs=["y1", "y2"])
+    rep = analyze_detectability(sys, [0, 1])  # clear case: C b = O(1)
+    assert rep.detection_orders == [1, 1]
+    # b1 = e2 (the velocity), C sees it only through 1.4e-12: inside the guard band
+    Bb = np.array([[0.0, 0.0], [1.0, 1.0]])
+    Cb = np.array([[1.0, 1.4e-12], [0.0, 0.0]])
+    amb = control.ss(A, Bb, Cb, np.zeros((2, 2)), inputs=["u1", "u2"], outputs=["y1", "y2"])
+    with pytest.raises(DesignError, match="detection order.*not clear"):
+        analyze_detectability(amb, [0])

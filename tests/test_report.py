@@ -250,6 +250,8 @@ def test_fmt_value_rules():
     assert unit_of("main.max_detection_delay") == "s"
     assert unit_of("thresholds") == "fault units"
     assert unit_of("nominal_residual_peak_ratio") is None
+    rows = fmt_value([{"true_hz": 6.5, "error_pct": 1.25}, {"true_hz": 26.1, "error_pct": 0.5}])
+    assert rows.startswith("<table>") and "true hz (Hz)" in rows and "error pct (%)" in rows
 
 
 @pytest.mark.skipif(not CHROMIUM.exists() or shutil.which("chromium") is None,

@@ -266,3 +266,29 @@ def test_plant_noise_inputs_are_driven_like_engine_sensor_noise():
     r = simulate(Pa, lib, plain_bj(discretize(P, dt), lam=0.9), duration=0.2, dt=dt,
                  disturbance=Disturbance(rms=1.0), sensor_noise=SensorNoise(1.0), delay=True)
     assert r.meta["sampled"] and r.bounded and r.max_rho < 1
+
+
+def test_fault_events_fill_the_timeline_themselves():
+    """The engine has no per-class code: an event type defined outside the package,
+    which writes its effect into the timeline, behaves like the built-in one."""
+    from dataclasses import dataclass
+
+    from ftavc.simulation.faults import GainLoss as _GL
+
+    @dataclass(frozen=True)
+    class HalfGain(_GL):
+        def apply(self, timeline, k0, k1):
+            timeline.gains[k0:k1, self.actuator] *= 0.5
+
+    P = beam(3)
+    F = plain_bj(P)
+    kw = dict(duration=0.2, dt=DT, disturbance=Disturbance(rms=1.0), seed=2)
+    a = simulate(P, velocity_library(3, G), F, faults=[GainLoss(actuator=1, gain=0.5,
+                                                                start=0.05)], **kw)
+    b = simulate(P, velocity_library(3, G), F, faults=[HalfGain(actuator=1, gain=0.9,
+                                                                start=0.05)], **kw)
+    assert np.array_equal(a.y, b.y) and np.array_equal(a.fault_active, b.fault_active)
+    with pytest.raises(ScenarioError, match="unknown fault event"):
+        simulate(P, velocity_library(3, G), F, faults=[object()], **kw)
+    with pytest.raises(ScenarioError, match="bias must be finite"):
+        SensorBias(sensor=0, bias=np.inf)

@@ -210,6 +210,9 @@ class _Kind:
 
 def test_runner_writes_every_file_and_checks_claim(tmp_path, monkeypatch):
     monkeypatch.setattr(runner_mod, "_kind_module", lambda kind: _Kind)
+    from ftavc.studies import schema  # the fabricated kind registers its metric names
+
+    monkeypatch.setattr(schema, "KNOWN_METRICS", schema.KNOWN_METRICS | {"study_metric"})
     text = BASE + """
 [[variant]]
 name = "one"
@@ -236,7 +239,7 @@ checks = [
     assert s["claim"]["passed"] is False and not res.passed
     html = (tmp_path / "report.html").read_text()
     assert "Claim: FAIL" in html and "data:image/png;base64," in html
-    assert "a false alarm at 0.5 s" in html and "quick_duration" in html
+    assert "a false alarm at 0.5 s." in html.lower() and "quick_duration" in html
     ts = load_timeseries(tmp_path / "timeseries.npz")
     assert ts["residual"].shape == (ts["t"].size, 2) and ts["mode_names"][3] == "u1+u2"
     # same seed -> same arrays bit for bit; another seed -> different noise

@@ -143,11 +143,12 @@ def test_m1_parity_vs_bj_sabotage(tmp_path):
     sc = _reduced("m1-parity-vs-bj", ["bj-sequence", "parity-strain-sequence",
                                       "bj-mismatch-m1", "parity-mismatch-m1"])
 
-    def wrong_model(st):  # filters designed on a 2-mode model of the 3-mode beam
-        st["fdi"]["design_modes"] = 2
+    def slow_filters(st):  # BJ detection eigenvalues and the parity target 1000x slower
+        st["fdi"]["eigenvalues"] = [-0.5, -0.6]
+        st["fdi"]["time_constant"] = 20.0
 
     _assert_sabotage(sc, {"no-faults": no_faults, "moved": move_fault,
-                          "wrong-model": wrong_model}, tmp_path)
+                          "slow-filters": slow_filters}, tmp_path)
 
 
 @pytest.mark.slow
@@ -174,8 +175,8 @@ def test_m5_parametric_sabotage(tmp_path):
 def test_m2_feedthrough_sabotage(tmp_path):
     sc = _reduced("m2-feedthrough")
 
-    def slow_filter(st):
-        st["fdi"]["eigenvalues"] = [-0.5, -0.6]
+    def slow_filter(st):  # the identified model is discrete: eigenvalues next to z = 1
+        st["fdi"]["eigenvalues"] = [0.9999, 0.9998]
 
     _assert_sabotage(sc, {"no-faults": no_faults, "moved": move_fault,
                           "slow-filter": slow_filter}, tmp_path, baseline=False)

@@ -12,9 +12,10 @@ module (and ``ftavc.cli``) stays light.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +36,7 @@ __all__ = [
     "check_statespace",
     "format_bytes",
     "is_discrete",
+    "sample_time",
 ]
 
 
@@ -95,11 +97,49 @@ def check_positive(value: float | Sequence[float], name: str, *, allow_zero: boo
         raise ModelError(f"{name} must be positive, got {value!r}")
 
 
-def is_discrete(sys: control.StateSpace) -> bool:
-    """True for a discrete-time system (:func:`ftavc.lti.is_discrete`; ``dt=True`` refused)."""
-    from .lti import is_discrete as _is_discrete
+# sample time: implemented here (foundation layer), public home ftavc.lti
+_DT_TRUE = "dt=True (unspecified sample time) is not accepted; give the sample time in seconds"
 
-    return _is_discrete(sys)
+
+def sample_time(sys: Any) -> float | None:
+    """Sample time in seconds of ``sys`` (or of a bare ``dt`` value); ``None`` if continuous.
+
+    Parameters
+    ----------
+    sys : StateSpace, TransferFunction, or the ``dt`` value itself (``0``, ``None``, ``False``,
+        a positive number)
+
+    Returns
+    -------
+    float or None
+        ``None`` for continuous time (``dt`` of ``0``, ``None`` or ``False``), else ``float(dt)``.
+
+    Raises
+    ------
+    ModelError
+        For ``dt=True`` (discrete with unspecified sample time), a negative, NaN or infinite
+        ``dt``, or a ``dt`` that is not a number.
+    """
+    dt = getattr(sys, "dt", sys)
+    if dt is None or dt is False:
+        return None
+    if dt is True:
+        raise ModelError(_DT_TRUE)
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        raise ModelError(f"dt must be a number of seconds, 0 or None, got {dt!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise ModelError(f"dt must be finite and >= 0 (0 = continuous), got {dt!r}")
+    return None if value == 0 else value
+
+
+def is_discrete(sys: Any) -> bool:
+    """True for a discrete-time ``sys`` with a sample time (see :func:`sample_time`).
+
+    Raises :class:`~ftavc.exceptions.ModelError` for ``dt=True``.
+    """
+    return sample_time(sys) is not None
 
 
 def check_statespace(sys: object, name: str = "sys") -> control.StateSpace:

@@ -27,7 +27,7 @@ from matplotlib import transforms  # noqa: E402
 
 __all__ = ["STYLE", "style", "styled", "figure", "save", "frf_db", "freq_grid", "frf_axes",
            "mark_band", "mark_natural_frequencies", "mode_label", "legend",
-           "natural_frequencies_of", "beam_frf_figure", "RESIDUAL_UNIT"]
+           "natural_frequencies_of", "RESIDUAL_UNIT"]
 
 #: Unit of a continuous residual and its thresholds: the residual of a detection filter
 #: is an estimate of the fault signal, so it is measured in units of the fault input.
@@ -212,37 +212,3 @@ def natural_frequencies_of(sys, max_damping: float = 0.3) -> list[float]:
     zeta = -p.real / np.maximum(wn, 1e-300)
     keep = (zeta < max_damping) & (wn > 0)
     return sorted(float(w / (2 * np.pi)) for w in wn[keep])
-
-
-@styled
-def beam_frf_figure(beam, out: str | Path, fmax: float = 2000.0,
-                    stem: str = "frf_disturbance", fmin: float = 1.0,
-                    formats: Sequence[str] = ("png", "svg")) -> list[Path]:
-    """Disturbance -> every sensor magnitude (dB) of a piezo ``beam`` (``ftavc model --out``).
-
-    Log frequency axis on a log-spaced grid, natural frequencies marked and labelled.
-    Returns the written files.
-    """
-    fig = beam_frf_fig(beam, fmax=fmax, fmin=fmin)
-    return save(fig, Path(out) / stem, formats)
-
-
-@styled
-def beam_frf_fig(beam, fmax: float = 2000.0, fmin: float = 1.0):
-    """The figure of :func:`beam_frf_figure`, not saved (for tests and notebooks)."""
-    from .models import frequency_response, input_indices
-
-    sys = beam.statespace()
-    f = freq_grid(fmin, fmax, 3000)
-    d = input_indices(sys, "d")
-    H = frequency_response(sys, f, inputs=d[:1])
-    fig, ax = figure(figsize=(7.5, 4))
-    for k in range(sys.noutputs):
-        ax.plot(f, frf_db(H[:, k, 0]), lw=1, label=f"d -> {sys.output_labels[k]}")
-    frf_axes(ax, "|H| (dB re 1 V/V)")
-    ax.set_xlim(fmin, fmax)
-    mark_natural_frequencies(ax, beam.natural_frequencies_hz, fmax)
-    ax.set_title(f"{beam.n_modes}-mode piezo beam: disturbance -> sensors "
-                 f"({beam.sensing.replace('_', '-')} sensing)", pad=18)
-    legend(ax, outside=True)
-    return fig

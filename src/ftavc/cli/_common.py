@@ -22,6 +22,7 @@ __all__ = [
     "check_number",
     "progress_enabled",
     "report_written",
+    "tty_progress",
     "staged_output",
     "atomic_file",
     "check_output_dir",
@@ -64,6 +65,11 @@ def check_int_range(value: int, option: str, low: int, high: int, why: str = "")
 def progress_enabled(args: argparse.Namespace) -> bool:
     """False with ``--no-progress``; the bars themselves decide terminal vs. log lines."""
     return not getattr(args, "no_progress", False)
+
+
+def tty_progress(args: argparse.Namespace) -> bool:
+    """Progress for code that draws ``tqdm`` bars itself: only when stderr is a terminal."""
+    return progress_enabled(args) and sys.stderr.isatty()
 
 
 def report_written(paths: Iterable[str | Path], quiet: bool = False) -> None:

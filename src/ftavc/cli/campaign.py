@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "false-alarm target, freeze them, then simulate --runs faulty runs, each with its "
         "own seed (derived from --seed and the run index, so any run can be replayed "
         "alone) and, per the scenario's [campaign] section, random fault times, "
-        "magnitudes and actuators. Writes campaign.json (rates with 95 %% Wilson / exact "
+        "magnitudes and actuators. Writes campaign.json (rates with 95 % Wilson / exact "
         "Poisson intervals), runs.csv, roc.csv/.png, delay histograms, a confusion matrix "
         "and report.html to --out. Exit code 0 if the [campaign] checks hold (or there are "
         "none), 1 if one fails, 2 on invalid input. See docs/campaign.md.",

@@ -12,6 +12,7 @@ from ._common import (
     check_number,
     check_output_file,
     report_written,
+    tty_progress,
 )
 
 MAX_SAMPLES = 50_000_000
@@ -81,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     setup = LabSetup(n_modes=args.modes, rate_hz=args.rate, noise=args.noise,
                      excitation=args.excitation, period_s=min(4.0, args.duration))
     ds = run_experiment(seed=args.seed, duration=args.duration, setup=setup,
-                        progress=not args.no_progress, simultaneous=args.simultaneous)
+                        progress=tty_progress(args), simultaneous=args.simultaneous)
     with atomic_file(args.out, force=args.force) as tmp:  # never a half-written dataset
         ds.save(tmp)
     print(ds.summary())

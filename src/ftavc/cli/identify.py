@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ._common import add_output_flags, report_written, staged_output
+from ._common import add_output_flags, report_written, staged_output, tty_progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     res = identify(ds, order=args.order, arx_orders=args.arx_orders, select=args.select,
                    val_fraction=args.val_fraction, weighted=not args.unweighted,
                    method=args.method, low_band=None if args.no_low_band else tuple(args.low_band),
-                   progress=not args.no_progress, decimate=decimate,
+                   progress=tty_progress(args), decimate=decimate,
                    feedthrough=args.feedthrough)
     with staged:
         table, written = _write(args, ds, res, staged)

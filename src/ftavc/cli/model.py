@@ -73,7 +73,8 @@ def _plate(args: argparse.Namespace, staged) -> list[Path]:
 
     from ..models import PLATE_PRESETS, plate_preset
     from ..models.plate import plot_plate
-    from ..plotting import beam_frf_fig, save
+    from ..plotting import save
+    from ..studies.figures import beam_frf_fig
 
     plate = plate_preset(args.plate, n_modes=args.modes, bare=args.bare, sensing=args.sensing)
     fn = plate.natural_frequencies_hz
@@ -103,8 +104,9 @@ def _plate(args: argparse.Namespace, staged) -> list[Path]:
 
 def frf_figure(beam, out: Path, fmax: float = 2000.0, stem: str = "frf_disturbance") -> list[Path]:
     """Disturbance -> every sensor magnitude (dB) of ``beam``; returns the written files
-    (:func:`ftavc.plotting.beam_frf_figure`: log frequency axis, labelled natural frequencies)."""
-    from ..plotting import beam_frf_figure
+    (:func:`ftavc.studies.figures.beam_frf_figure`: log frequency axis, labelled natural
+    frequencies)."""
+    from ..studies.figures import beam_frf_figure
 
     return beam_frf_figure(beam, out, fmax=fmax, stem=stem)
 

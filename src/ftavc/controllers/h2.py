@@ -38,7 +38,15 @@ import numpy as np
 
 from .._validation import check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
-from ..lti import balance, care_residual, dare_residual, solve_care, solve_dare, stability
+from ..lti import (
+    balance,
+    care_residual,
+    dare_residual,
+    gap_rank,
+    solve_care,
+    solve_dare,
+    stability,
+)
 from ..models.signals import input_indices
 from ._lyap import lyapunov
 from .output_feedback import check_stabilisable
@@ -218,16 +226,15 @@ def generalized_plant(
 
 # --------------------------------------------------------------------------- design
 def _check_ranks(D12: np.ndarray, D21: np.ndarray, discrete: bool) -> None:
-    if np.linalg.matrix_rank(D12) < D12.shape[1]:
-        raise DesignError(
-            f"D12 must have full column rank {D12.shape[1]} (every control must be "
-            f"penalised), rank is {np.linalg.matrix_rank(D12)}"
-        )
-    if np.linalg.matrix_rank(D21) < D21.shape[0]:
-        raise DesignError(
-            f"D21 must have full row rank {D21.shape[0]} (every measurement needs noise), "
-            f"rank is {np.linalg.matrix_rank(D21)}"
-        )
+    """Full column rank of ``D12``, full row rank of ``D21`` (gap-guarded rank, 1e-10)."""
+    for M, full, what in ((D12, D12.shape[1], "D12 must have full column rank {} (every "
+                           "control must be penalised), rank is {}"),
+                          (D21, D21.shape[0], "D21 must have full row rank {} (every "
+                           "measurement needs noise), rank is {}")):
+        sv = np.linalg.svd(M, compute_uv=False) if M.size else np.zeros(0)
+        rank = gap_rank(sv, 1e-10, what.split()[0]) if sv.size and sv[0] > 0 else 0
+        if rank < full:
+            raise DesignError(what.format(full, rank))
 
 
 def _are(A, B, Q, R, S, what: str, discrete: bool, infos: dict[str, Any]) -> np.ndarray:

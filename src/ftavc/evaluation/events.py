@@ -120,41 +120,9 @@ def evaluate_run(
     active = np.zeros((n, n_bits), bool)
     for j, b in enumerate(bits):
         active[:, b] = fa[:, j]
-    events = []
-    for j, onset, clear, ia, ib in fault_events(t, fa):
-        m = masks[j]
-        i_det = first_flag(flags[:, bits[j]], ia, ib)
-        ev: dict = {"fault": str(fault_names[j]), "column": j, "onset": onset,
-                    "clearance": None if math.isinf(clear) else clear}
-        if i_det is not None:
-            ev["detected"] = True
-            ev["detection_time"] = float(t[i_det])
-            ev["detection_delay"] = float(t[i_det] - onset)
-        else:
-            ev["detected"] = False
-            ev["detection_time"] = None
-            ev["detection_delay"] = None
-        before = int(mode[ia - 1]) if ia > 0 else 0
-        ch = np.flatnonzero(mode[ia:ib] != before)
-        ev["flagged_before_onset"] = bool(ia > 0 and before & m)
-        if ev["flagged_before_onset"]:
-            gained = 0  # a false alarm already flagged it: no isolation can be credited
-        elif ch.size:
-            k = ia + int(ch[0])
-            gained = int(mode[k]) & ~before
-        else:
-            gained = 0
-        ev["isolated_as"] = (_bits_name(int(gained), bit_names) if gained else
-                             "(already flagged)" if ev["flagged_before_onset"] else None)
-        ev["isolated_correctly"] = bool(gained == m)
-        ev["mode_after"] = (code_name(int(mode[ib - 1]), mode_codes, mode_names)
-                            if ib > ia else None)
-        if ib < n:
-            rel = np.flatnonzero((mode[ib:] & m) == 0)
-            ev["recovered"] = bool(rel.size)
-            ev["recovery_time"] = float(t[ib + int(rel[0])]) if rel.size else None
-            ev["recovery_delay"] = (float(t[ib + int(rel[0])] - clear) if rel.size else None)
-        events.append(ev)
+    events = [_event(t, mode, flags, j, onset, clear, ia, ib, masks[j], bits[j],
+                     str(fault_names[j]), bit_names, mode_codes, mode_names)
+              for j, onset, clear, ia, ib in fault_events(t, fa)]
 
     # false alarms: bits set at a mode change while their fault is inactive (bits
     # outside the fault columns, e.g. an unmonitored actuator's, are always false)
@@ -194,20 +162,8 @@ def evaluate_run(
         "mode_sequence_ok": observed == expected,
     }
     if y is not None:
-        y = np.asarray(y, float)
-        finite = bool(np.all(np.isfinite(y)))
-        peak = float(np.max(np.abs(y))) if finite and y.size else math.inf
-        metrics["bounded"] = finite and peak < bound
-        metrics["y_peak"] = peak
-        metrics["y_rms"] = float(np.sqrt(np.mean(y ** 2))) if finite and y.size else math.inf
-        if finite and y.size:
-            seg_rms = {}
-            for c in np.unique(mode):
-                sel = (mode == c) & (t >= settle)
-                if sel.sum() > 10:
-                    seg_rms[code_name(int(c), mode_codes, mode_names)] = float(
-                        np.sqrt(np.mean(y[sel, 0] ** 2)))
-            metrics["y1_rms_by_mode"] = seg_rms
+        metrics.update(_signal_metrics(t, mode, np.asarray(y, float), settle, bound,
+                                       mode_codes, mode_names))
     if residual is not None and threshold is not None and np.size(residual):
         r = np.abs(np.asarray(residual, float))
         if r.ndim == 1:
@@ -221,6 +177,65 @@ def evaluate_run(
             metrics["nominal_residual_peak_ratio"] = float(np.max(r[nominal] / thr[None, :]))
         metrics["cross_talk"] = _cross_talk(t, r, fa, events)
     return {"events": events, "false_alarm_list": false_alarms, "metrics": metrics}
+
+
+def _event(t, mode, flags, j, onset, clear, ia, ib, m, bit, name, bit_names, mode_codes,
+           mode_names) -> dict:
+    """One fault event's entry: detection, isolation (the bits gained at the first mode
+    change after the onset), mode after it, recovery after the clearance."""
+    n = len(t)
+    i_det = first_flag(flags[:, bit], ia, ib)
+    ev: dict = {"fault": name, "column": j, "onset": onset,
+                "clearance": None if math.isinf(clear) else clear}
+    if i_det is not None:
+        ev["detected"] = True
+        ev["detection_time"] = float(t[i_det])
+        ev["detection_delay"] = float(t[i_det] - onset)
+    else:
+        ev["detected"] = False
+        ev["detection_time"] = None
+        ev["detection_delay"] = None
+    before = int(mode[ia - 1]) if ia > 0 else 0
+    ch = np.flatnonzero(mode[ia:ib] != before)
+    ev["flagged_before_onset"] = bool(ia > 0 and before & m)
+    if ev["flagged_before_onset"]:
+        gained = 0  # a false alarm already flagged it: no isolation can be credited
+    elif ch.size:
+        k = ia + int(ch[0])
+        gained = int(mode[k]) & ~before
+    else:
+        gained = 0
+    ev["isolated_as"] = (_bits_name(int(gained), bit_names) if gained else
+                         "(already flagged)" if ev["flagged_before_onset"] else None)
+    ev["isolated_correctly"] = bool(gained == m)
+    ev["mode_after"] = (code_name(int(mode[ib - 1]), mode_codes, mode_names)
+                        if ib > ia else None)
+    if ib < n:
+        rel = np.flatnonzero((mode[ib:] & m) == 0)
+        ev["recovered"] = bool(rel.size)
+        ev["recovery_time"] = float(t[ib + int(rel[0])]) if rel.size else None
+        ev["recovery_delay"] = (float(t[ib + int(rel[0])] - clear) if rel.size else None)
+    return ev
+
+
+def _signal_metrics(t, mode, y, settle, bound, mode_codes, mode_names) -> dict:
+    """Boundedness, peak and RMS of the sensor signals (RMS of y1 per fault mode)."""
+    metrics: dict = {}
+    y = np.asarray(y, float)
+    finite = bool(np.all(np.isfinite(y)))
+    peak = float(np.max(np.abs(y))) if finite and y.size else math.inf
+    metrics["bounded"] = finite and peak < bound
+    metrics["y_peak"] = peak
+    metrics["y_rms"] = float(np.sqrt(np.mean(y ** 2))) if finite and y.size else math.inf
+    if finite and y.size:
+        seg_rms = {}
+        for c in np.unique(mode):
+            sel = (mode == c) & (t >= settle)
+            if sel.sum() > 10:
+                seg_rms[code_name(int(c), mode_codes, mode_names)] = float(
+                    np.sqrt(np.mean(y[sel, 0] ** 2)))
+        metrics["y1_rms_by_mode"] = seg_rms
+    return metrics
 
 
 def _cross_talk(t, r, fa, events) -> float | None:

@@ -9,7 +9,8 @@
   QZ algorithm on the reduced pencil, as python-control does, but on the balanced model).
 * :func:`classify` - stable / marginal / unstable with an explicit tolerance, so that
   the zeros at ``s = 0`` (``z = 1``) of strain-rate sensing are never called stable.
-* :func:`gap_rank`, :func:`is_negligible` - rank / zero decisions with a guard band: the
+* :func:`gap_rank`, :func:`is_negligible` (from :mod:`ftavc.lti`) - rank / zero decisions with
+  a guard band: the
   nominal relative tolerance decides, but a value within ``band`` (a factor, default 100)
   of it means there is no clear gap and a :class:`~ftavc.exceptions.DesignError` names the
   values instead of deciding on rounding (issue 12: a decision that flips with the 16th
@@ -18,16 +19,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 import scipy.linalg as sla
 import slycot
 
-from ..exceptions import DesignError
-from ..lti import balance, classify
+from ..lti import GAP_BAND, balance, classify, gap_rank, is_negligible
 
 __all__ = [
+    "GAP_BAND",
     "balance_scaling",
     "classify",
     "gap_rank",
@@ -35,57 +34,6 @@ __all__ = [
     "is_negligible",
     "observable_split",
 ]
-
-#: Guard band of the rank decisions: a normalised singular value within this factor of the
-#: tolerance (above or below) is "no clear gap".
-GAP_BAND = 100.0
-
-
-def gap_rank(
-    sv: Sequence[float] | np.ndarray, tol: float, what: str, *, scale: float | None = None,
-    band: float = GAP_BAND,
-) -> int:
-    """Number of singular values above ``tol * scale`` (default ``scale = sv[0]``), refusing
-    when the decision is not clear.
-
-    Parameters
-    ----------
-    sv : singular values (any order)
-    tol : nominal relative tolerance
-    what : the matrix, named in the error (e.g. ``"C F"``)
-    scale : reference size (default the largest singular value)
-    band : guard factor: every ``sv / scale`` must lie outside ``[tol / band, tol * band]``
-
-    Raises
-    ------
-    DesignError
-        A normalised singular value falls in the guard band: the rank depends on rounding.
-        The message lists the normalised singular values.
-    """
-    v = np.sort(np.abs(np.asarray(sv, float)))[::-1]
-    if v.size == 0:
-        return 0
-    ref = float(v[0]) if scale is None else float(scale)
-    if ref <= 0:
-        return 0
-    r = v / ref
-    amb = (r > tol / band) & (r < tol * band)
-    if np.any(amb):
-        raise DesignError(
-            f"rank of {what} is not clear: normalised singular values "
-            f"{', '.join(f'{x:.3g}' for x in r)} have no gap around the tolerance {tol:g} "
-            f"(guard band x{band:g}); the decision would depend on rounding"
-        )
-    return int(np.sum(r > tol))
-
-
-def is_negligible(value: float, scale: float, tol: float, what: str, *,
-                  band: float = GAP_BAND) -> bool:
-    """``value <= tol * scale`` with the guard band of :func:`gap_rank` (one value)."""
-    if scale <= 0:
-        return True
-    return gap_rank([value], tol, what, scale=scale, band=band) == 0
-
 
 def balance_scaling(
     A: np.ndarray, B: np.ndarray | None = None, C: np.ndarray | None = None

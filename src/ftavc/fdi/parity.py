@@ -354,8 +354,8 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace) -> co
 def _column_relative_degree(A, b, C, d, tol) -> int:
     """0 when ``d != 0``, else the first ``k`` with ``C A^(k-1) b != 0`` (scale-free test)."""
     nb = np.linalg.norm(b)
-    if np.linalg.norm(d) > 0 and (nb == 0 or np.linalg.norm(d) > tol * np.linalg.norm(
-            C) * nb):
+    if np.linalg.norm(d) > 0 and (nb == 0 or not is_negligible(
+            np.linalg.norm(d), np.linalg.norm(C) * nb, tol, "the feed-through d (rel. degree)")):
         return 0
     if nb == 0:
         return -1
@@ -1221,7 +1221,8 @@ def design_parity_space(
             )
         Mi = V0 @ Tf[lab]
         u1, s1, _ = np.linalg.svd(Mi)
-        if s1.size == 0 or s1[0] <= rtol * max(1.0, np.linalg.norm(Tf[lab])):
+        if s1.size == 0 or is_negligible(s1[0], max(1.0, np.linalg.norm(Tf[lab])), rtol,
+                                         f"the parity response to {lab!r}"):
             raise DesignError(
                 f"fault {lab!r} is not isolable with window {s}: every admissible parity "
                 "vector is blind to it; use a longer window"

@@ -161,7 +161,17 @@ class Simulator:
             raise ModelError("plant needs actuator inputs 'u1..' and sensor outputs 'y1..'")
         if self.n_idx and len(self.n_idx) != self.my:
             raise ModelError(f"plant has {len(self.n_idx)} noise inputs but {self.my} sensors")
-        # monitors
+        mons = self._bind_monitors(monitor)
+        self._time_base(dt, delay, mons)
+        self._bind_supervisor(supervisor)
+        self._plants: list[tuple] = []
+        self._plant_ids: dict[int, int] = {}
+        self._cache: dict = {}
+        self._plant_index(plant)
+
+    # ------------------------------------------------------------------ set-up
+    def _bind_monitors(self, monitor: object) -> list[control.StateSpace]:
+        """One monitor, or a mode -> monitor mapping; sets ``n_faults``."""
         self.fault_names: list[str] | None = None
         self._monitor_map: Mapping | None = None
         self._monitor_single: control.StateSpace | None = None
@@ -182,7 +192,11 @@ class Simulator:
         if len(nk) > 1:
             raise ModelError(f"mode-dependent monitors have different numbers of outputs {nk}")
         self.n_faults = nk.pop() if nk else 0
-        # time base
+        return mons
+
+    def _time_base(self, dt: float | None, delay: bool, mons: list) -> None:
+        """Continuous loop (``dt`` given) or sampled-data loop (the controllers' ``dt``)."""
+        controllers, plant = self.controllers, self.plant
         dts = {d for d in (_sys_dt(m) for m in mons) if d is not None}
         for key in _keys(controllers):
             d = _sys_dt(controllers[key])
@@ -212,7 +226,8 @@ class Simulator:
         check_positive(dt, "dt")
         self.dt = float(dt)
         self.delay = bool(delay)
-        # supervisor
+
+    def _bind_supervisor(self, supervisor: Supervisor | None) -> None:
         self.supervisor = supervisor
         self.bound: BoundSupervisor | None = None
         if supervisor is not None:
@@ -226,10 +241,6 @@ class Simulator:
             self.fault_names = self.bound.fault_names
         elif self.fault_names is None:
             self.fault_names = [f"f{i + 1}" for i in range(self.n_faults)]
-        self._plants: list[tuple] = []
-        self._plant_ids: dict[int, int] = {}
-        self._cache: dict = {}
-        self._plant_index(plant)
 
     # ------------------------------------------------------------------ inputs
     def _as_monitor(self, obj: object) -> control.StateSpace:

@@ -17,9 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from ..models import frequency_response, input_indices
 from ..plotting import (
     RESIDUAL_UNIT,
     figure,
+    freq_grid,
     frf_axes,
     frf_db,
     legend,
@@ -31,7 +33,8 @@ from ..plotting import (
 )
 
 __all__ = ["run_figure", "timeseries_fig", "frf_modes_figure", "frf_modes_fig",
-           "parametric_frf_figure", "parametric_frf_fig", "clean_title"]
+           "parametric_frf_figure", "parametric_frf_fig", "beam_frf_figure", "beam_frf_fig",
+           "clean_title"]
 
 COLORS = ("C0", "C1", "C2", "C3", "C4", "C5")
 
@@ -198,3 +201,35 @@ def parametric_frf_figure(f, curves, title: str, path: str | Path, band_hz=None,
                           natural_hz: Sequence[float] = ()) -> list[Path]:
     """Write :func:`parametric_frf_fig` to ``path`` (PNG); returns the files."""
     return save(parametric_frf_fig(f, curves, title, band_hz, natural_hz), path, ("png",))
+
+
+@styled
+def beam_frf_figure(beam, out: str | Path, fmax: float = 2000.0,
+                    stem: str = "frf_disturbance", fmin: float = 1.0,
+                    formats: Sequence[str] = ("png", "svg")) -> list[Path]:
+    """Disturbance -> every sensor magnitude (dB) of a piezo ``beam`` (``ftavc model --out``).
+
+    Log frequency axis on a log-spaced grid, natural frequencies marked and labelled.
+    Returns the written files.
+    """
+    fig = beam_frf_fig(beam, fmax=fmax, fmin=fmin)
+    return save(fig, Path(out) / stem, formats)
+
+
+@styled
+def beam_frf_fig(beam, fmax: float = 2000.0, fmin: float = 1.0):
+    """The figure of :func:`beam_frf_figure`, not saved (for tests and notebooks)."""
+    sys = beam.statespace()
+    f = freq_grid(fmin, fmax, 3000)
+    d = input_indices(sys, "d")
+    H = frequency_response(sys, f, inputs=d[:1])
+    fig, ax = figure(figsize=(7.5, 4))
+    for k in range(sys.noutputs):
+        ax.plot(f, frf_db(H[:, k, 0]), lw=1, label=f"d -> {sys.output_labels[k]}")
+    frf_axes(ax, "|H| (dB re 1 V/V)")
+    ax.set_xlim(fmin, fmax)
+    mark_natural_frequencies(ax, beam.natural_frequencies_hz, fmax)
+    ax.set_title(f"{beam.n_modes}-mode piezo beam: disturbance -> sensors "
+                 f"({beam.sensing.replace('_', '-')} sensing)", pad=18)
+    legend(ax, outside=True)
+    return fig

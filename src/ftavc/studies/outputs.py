@@ -173,6 +173,16 @@ def is_ftavc_result(path: str | Path) -> bool:
     return (Path(path) / MARKER).is_file()
 
 
+def _foreign_files(out: Path) -> list[str]:
+    """Files in an ftavc result directory that its marker does not list (added later)."""
+    try:
+        listed = set(json.loads((out / MARKER).read_text(encoding="utf-8")).get("files", []))
+    except (OSError, ValueError, AttributeError):
+        return []
+    present = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()}
+    return sorted(present - listed - {MARKER})
+
+
 def _nearest_existing(path: Path) -> Path:
     p = path
     while not p.exists() and p != p.parent:
@@ -218,16 +228,23 @@ def check_output_dir(out: str | Path, force: bool = False, option: str = "--out"
     if out.exists() or out.is_symlink():
         if not out.is_dir():
             raise OutputError(f"{option} {out}: is an existing file; give a directory")
-        if any(out.iterdir()) and not is_ftavc_result(out):
+        if any(out.iterdir()):
             why = _protected(out)
             if why:
                 raise OutputError(f"{option} {out}: refusing to replace it ({why}); give a "
                                   "new directory")
-            if not force:
+            if not is_ftavc_result(out) and not force:
                 raise OutputError(
                     f"{option} {out}: is a non-empty directory that is not an ftavc result "
                     f"(no {MARKER}); give a new or empty directory, or pass --force to "
                     "replace it whole")
+            extra = _foreign_files(out) if is_ftavc_result(out) else []
+            if extra and not force:
+                shown = ", ".join(extra[:3]) + (" ..." if len(extra) > 3 else "")
+                raise OutputError(
+                    f"{option} {out}: is an earlier ftavc result, but holds files ftavc did "
+                    f"not write ({shown}); move them, or pass --force to replace the "
+                    "directory whole")
         _probe_writable(_nearest_existing(out.parent.absolute()), out, option)
         return out
     _probe_writable(_nearest_existing(out.absolute()), out, option)
@@ -242,11 +259,11 @@ def check_output_file(path: str | Path, force: bool = False, option: str = "--ou
     existing file (unless ``force``) and a location that cannot be written.
     """
     path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{option} {path}: is an existing directory; give a file name")
     if suffixes is not None and path.suffix.lower() not in suffixes:
         raise OutputError(f"{option} {path}: unsupported file type {path.suffix or '(none)'!r}"
                           f"; use one of {', '.join(suffixes)}")
-    if path.is_dir():
-        raise OutputError(f"{option} {path}: is an existing directory; give a file name")
     if path.exists() and not force:
         raise OutputError(f"{option} {path}: file exists; pass --force to overwrite it")
     _probe_writable(_nearest_existing(path.absolute().parent), path, option)

@@ -42,6 +42,7 @@ font-size:1.05em} .banner p{margin:.3em 0 0 0;font-size:.92em}
 .dev{color:#7a5300} pre{background:#f6f8fa;padding:.8em;overflow-x:auto;font-size:.82em;
 border-radius:4px} figure{margin:1em 0} figure img{max-width:100%;border:1px solid #eee}
 figcaption{font-size:.85em;color:#555} .muted{color:#666;font-size:.9em}
+table.checks{width:100%} table.checks td:nth-child(5){width:48%}
 details{margin:.6em 0;border:1px solid #ddd;border-radius:4px;padding:.4em .8em}
 summary{cursor:pointer;font-weight:600} code{font-size:.92em}
 nav{background:#f6f8fa;border-radius:4px;padding:.5em 1em;font-size:.92em}
@@ -166,7 +167,7 @@ def _scaled(unit: str | None, values: Sequence[Any],
 
 
 def fmt_value(v: Any, unit: str | None = None, with_unit: bool = True, limit: int = 12,
-              ms: bool = False) -> str:
+              ms: bool = False, arrows: bool = True) -> str:
     """HTML of a value: numbers to 4 significant digits with ``unit``, complex as
     ``a ± bj``, booleans as yes/no, mode sequences with arrows, short lists inline."""
     if v is None:
@@ -184,8 +185,8 @@ def fmt_value(v: Any, unit: str | None = None, with_unit: bool = True, limit: in
     if isinstance(v, list | tuple):
         if not v:
             return "none"
-        if all(isinstance(x, str) for x in v):
-            return " &rarr; ".join(_esc(x) for x in v)
+        if all(isinstance(x, str) for x in v):  # a sequence (of modes) reads with arrows
+            return (" &rarr; " if arrows else ", ").join(_esc(x) for x in v)
         if all(_is_complex(x) for x in v):
             return _complex_list(v[:limit]) + (f", &hellip; ({len(v)} in all)"
                                                if len(v) > limit else "")
@@ -194,12 +195,25 @@ def fmt_value(v: Any, unit: str | None = None, with_unit: bool = True, limit: in
             body = ", ".join(_num(x * k) if x is not None else "&mdash;" for x in v[:limit])
             more = f", &hellip; ({len(v)} in all)" if len(v) > limit else ""
             return body + more + (f"&nbsp;{_esc(u)}" if (u and with_unit) else "")
+        if all(_scalar_map(x) for x in v) and len({tuple(x) for x in v}) == 1:
+            return _records_table(v[:limit]) + (f"<p class='muted'>&hellip; {len(v)} rows in "
+                                                 "all</p>" if len(v) > limit else "")
         sep = "<br>" if any(isinstance(x, Mapping) for x in v) else ", "
         return sep.join(fmt_value(x, unit, with_unit, limit) for x in v[:limit])
     if isinstance(v, Mapping):
         return "<br>".join(f"{_esc(_words(k))}: {fmt_value(x, unit_of(k) or unit)}"
                            for k, x in v.items())
     return _esc(v)
+
+
+def _records_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Rows with the same keys (e.g. identified peaks) as a small table, units in the head."""
+    cols = list(rows[0])
+    head = "".join(f"<th>{_esc(_words(c))}" + (f" ({_esc(unit_of(c))})" if unit_of(c) else "")
+                   + "</th>" for c in cols)
+    body = "".join("<tr>" + "".join(f"<td class='num'>{fmt_value(r.get(c), with_unit=False)}"
+                                    "</td>" for c in cols) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
 
 
 def _words(key: str) -> str:
@@ -305,7 +319,8 @@ def _checks(claim: Mapping[str, Any]) -> str:
                     f"<td class='num'>{req}</td><td>{res}</td><td>{mean}</td></tr>")
     head = ("<tr><th>check</th><th>measured</th><th>required</th><th>result</th>"
             "<th>meaning</th></tr>")
-    return (f"<h2 id='checks'>Claim checks</h2><table>{head}{''.join(rows)}</table>")
+    return (f"<h2 id='checks'>Claim checks</h2><table class='checks'>{head}{''.join(rows)}"
+            "</table>")
 
 
 def _fmt_in(v: Any, display_unit: str | None) -> str:
@@ -343,11 +358,9 @@ def _flat(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str, str, Any]]:
     """``(label, unit key, value)`` rows; a dict of scalars becomes one row per entry."""
     rows = []
     for k, v in d.items():
-        if isinstance(v, Mapping) and not _is_complex(v) and all(
-                not isinstance(x, Mapping | list) or _is_complex(x) for x in v.values()):
+        if _scalar_map(v):
             for kk, vv in v.items():
-                lab = kk if not re.fullmatch(r"u\d+(\+u\d+)*|none", str(kk)) else _mode(kk)
-                rows.append((f"{prefix}{_words(k)} [{lab}]", k, vv))
+                rows.append((f"{prefix}{_words(k)} [{_mode(kk)}]", k, vv))
         elif isinstance(v, Mapping):
             continue  # nested records belong to the design record
         else:
@@ -356,6 +369,9 @@ def _flat(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str, str, Any]]:
 
 
 def _mode(name: str) -> str:
+    """Fault-mode names in words (``u1`` -> "u1 failed"); other keys unchanged."""
+    if not re.fullmatch(r"u\d+(\+u\d+)*|none|open[ _]loop", str(name)):
+        return str(name)
     from ..plotting import mode_label  # matplotlib is imported only when rendering
 
     return mode_label(name)
@@ -378,26 +394,37 @@ def _metric_table(rows: list[tuple[str, str, Any]]) -> str:
 SKIP_RUN_METRICS = ("expected_mode_sequence", "thresholds_off")
 
 
+def _scalar_map(v: Any) -> bool:
+    return isinstance(v, Mapping) and not _is_complex(v) and all(
+        not isinstance(x, Mapping | list) or _is_complex(x) for x in v.values())
+
+
 def _runs_table(runs: Mapping[str, Mapping[str, Any]]) -> str:
-    """One row per metric, one column per run, a unit column; bulky values left out."""
+    """One row per metric, one column per run, a unit column; a dict of scalars (per mode)
+    gives one row per entry; long lists and nested records are left to the appendix."""
     names = list(runs)
-    keys: list[str] = []
+    rows: list[tuple[str, str | None]] = []  # (metric, sub-key)
     for r in runs.values():
         for k, v in (r.get("metrics") or {}).items():
-            bulky = isinstance(v, list) and len(v) > 12 or (
-                isinstance(v, Mapping) and not _is_complex(v))
-            if k not in keys and k not in SKIP_RUN_METRICS and not bulky:
-                keys.append(k)
-    if not keys:
+            if k in SKIP_RUN_METRICS or (isinstance(v, list) and len(v) > 12):
+                continue
+            if _scalar_map(v):
+                rows += [(k, kk) for kk in v if (k, kk) not in rows]
+            elif not (isinstance(v, Mapping) and not _is_complex(v)) and (k, None) not in rows:
+                rows.append((k, None))
+    if not rows:
         return "<p class='muted'>none</p>"
     head = "".join(f"<th><code>{_esc(n)}</code></th>" for n in names)
     body = []
-    for k in keys:
+    for k, sub in rows:
         vals = [(runs[n].get("metrics") or {}).get(k) for n in names]
+        if sub is not None:
+            vals = [v.get(sub) if isinstance(v, Mapping) else None for v in vals]
         flat = [x for v in vals for x in (v if isinstance(v, list) else [v])]
         u, f = display_unit(k, flat)
         cells = "".join(f"<td class='num'>{_fmt_scaled(v, unit_of(k), f)}</td>" for v in vals)
-        body.append(f"<tr><th>{_esc(_words(k))}</th>{cells}<td>{_esc(u or '')}</td></tr>")
+        label = _words(k) + (f" [{_mode(sub)}]" if sub is not None else "")
+        body.append(f"<tr><th>{_esc(label)}</th>{cells}<td>{_esc(u or '')}</td></tr>")
     return (f"<table><tr><th>figure of merit</th>{head}<th>unit</th></tr>{''.join(body)}"
             "</table>")
 
@@ -465,18 +492,24 @@ def _record(d: Any, depth: int = 0) -> str:
 def _record_value(key: str, v: Any, depth: int) -> str:
     if isinstance(v, Mapping) and not _is_complex(v) and depth < 4:
         return _record(v, depth + 1)
-    return fmt_value(v, unit_of(key), limit=40, ms="delay" in str(key))
+    return fmt_value(v, unit_of(key), limit=40, ms="delay" in str(key),
+                     arrows="sequence" in str(key))
 
 
 def _appendix(s: Mapping[str, Any], scenario_text: str) -> str:
     runs = s.get("runs") or {}
+    files = [r["timeseries"] for r in runs.values() if r.get("timeseries")]
+    series = ("; the time series of each run in " + ", ".join(
+        f"<a href='{_esc(f)}'>{_esc(f)}</a>" for f in files) + " (NumPy <code>.npz</code>, "
+        "also as MATLAB <code>.mat</code>)") if files else ""
     parts = ["<h2 id='record'>Design record and scenario</h2>",
              "<p class='muted'>Every number of this page, unrounded, is in "
-             "<a href='summary.json'>summary.json</a>; the time series of each run in its "
-             + ", ".join(f"<a href='{_esc(r.get('timeseries'))}'>{_esc(r.get('timeseries'))}"
-                         "</a>" for r in runs.values() if r.get("timeseries"))
-             + (" file" if len(runs) == 1 else " files") + " (NumPy <code>.npz</code>, "
-             "also as MATLAB <code>.mat</code>).</p>"]
+             f"<a href='summary.json'>summary.json</a>{series}.</p>"]
+    nested = {k: v for k, v in (s.get("metrics") or {}).items()
+              if isinstance(v, Mapping) and not _is_complex(v) and not _scalar_map(v)}
+    if nested:
+        parts.append("<details id='study-record'><summary>Study record</summary>"
+                     + _record(nested) + "</details>")
     for name, run in runs.items():
         body = ""
         if run.get("design"):

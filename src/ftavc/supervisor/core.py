@@ -172,12 +172,14 @@ class Supervisor:
         (:func:`ftavc.analysis.switching.check_switching_stability`) relies on.
     guard_holdoff : float
         Seconds during which the discrete residual is frozen after a step whose sensor
-        (or disturbance) sample the signal guard replaced (:class:`ftavc.supervisor.Guard`).
-        When the hold-off has elapsed, the DC baseline of every channel not declared
-        faulty is re-anchored to the current raw residual: a replaced sample of a
-        vibrating sensor is a real mismatch for the filter, which its marginal modes at
-        ``z = 1`` (strain-rate sensing) would otherwise keep as a permanent offset and a
-        false declaration. Blind for the replaced samples plus the hold-off.
+        (or disturbance) sample the signal guard replaced (:class:`ftavc.supervisor.Guard`);
+        0 (default) disables it. When the hold-off has elapsed, the DC baseline of every
+        channel not declared faulty is re-anchored (moved by the low-passed deviation):
+        replaced samples of a *vibrating* sensor (a dropout, a saturated burst) are a real
+        mismatch for the filter, which its marginal modes at ``z = 1`` (strain-rate
+        sensing) keep as a permanent residual offset, hence a false, latched declaration.
+        Costs blindness for the replaced samples plus the hold-off; a lone glitch on a
+        quiet signal needs none (the guard alone recovers it exactly).
     probing : Probing
     conditioning : Conditioning
     """
@@ -192,7 +194,7 @@ class Supervisor:
     policy: str = "follow"
     blanking: float = 0.0
     min_dwell: float = 0.0
-    guard_holdoff: float = 0.02
+    guard_holdoff: float = 0.0
     probing: Probing = field(default_factory=Probing)
     conditioning: Conditioning = field(default_factory=Conditioning)
 
@@ -377,6 +379,55 @@ class SupervisorState:
                                out_mode, g))
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _detect_step(c, cres, fstate, istate, th, n_on):  # pragma: no cover - compiled
+    """Bit of channel ``c`` is 0: set it after ``n_on`` samples above ``threshold``."""
+    if cres > th[0, c]:
+        istate[1, c] += 1
+        if istate[1, c] >= n_on:
+            istate[0, c] = 1
+            istate[1, c] = 0
+            istate[2, c] = 0
+            # lock-in starts pessimistic: "still answering the dither"
+            fstate[4, c] = th[3, c]
+            fstate[7, c] = th[3, c]
+            fstate[5, c] = 0.0
+            fstate[8, c] = 0.0
+    else:
+        istate[1, c] = 0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _release_step(c, r, cres, vac, sn, cs, fstate, istate, th, a_li, n_rel,
+                  probe):  # pragma: no cover - compiled
+    """Bit of channel ``c`` is 1 (not latched): clear it after ``n_rel`` samples below
+    the release level (the envelope, or the probe's lock-in amplitude)."""
+    if probe:
+        # lock-in amplitude of the residual at the dither frequency
+        # (two cascaded first-order low-passes on I and Q)
+        fstate[7, c] += a_li * (2.0 * vac * sn - fstate[7, c])
+        fstate[8, c] += a_li * (2.0 * vac * cs - fstate[8, c])
+        fstate[4, c] += a_li * (fstate[7, c] - fstate[4, c])
+        fstate[5, c] += a_li * (fstate[8, c] - fstate[5, c])
+        level = np.sqrt(fstate[4, c] ** 2 + fstate[5, c] ** 2)
+    else:
+        level = cres
+    if level < th[2, c]:
+        istate[2, c] += 1
+        if istate[2, c] >= n_rel:
+            istate[0, c] = 0
+            istate[2, c] = 0
+            istate[1, c] = 0
+            if probe:
+                # re-anchor: drift accumulated while removed is forgotten
+                fstate[0, c] = r
+                fstate[1, c] = 0.0
+                fstate[2, c] = 0.0
+                fstate[3, c] = 0.0
+    else:
+        istate[2, c] = 0
+
+
 @numba.njit(cache=True, nogil=True)
 def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
                 out_c, out_bits, out_mode, guarded):  # pragma: no cover - compiled
@@ -389,10 +440,11 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
     but bits and residuals are still evaluated. ``mode_arr = [mode code, sample
     counter, blanking samples left, dwell samples left, re-anchor pending]``; the
     counter gives the phase of the probing dither. ``guarded[i] != 0`` (a sensor sample
-    replaced by the guard) starts a blanking of ``n_guard`` samples; the first sample
-    after it re-anchors the DC baseline of every channel whose bit is 0. A switch at sample ``i`` sets the dwell to ``n_dwell``; the
-    next switch can happen at sample ``j >= i + n_dwell`` (while the dwell runs, a
-    changed discrete residual stays pending and is applied at the first allowed sample).
+    replaced by the guard) starts a blanking of ``n_guard`` samples (if ``n_guard > 0``);
+    the first sample after it re-anchors the DC baseline of every channel whose bit is
+    0. A switch at sample ``i`` sets the dwell to ``n_dwell``; the next switch can
+    happen at sample ``j >= i + n_dwell`` (while the dwell runs, a changed discrete
+    residual stays pending and is applied at the first allowed sample).
 
     State rows: ``fstate = [baseline, low-pass, mean square, envelope, lock-in I,
     lock-in Q, lock-in DC block, I stage 1, Q stage 1]``,
@@ -442,7 +494,8 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
             if not np.isfinite(r):
                 r = 0.0
             if anchor and istate[0, c] == 0:
-                fstate[0, c] = r
+                # the low-passed deviation is the offset the replaced samples left
+                fstate[0, c] += fstate[1, c] if use_lp else r - fstate[0, c]
                 fstate[1, c] = 0.0
                 fstate[2, c] = 0.0
                 fstate[3, c] = 0.0
@@ -452,6 +505,7 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
                     fstate[0, c] += a_dc * v
             else:
                 v = r
+            vac = 0.0
             if probe:  # an always-tracking DC block feeds the lock-in
                 vac = r - fstate[6, c]
                 fstate[6, c] += a_dc * vac
@@ -464,44 +518,9 @@ def scan_kernel(raw, fstate, istate, mode_arr, fpar, ipar, th, act_bits, forced,
             if blank:
                 pass
             elif istate[0, c] == 0:
-                if cres > th[0, c]:
-                    istate[1, c] += 1
-                    if istate[1, c] >= n_on:
-                        istate[0, c] = 1
-                        istate[1, c] = 0
-                        istate[2, c] = 0
-                        # lock-in starts pessimistic: "still answering the dither"
-                        fstate[4, c] = th[3, c]
-                        fstate[7, c] = th[3, c]
-                        fstate[5, c] = 0.0
-                        fstate[8, c] = 0.0
-                else:
-                    istate[1, c] = 0
+                _detect_step(c, cres, fstate, istate, th, n_on)
             elif not latch:
-                if probe:
-                    # lock-in amplitude of the residual at the dither frequency
-                    # (two cascaded first-order low-passes on I and Q)
-                    fstate[7, c] += a_li * (2.0 * vac * sn - fstate[7, c])
-                    fstate[8, c] += a_li * (2.0 * vac * cs - fstate[8, c])
-                    fstate[4, c] += a_li * (fstate[7, c] - fstate[4, c])
-                    fstate[5, c] += a_li * (fstate[8, c] - fstate[5, c])
-                    level = np.sqrt(fstate[4, c] ** 2 + fstate[5, c] ** 2)
-                else:
-                    level = cres
-                if level < th[2, c]:
-                    istate[2, c] += 1
-                    if istate[2, c] >= n_rel:
-                        istate[0, c] = 0
-                        istate[2, c] = 0
-                        istate[1, c] = 0
-                        if probe:
-                            # re-anchor: drift accumulated while removed is forgotten
-                            fstate[0, c] = r
-                            fstate[1, c] = 0.0
-                            fstate[2, c] = 0.0
-                            fstate[3, c] = 0.0
-                else:
-                    istate[2, c] = 0
+                _release_step(c, r, cres, vac, sn, cs, fstate, istate, th, a_li, n_rel, probe)
             out_c[i, c] = cres
             out_bits[i, c] = istate[0, c]
             if istate[0, c] == 1:

@@ -77,10 +77,18 @@ def find_modes(data: Dataset, band: tuple[float, float] = (3.0, 40.0), ratio: fl
     """Lightly damped modes in ``band`` (Hz) from the H1 estimates of every path.
 
     The band is covered by overlapping sub-bands ``[f, ratio f]``; each gets a
-    4th-order common-denominator fit. Returns ``[{"f_hz", "zeta", "pole"}...]``
-    (continuous pole in rad/s), duplicates (within 2 %) merged.
+    4th-order common-denominator fit. The records are first decimated to about 8 times
+    the band edge (:func:`ftavc.sysid.rates.decimate_dataset`: zero-phase, both sides),
+    which leaves the H1 estimates in the band unchanged at a fraction of the FFT work.
+    Returns ``[{"f_hz", "zeta", "pole"}...]`` (continuous pole in rad/s), duplicates
+    (within 2 %) merged.
     """
     lo, hi = band
+    from .rates import decimate_dataset
+
+    q = int(max(1, np.floor(data.rate_hz / (8.0 * hi))))
+    data = decimate_dataset(data, q) if q > 1 and min(
+        e.n_samples for e in data.experiments) >= 64 * q else data
     if nperseg is None:
         # about 12 frequency lines across the half-power band of a 5 % mode at lo
         nperseg = int(2 ** np.ceil(np.log2(data.rate_hz / (0.1 * lo * 0.05 * 2))))
@@ -272,7 +280,7 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     uses simultaneous records too; ``False`` skips the step (``C, D`` only: one linear
     problem).
     """
-    from .simulate import modal_input_gains, modal_responses, real_modal_form, simulate
+    from .simulate import real_modal_form
 
     if method not in ("auto", "modal", "simulate"):
         raise ModelError(f"method must be 'auto', 'modal' or 'simulate', got {method!r}")
@@ -282,7 +290,7 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     D = np.asarray(sys.D, float).copy()
     if not direct:
         D[:] = 0.0
-    n, ny = A.shape[0], C.shape[0]
+    ny = C.shape[0]
     form = None if method == "simulate" else real_modal_form(A)
     if method == "modal" and form is None:
         raise ModelError("refine_io(method='modal'): A has no well-conditioned eigenvector "
@@ -292,11 +300,23 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     for i, e in enumerate(data.experiments):
         k = e.n_samples if starts is None else int(starts[i])
         segs.append((e.excited, e.u[:k], e.y[:k]))
-    # (B, D) given (A, C), per excited input
-    refit_cols = []
-    paths = []
     shared = ("all", "") if fit_b is True else ()
-    for j, lab in enumerate(labels if fit_b else []):
+    refit_cols, paths = _refit_bd(A, B, C, D, segs, labels if fit_b else [], form, sys.dt,
+                                  direct, shared)
+    C, D = _refit_cd(A, B, segs, form, sys.dt, direct, ny)
+    out = control.ss(A, B, C, D, sys.dt, inputs=list(sys.input_labels),
+                     outputs=list(sys.output_labels), name=sys.name)
+    return out, {"refit_inputs": refit_cols, "bd_path": paths,
+                 "modal_cond": None if form is None else form.cond}
+
+
+def _refit_bd(A, B, C, D, segs, labels, form, dt, direct, shared):
+    """The ``(B, D)`` step of :func:`refine_io`, column by column, in place."""
+    from .simulate import simulate
+
+    n, ny = A.shape[0], C.shape[0]
+    refit_cols, paths = [], []
+    for j, lab in enumerate(labels):
         parts = []  # (u_j (N, 1), target y - rest (N, ny))
         for exc, u, y in segs:
             if (exc != lab and exc not in shared) or not np.any(u[:, j]):
@@ -304,7 +324,7 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
             others = np.delete(np.arange(B.shape[1]), j)
             rest = 0.0
             if others.size and np.any(u[:, others]):
-                rest = simulate(control.ss(A, B[:, others], C, D[:, others], sys.dt),
+                rest = simulate(control.ss(A, B[:, others], C, D[:, others], dt),
                                 u[:, others])
             parts.append((u[:, j:j + 1], y - rest))
         if not parts:
@@ -316,14 +336,21 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
             B[:, j] = form.T @ th[:n]
             paths.append("modal")
         else:
-            th = _tsqr_lstsq([(_bd_regressor(A, C, uj, sys.dt)[:, :n + (ny if direct else 0)],
+            th = _tsqr_lstsq([(_bd_regressor(A, C, uj, dt)[:, :n + (ny if direct else 0)],
                                Y.reshape(-1)) for uj, Y in parts])[:, 0]
             B[:, j] = th[:n]
             paths.append("simulate")
         if direct:
             D[:, j] = th[n:]
         refit_cols.append(lab)
-    # (C, D) given (A, B): states by simulation
+    return refit_cols, paths
+
+
+def _refit_cd(A, B, segs, form, dt, direct, ny):
+    """The ``(C, D)`` step of :func:`refine_io`: one least-squares problem on the states."""
+    from .simulate import modal_input_gains, modal_responses, simulate
+
+    n = A.shape[0]
     used = np.zeros(n + B.shape[1], bool)
     used[:n] = True
     for _, u, _ in segs:
@@ -331,7 +358,7 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     if form is not None:
         G = modal_input_gains(form, B)
     else:
-        sx = control.ss(A, B, np.eye(n), np.zeros((n, B.shape[1])), sys.dt)
+        sx = control.ss(A, B, np.eye(n), np.zeros((n, B.shape[1])), dt)
     blocks = []
     for _, u, y in segs:
         nz = np.flatnonzero(np.any(u != 0, axis=0)) if direct else np.zeros(0, int)
@@ -347,11 +374,7 @@ def refine_io(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | No
     th = np.zeros((n + B.shape[1], ny))
     th[used] = _tsqr_lstsq([(Z, y, pos[c]) for Z, y, c in blocks], p=int(used.sum()))
     C = th[:n].T if form is None else th[:n].T @ form.Tinv
-    D = th[n:].T
-    out = control.ss(A, B, C, D, sys.dt, inputs=list(sys.input_labels),
-                     outputs=list(sys.output_labels), name=sys.name)
-    return out, {"refit_inputs": refit_cols, "bd_path": paths,
-                 "modal_cond": None if form is None else form.cond}
+    return C, th[n:].T
 
 
 def _bd_regressor(A, C, uj, dt) -> np.ndarray:

@@ -244,7 +244,12 @@ def _reduction_weight(data: Dataset, weighted: bool) -> control.StateSpace | Non
 
 def _best_candidate(table, fit, data, starts, order, weight, method, low_modes, select, est,
                     progress):
-    """Realise, reduce and validate every candidate ARX order; the best by ``select``."""
+    """Realise, reduce and validate every candidate ARX order; the best by ``select``.
+
+    The orders are compared as plain ``order``-state reductions; the weak low-band
+    modes (``low_modes``) are then added to the selected one only (one residue fit
+    instead of one per candidate).
+    """
     nmax = fit.model.na
     it = table
     if progress:
@@ -255,7 +260,7 @@ def _best_candidate(table, fit, data, starts, order, weight, method, low_modes, 
         arx = fit.model if row["order"] == nmax else row["model"]
         row["model"] = ArxModel(arx.A, arx.B, data.dt, data.input_labels, data.output_labels,
                                 arx.info)
-        got = _candidate(row, data, starts, order, weight, method, low_modes, est)
+        got = _candidate(row, data, starts, order, weight, method, [], est)
         if got is None:
             continue
         red, rinfo, v = got
@@ -266,6 +271,11 @@ def _best_candidate(table, fit, data, starts, order, weight, method, low_modes, 
     if best is None:
         notes = "; ".join(f"n={r['order']}: {r.get('note', '?')}" for r in table)
         raise ModelError(f"no candidate ARX order gave a stable {order}-state model ({notes})")
+    if low_modes:  # the weak low modes are added to the selected order only
+        row = best[1]
+        with_modes = _candidate(row, data, starts, order, weight, method, low_modes, est)
+        if with_modes is not None:
+            return (row, *with_modes)
     return best[1:]
 
 
@@ -273,12 +283,10 @@ def _candidate(row, data, starts, order, weight, method, low_modes, est):
     """One ARX order: realisation (eq. 4-2), weighted reduction, low modes, validation."""
     ss = row["model"].statespace()
     rho = float(np.abs(np.linalg.eigvals(np.asarray(ss.A))).max())
-    row.update(arx_states=ss.nstates, arx_max_pole=rho, arx_val_fit_mean=None,
-               val_fit_mean=None, val_fit_min=None)
+    row.update(arx_states=ss.nstates, arx_max_pole=rho, val_fit_mean=None, val_fit_min=None)
     if rho >= 1:
         row["note"] = "ARX model unstable: skipped"
         return None
-    row["arx_val_fit_mean"] = float(np.nanmean(validate_model(ss, data, starts)["fit"]))
     if ss.nstates < order:
         row["note"] = f"ARX realisation has {ss.nstates} < {order} states: skipped"
         return None

@@ -105,8 +105,12 @@ def decimate_dataset(data: Dataset, q: int) -> Dataset:
         y = sig.sosfiltfilt(sos, e.y, axis=0)[::q]
         exps.append(Experiment(np.ascontiguousarray(u), np.ascontiguousarray(y), e.excited))
     meta = {**data.meta, "decimated_from_hz": data.rate_hz, "decimation": q}
+    band = data.band_hz
+    if band is not None:
+        nyq = data.rate_hz / (2 * q)
+        band = (min(band[0], 0.5 * nyq), min(band[1], nyq)) if band[0] < nyq else None
     return Dataset(tuple(exps), data.rate_hz / q, data.input_labels, data.output_labels,
-                   data.band_hz, data.units, meta)
+                   band, data.units, meta)
 
 
 def matrix_root(A: np.ndarray, q: int) -> tuple[np.ndarray, int]:

@@ -170,7 +170,7 @@ def modal_input_gains(form: RealModalForm, B: np.ndarray) -> np.ndarray:
 
 
 def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = None,
-             method: str = "lifted", block: int = 32) -> np.ndarray:
+             method: str = "lifted", block: int = 32, start: int = 0) -> np.ndarray:
     """Response ``y`` (N, ny) of a discrete model to inputs ``u`` (N, nu) from ``x0`` (zero).
 
     Parameters
@@ -188,6 +188,10 @@ def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = Non
         Python (reference).
     block : int
         Block length ``L`` of the lifted method.
+    start : int
+        Return the outputs from sample ``start`` on (``(N - start, ny)``); the states
+        before it are still propagated exactly, but the lifted method forms no outputs
+        there (validation on a held-out tail costs a fraction of a full simulation).
     """
     check_statespace(sys)
     if not is_discrete(sys):
@@ -198,8 +202,18 @@ def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = Non
         u = u.reshape(-1, 1)
     if u.ndim != 2 or u.shape[1] != B.shape[1]:
         raise ModelError(f"u must have {B.shape[1]} columns (one per input), got shape {u.shape}")
-    n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
     N = u.shape[0]
+    start = int(start)
+    if not 0 <= start <= N:
+        raise ModelError(f"start must lie in 0..{N}, got {start}")
+    if method != "lifted":
+        return _simulate_other(A, B, C, D, u, x0, method)[start:]
+    return _lifted(A, B, C, D, u, x0, block, start)
+
+
+def _simulate_other(A, B, C, D, u, x0, method) -> np.ndarray:
+    """``loop`` (reference) and ``modal`` methods of :func:`simulate`."""
+    n, N = A.shape[0], u.shape[0]
     x0 = np.zeros(n) if x0 is None else np.asarray(x0, float).ravel()
     if method == "loop":
         G = u @ B.T
@@ -211,13 +225,18 @@ def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = Non
         return X @ C.T + u @ D.T
     if method not in ("lifted", "modal"):
         raise ModelError(f"method must be 'lifted', 'modal' or 'loop', got {method!r}")
-    if method == "modal" and x0 is not None and np.any(x0):
-        method = "lifted"
-    if method == "modal":
-        form = real_modal_form(A, cond_max=1e6)
-        if form is not None:
-            xi = modal_responses(form, u, modal_input_gains(form, B))
-            return xi @ (C @ form.T).T + u @ D.T
+    form = real_modal_form(A, cond_max=1e6) if not np.any(x0) else None
+    if form is not None:
+        xi = modal_responses(form, u, modal_input_gains(form, B))
+        return xi @ (C @ form.T).T + u @ D.T
+    return _lifted(A, B, C, D, u, x0, 32, 0)
+
+
+def _lifted(A, B, C, D, u, x0, block: int, start: int) -> np.ndarray:
+    """The lifted (block) simulation of the module docstring, outputs from ``start`` on."""
+    n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    N = u.shape[0]
+    x0 = np.zeros(n) if x0 is None else np.asarray(x0, float).ravel()
     L = int(max(1, min(block, N)))
     nb = -(-N // L)
     up = np.zeros((nb * L, nu))
@@ -242,9 +261,12 @@ def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = Non
     for b in range(nb):
         Xs[b] = x
         x = AL @ x + F[b]
-    # outputs: free part + forced (Toeplitz of Markov parameters)
+    # outputs: free part + forced (Toeplitz of Markov parameters), blocks from ``start``
+    b0 = start // L
+    Xs, Ub = Xs[b0:], Ub[b0:]
+    nb2 = nb - b0
     O = CA.reshape(L * ny, n)
-    Y = (Xs @ O.T).reshape(nb, L, ny)
+    Y = (Xs @ O.T).reshape(nb2, L, ny)
     H = np.empty((L, ny, nu))  # H[0] = D, H[k] = C A^{k-1} B
     H[0] = D
     for k in range(1, L):
@@ -252,5 +274,5 @@ def simulate(sys: control.StateSpace, u: np.ndarray, x0: np.ndarray | None = Non
     T = np.zeros((L, ny, L, nu))
     for j in range(L):
         T[j, :, : j + 1, :] = H[j::-1].transpose(1, 0, 2)
-    Y += (Ub.reshape(nb, L * nu) @ T.reshape(L * ny, L * nu).T).reshape(nb, L, ny)
-    return Y.reshape(nb * L, ny)[:N]
+    Y += (Ub.reshape(nb2, L * nu) @ T.reshape(L * ny, L * nu).T).reshape(nb2, L, ny)
+    return Y.reshape(nb2 * L, ny)[start - b0 * L:N - b0 * L]

@@ -69,9 +69,9 @@ def validate_model(sys: control.StateSpace, data: Dataset, start: Sequence[int] 
     starts = [start] * len(data.experiments) if np.ndim(start) == 0 else list(start)
     out = []
     for e, k in zip(data.experiments, starts):
-        yh = simulate(sys, e.u)
-        out.append({"excited": e.excited, "fit": fit_percent(e.y[k:], yh[k:]),
-                    "vaf": vaf(e.y[k:], yh[k:])})
+        yh = simulate(sys, e.u, start=k)  # from rest at sample 0, outputs from k on
+        out.append({"excited": e.excited, "fit": fit_percent(e.y[k:], yh),
+                    "vaf": vaf(e.y[k:], yh)})
     return {"experiments": out, "fit": np.array([o["fit"] for o in out]),
             "vaf": np.array([o["vaf"] for o in out])}
 

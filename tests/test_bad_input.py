@@ -1,0 +1,333 @@
+"""Issue 13 item 6: bad input gets a named error before any work, never a traceback.
+
+Every case runs the CLI in-process (``ftavc.cli.main``) inside a scratch directory and
+asserts: the exit code, a message naming the problem, no traceback, and that no file
+was left behind (the directory tree is unchanged, byte for byte). The classes: empty,
+truncated, wrong type, wrong suffix, non-finite, out of range, oversized, unwritable,
+existing output. A few cases run in a subprocess to prove no traceback reaches stderr,
+and Ctrl-C on a real ``ftavc demo`` is exit 130 with nothing left that looks complete.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from ftavc.cli import main
+
+# ------------------------------------------------------------------ fixtures / helpers
+
+
+def _snapshot(root: Path) -> dict[str, str]:
+    out = {}
+    for p in sorted(root.rglob("*")):
+        rel = str(p.relative_to(root))
+        out[rel] = "dir" if p.is_dir() else hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def _scenario(**edits: str) -> str:
+    """The demo scenario with regex substitutions ``pattern -> replacement``."""
+    from ftavc.studies import scenario_text
+
+    text = scenario_text("demo")
+    for pat, rep in edits.values():
+        text, n = re.subn(pat, rep, text, count=1, flags=re.M)
+        assert n == 1, pat
+    return text
+
+
+def _unwritable() -> Path:
+    p = Path("/sys/ftavc-bad-input")
+    try:
+        p.mkdir()
+    except OSError:
+        return p
+    p.rmdir()  # pragma: no cover - a writable /sys: skip those cases
+    pytest.skip("no unwritable location on this machine")
+
+
+def _write(tmp: Path, name: str, data: bytes | str) -> Path:
+    p = tmp / name
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_bytes(data.encode() if isinstance(data, str) else data)
+    return p
+
+
+def _foreign_dir(tmp: Path) -> Path:
+    d = tmp / "thesis"
+    _write(d, "chapter1.tex", "precious")
+    return d
+
+
+Prep = Callable[[Path], list[str]]
+
+CASES: list[tuple[str, Prep, int, str]] = [
+    # --- ftavc model: non-finite, out of range, oversized, outputs
+    ("model-fmax-negative", lambda t: ["model", "--fmax", "-5"], 2, r"--fmax = -5: must be > 1"),
+    ("model-fmax-nan", lambda t: ["model", "--fmax", "nan"], 2, r"--fmax = nan: must be a finite"),
+    ("model-fmax-inf", lambda t: ["model", "--fmax", "inf"], 2, r"--fmax = inf: must be a finite"),
+    ("model-modes-zero", lambda t: ["model", "--modes", "0"], 2, r"--modes = 0: must be between"),
+    ("model-modes-over-max", lambda t: ["model", "--modes", "5000"], 2,
+     r"--modes = 5000: must be between 1 and 2000"),
+    ("model-modes-oversized", lambda t: ["model", "--modes", "100000"], 2,
+     r"--modes 100000: .* needs about [\d.]+ TiB, more than the [\d.]+ GiB this machine has "
+     r"available"),
+    ("model-modes-frf-limit", lambda t: ["model", "--modes", "300", "--out", str(t / "o")], 2,
+     r"--modes = 300: .*with --out"),
+    ("model-modes-not-int", lambda t: ["model", "--modes", "x"], 2, r"invalid int value: 'x'"),
+    ("model-out-is-file", lambda t: ["model", "--out", str(_write(t, "f.png", "x"))], 2,
+     r"f\.png: is an existing file; give a directory"),
+    ("model-out-under-file", lambda t: ["model", "--out", str(_write(t, "f", "x") / "sub")], 2,
+     r"is a file, not a directory"),
+    ("model-out-foreign-dir", lambda t: ["model", "--out", str(_foreign_dir(t))], 2,
+     r"non-empty directory that is not an ftavc result .*--force"),
+    ("model-out-unwritable", lambda t: ["model", "--out", str(_unwritable())], 2,
+     r"cannot write in /sys"),
+    # --- ftavc experiment
+    ("experiment-rate-zero", lambda t: ["experiment", "--rate", "0", "--out", str(t / "d.csv")],
+     2, r"--rate = 0: must be > 0"),
+    ("experiment-rate-nan", lambda t: ["experiment", "--rate", "nan", "--out", str(t / "d.npz")],
+     2, r"--rate = nan: must be a finite"),
+    ("experiment-rate-text", lambda t: ["experiment", "--rate", "fast", "--out", "d.npz"], 2,
+     r"invalid float value: 'fast'"),
+    ("experiment-duration-zero",
+     lambda t: ["experiment", "--duration", "0", "--out", str(t / "d.npz")], 2,
+     r"--duration = 0: must be > 0"),
+    ("experiment-oversized",
+     lambda t: ["experiment", "--duration", "1e9", "--out", str(t / "d.npz")], 2,
+     r"samples per experiment; at most"),
+    ("experiment-noise-negative",
+     lambda t: ["experiment", "--noise", "-0.1", "--out", str(t / "d.npz")], 2,
+     r"--noise = -0.1: must be >= 0"),
+    ("experiment-modes-range", lambda t: ["experiment", "--modes", "1", "--out", str(t / "d.npz")],
+     2, r"--modes = 1: must be between 3 and 200"),
+    ("experiment-wrong-suffix", lambda t: ["experiment", "--out", str(t / "d.txt")], 2,
+     r"unsupported file type '\.txt'; use one of \.npz, \.csv, \.mat"),
+    ("experiment-no-suffix", lambda t: ["experiment", "--out", str(t / "data")], 2,
+     r"unsupported file type '\(none\)'"),
+    ("experiment-existing-dataset",
+     lambda t: ["experiment", "--out", str(_write(t, "old.csv", "precious"))], 2,
+     r"old\.csv: file exists; pass --force to overwrite it"),
+    ("experiment-out-is-dir", lambda t: ["experiment", "--out", str(_foreign_dir(t))], 2,
+     r"is an existing directory; give a file name"),
+    ("experiment-out-unwritable",
+     lambda t: ["experiment", "--out", str(_unwritable() / "d.npz")], 2, r"cannot write in"),
+    # --- ftavc identify: datasets (empty, truncated, wrong type, wrong suffix) and options
+    ("identify-missing", lambda t: ["identify", str(t / "nope.npz"), "--out", str(t / "o")], 2,
+     r"nope\.npz"),
+    ("identify-empty-npz",
+     lambda t: ["identify", str(_write(t, "e.npz", b"")), "--out", str(t / "o")], 2,
+     r"e\.npz: .*empty"),
+    ("identify-truncated-npz",
+     lambda t: ["identify", str(_write(t, "t.npz", b"PK\x03\x04" + b"\0" * 40)), "--out",
+                str(t / "o")], 2, r"t\.npz"),
+    ("identify-not-zip-npz",
+     lambda t: ["identify", str(_write(t, "r.npz", os.urandom(256))), "--out", str(t / "o")], 2,
+     r"r\.npz: .*(zip|NPZ)"),
+    ("identify-text-mat",
+     lambda t: ["identify", str(_write(t, "x.mat", "hello\n")), "--out", str(t / "o")], 2,
+     r"x\.mat: .*MATLAB"),
+    ("identify-empty-csv",
+     lambda t: ["identify", str(_write(t, "x.csv", "")), "--out", str(t / "o")], 2, r"x\.csv"),
+    ("identify-wrong-suffix",
+     lambda t: ["identify", str(_write(t, "x.txt", "1,2\n")), "--out", str(t / "o")], 2,
+     r"x\.txt"),
+    ("identify-out-is-file",
+     lambda t: ["identify", str(t / "nope.npz"), "--out", str(_write(t, "o.json", "{}"))], 2,
+     r"o\.json: is an existing file"),
+    ("identify-order-zero",
+     lambda t: ["identify", str(t / "d.npz"), "--order", "0", "--out", str(t / "o")], 2,
+     r"--order = 0"),
+    ("identify-val-fraction",
+     lambda t: ["identify", str(t / "d.npz"), "--val-fraction", "1.5", "--out", str(t / "o")],
+     2, r"--val-fraction = 1.5"),
+    # --- ftavc run: scenario files
+    ("run-missing", lambda t: ["run", str(t / "nope.toml"), "--out", str(t / "o")], 2,
+     r"cannot read scenario .*nope\.toml"),
+    ("run-directory", lambda t: ["run", str(_foreign_dir(t)), "--out", str(t / "o")], 2,
+     r"is a directory"),
+    ("run-empty", lambda t: ["run", str(_write(t, "e.toml", "")), "--out", str(t / "o")], 2,
+     r"e\.toml: the scenario is empty"),
+    ("run-only-comments",
+     lambda t: ["run", str(_write(t, "c.toml", "# nothing\n\n")), "--out", str(t / "o")], 2,
+     r"the scenario is empty"),
+    ("run-binary",
+     lambda t: ["run", str(_write(t, "b.toml", b"\x89PNG\r\n\x1a\n\xff\xfe")), "--out",
+                str(t / "o")], 2, r"b\.toml' is not a text"),
+    ("run-nul-bytes",
+     lambda t: ["run", str(_write(t, "n.toml", b"[run]\x00\x00")), "--out", str(t / "o")], 2,
+     r"NUL bytes"),
+    ("run-not-toml",
+     lambda t: ["run", str(_write(t, "x.toml", "[run\nduration = 1")), "--out", str(t / "o")],
+     2, r"not valid TOML"),
+    ("run-wrong-type",
+     lambda t: ["run", str(_write(t, "w.toml", _scenario(d=(r"^duration = 1\.0", 'duration = '
+                                                                '"long"')))),
+                "--out", str(t / "o")], 2, r"\[run\] duration = 'long': must be a number"),
+    ("run-non-finite",
+     lambda t: ["run", str(_write(t, "w.toml", _scenario(d=(r"^duration = 1\.0",
+                                                            "duration = nan")))),
+                "--out", str(t / "o")], 2, r"duration = nan: must be finite"),
+    ("run-metric-typo",
+     lambda t: ["run", str(_write(t, "m.toml", _scenario(m=(r'"main\.detected"',
+                                                            '"main.detcted"')))),
+                "--out", str(t / "o")], 2,
+     r"unknown metric 'detcted'; did you mean 'detected'"),
+    ("run-onset-after-end",
+     lambda t: ["run", str(_write(t, "f.toml", _scenario(o=(r"onset = 0\.6", "onset = 7.5")))),
+                "--out", str(t / "o")], 2, r"onset = 7\.5: must be before \[run\] duration"),
+    ("run-negative-seed",
+     lambda t: ["run", str(_write(t, "s.toml", _scenario())), "--seed", "-1", "--out",
+                str(t / "o")], 2, r"seed = -1"),
+    ("run-out-foreign-dir",
+     lambda t: ["run", str(_write(t, "ok.toml", _scenario())), "--out", str(_foreign_dir(t))],
+     2, r"not an ftavc result"),
+    # --- ftavc study / demo: outputs
+    ("study-unknown", lambda t: ["study", "nope", "--out", str(t / "o")], 2, r"unknown study"),
+    ("study-no-name", lambda t: ["study"], 2, r"give a study name"),
+    ("study-out-is-file",
+     lambda t: ["study", "demo", "--out", str(_write(t, "r.html", "x"))], 2, r"existing file"),
+    ("demo-out-foreign-dir", lambda t: ["demo", "--out", str(_foreign_dir(t))], 2,
+     r"not an ftavc result"),
+    ("demo-out-unwritable", lambda t: ["demo", "--out", str(_unwritable())], 2,
+     r"cannot write in"),
+]
+
+
+@pytest.mark.parametrize(("argv", "code", "message"),
+                         [pytest.param(a, c, m, id=i) for i, a, c, m in CASES])
+def test_cli_bad_input(argv: Prep, code: int, message: str, tmp_path, monkeypatch, capsys):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)  # default outputs (results/...) would land here
+    args = argv(work)
+    before = _snapshot(work)
+    t0 = time.perf_counter()
+    with pytest.raises(SystemExit) if message.startswith("invalid ") else _nothing() as ex:
+        rc = main(args)
+    if ex is not None and ex.value is not None:
+        rc = ex.value.code
+    dt = time.perf_counter() - t0
+    err = capsys.readouterr().err
+    assert rc == code, err
+    assert re.search(message, err), err
+    assert "Traceback" not in err
+    assert _snapshot(work) == before, "files were left behind or changed"
+    assert dt < 20, f"{dt:.1f} s: validation must come before expensive work"
+
+
+class _nothing:
+    value = None
+
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+# ------------------------------------------------------------------ API
+
+
+def test_api_empty_and_binary_scenarios(tmp_path):
+    from ftavc.exceptions import ScenarioError
+    from ftavc.studies import load_scenario, parse_scenario
+
+    with pytest.raises(ScenarioError, match="empty"):
+        parse_scenario("", "e.toml")
+    with pytest.raises(ScenarioError, match="not a text"):
+        load_scenario(_write(tmp_path, "b.toml", b"\xff\xfe\x00"))
+
+
+def test_api_size_guard_names_both_numbers():
+    from ftavc._validation import available_memory, check_memory
+    from ftavc.exceptions import FtavcError, ResourceError
+    from ftavc.models import preset
+
+    assert available_memory() and available_memory() > 0
+    with pytest.raises(ResourceError, match=r"a huge thing needs about [\d.]+ PiB, more than "
+                                            r"the [\d.]+ GiB this machine has available"):
+        check_memory(2 ** 60, "a huge thing")
+    check_memory(1024, "a small thing")  # passes
+    with pytest.raises(FtavcError, match=r"100000 modes.*needs about"):
+        preset("m1", n_modes=100000)
+
+
+def test_api_run_scenario_refuses_foreign_out_before_running(tmp_path):
+    from ftavc.exceptions import OutputError
+    from ftavc.studies import run_study
+
+    d = _foreign_dir(tmp_path)
+    t0 = time.perf_counter()
+    with pytest.raises(OutputError, match="not an ftavc result"):
+        run_study("demo", d)
+    assert time.perf_counter() - t0 < 5
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["chapter1.tex", "thesis"]
+
+
+def test_api_metric_typo_is_a_scenario_error():
+    from ftavc.exceptions import ScenarioError
+    from ftavc.studies import parse_scenario
+
+    with pytest.raises(ScenarioError, match="unknown metric 'mode_sequnce_ok'"):
+        parse_scenario(_scenario(m=(r'"main\.isolated"', '"main.mode_sequnce_ok"')), "t.toml")
+    with pytest.raises(ScenarioError, match="unknown metric"):
+        parse_scenario(_scenario(m=(r'"study\.frf_order_ok"', '"study.frf_order"')), "t.toml")
+
+
+def test_every_shipped_claim_metric_is_known():
+    from ftavc.studies import list_studies, parse_scenario, scenario_text
+    from ftavc.studies.schema import KNOWN_METRICS, _metric_name
+
+    for name, _ in list_studies():  # parses (and validates) every shipped scenario
+        sc = parse_scenario(scenario_text(name), f"{name}.toml")
+        runs = {v["name"] for v in sc.variants} | {"rls", "bj", "main"}
+        for c in sc.settings["claim"]["checks"]:
+            assert _metric_name(c["metric"], runs) in KNOWN_METRICS, (name, c["metric"])
+
+
+# ------------------------------------------------------------------ subprocess
+
+
+@pytest.mark.parametrize("argv", [["model", "--fmax", "nan"], ["run", "EMPTY"],
+                                  ["experiment", "--rate", "0", "--out", "d.npz"]])
+def test_no_traceback_reaches_stderr(argv, tmp_path):
+    (tmp_path / "e.toml").write_text("")
+    argv = [str(tmp_path / "e.toml") if a == "EMPTY" else a for a in argv]
+    res = subprocess.run([sys.executable, "-m", "ftavc", *argv], capture_output=True,
+                         text=True, cwd=tmp_path)
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr and res.stderr.startswith("ftavc ")
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e.toml"]
+
+
+def test_ctrl_c_during_demo_is_exit_130_and_leaves_nothing(tmp_path):
+    """SIGINT to a running ``ftavc demo``: clean message, exit 130, no output directory."""
+    env = dict(os.environ, MPLBACKEND="Agg", OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, "-m", "ftavc", "demo", "--out", "res", "--quick",
+                             "--no-progress"], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if any(p.name.startswith(".res.ftavc-tmp-") for p in tmp_path.iterdir()):
+            break
+        time.sleep(0.05)
+    if proc.poll() is not None:  # pragma: no cover
+        pytest.fail(f"demo ended before it could be interrupted: {proc.communicate()}")
+    time.sleep(0.5)  # inside the design / simulation
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
