@@ -10,12 +10,13 @@ samples (thousands of switches in 1e5 steps). A few NaN / 1e300 glitches exercis
 guard.
 
 Prints median / p99 / p99.9 / max of ``rt.step`` over 1e5 steps (target p99.9 <= 20 us),
-and the same for the switching steps alone. ``--legacy FILE`` also times another
-implementation of the runtime module in the same run, e.g. the pre-issue-13 one
-(repacking its buffers in Python on every switch)::
+and the same for the switching steps alone. ``--legacy-src DIR`` also times, in a
+subprocess of the same run, the ftavc found in ``DIR`` (a ``src/`` tree), e.g. the
+pre-issue-13 runtime that repacked its buffers in Python on every switch (its
+``runtime.py``, ``supervisor/`` and ``simulation/`` from commit 56f0870 over the
+current tree)::
 
-    git show 56f0870:src/ftavc/runtime.py > /tmp/old_runtime.py
-    python benchmarks/runtime_latency.py --legacy /tmp/old_runtime.py
+    python benchmarks/runtime_latency.py --legacy-src /tmp/old/src
 
 Runs with one BLAS thread. Each implementation is timed with the wall clock and with the
 thread CPU clock: on a loaded machine the wall-clock tail (p99.9, max) is the OS
@@ -35,7 +36,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import copy  # noqa: E402
 import gc  # noqa: E402
-import importlib.util  # noqa: E402
+import json  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -116,47 +118,59 @@ def report(name: str, lat: np.ndarray, sw: np.ndarray) -> dict:
     return q
 
 
+def measure(label: str, repeats: int, steps: int) -> dict:
+    """Time ``ftavc.runtime`` (whichever is importable) under the three clocks."""
+    import ftavc.runtime as module
+    from ftavc.supervisor import Conditioning, Supervisor
+
+    lib, mon = build_loop()
+    y = drive(steps, 3)
+    cond = Conditioning(dc_block_hz=None, lowpass_hz=None, rms_time=0.001)
+    sup = Supervisor(threshold=0.05, debounce=0.0, clear_debounce=0.0, policy="follow",
+                     conditioning=cond, fault_names=["u1", "u2"], actuators=[0, 1])
+    print(f"[{label}] 20-mode beam at {1 / DT:.0f} Hz: monitor {mon.monitor.nstates} states, "
+          f"{len(lib)} static controllers ({module.__file__})")
+    out = {}
+    for cname, clock, rep in CLOCKS(repeats):
+        q = report(f"{label} {cname}", *run(module, lib, mon, sup, y, clock, rep))
+        out[cname] = {str(k): v for k, v in q.items()}
+    return out
+
+
+def CLOCKS(repeats: int):  # noqa: N802 - a table
+    return (("wall", time.perf_counter_ns, 1), ("cpu", time.thread_time_ns, 1),
+            (f"min{repeats}", time.perf_counter_ns, repeats))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--legacy", help="path of another runtime.py to time in the same run")
+    ap.add_argument("--legacy-src", help="a src/ directory holding another ftavc (e.g. the "
+                    "pre-issue-13 runtime and supervisor) to time in the same run")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    import ftavc.runtime as current
-    from ftavc.supervisor import Conditioning, Supervisor
-
-    lib, mon = build_loop()
-    y = drive(args.steps, 3)
-    cond = Conditioning(dc_block_hz=None, lowpass_hz=None, rms_time=0.001)
-    sup = Supervisor(threshold=0.05, debounce=0.0, clear_debounce=0.0, policy="follow",
-                     conditioning=cond, fault_names=["u1", "u2"], actuators=[0, 1])
-    print(f"20-mode beam at {1 / DT:.0f} Hz: monitor {mon.monitor.nstates} states, "
-          f"{len(lib)} static controllers")
-    clocks = (("wall", time.perf_counter_ns, 1), ("cpu", time.thread_time_ns, 1),
-              (f"wall, per-step min of {args.repeats}", time.perf_counter_ns, args.repeats))
-    impls = [("current", current)]
-    if args.legacy:
-        spec = importlib.util.spec_from_file_location("ftavc._legacy_runtime", args.legacy)
-        legacy = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = legacy  # numba's cache re-imports the module by name
-        spec.loader.exec_module(legacy)
-        impls.append(("legacy", legacy))
-    q = {}
-    for cname, clock, rep in clocks:
-        print(f"-- {cname} clock" + (" (thread CPU time: excludes preemption by other "
-                                     "processes, includes the clock's own ~0.5 us)"
-                                     if cname == "cpu" else ""))
-        for name, mod in impls:
-            q[name, cname] = report(name, *run(mod, lib, mon, sup, y, clock, rep))
-        if args.legacy:
-            a, b = q["legacy", cname], q["current", cname]
-            print("   legacy / current: " + "  ".join(
-                f"{k if isinstance(k, str) else 'p' + format(k, 'g')} {a[k] / b[k]:.1f}x"
-                for k in (50, 99, 99.9, "max")))
-    for cname, *_ in clocks:
-        v = q["current", cname][99.9]
-        print(f"target p99.9 <= 20 us ({cname} clock): {'met' if v <= 20 else 'NOT met'} "
-              f"({v:.2f} us)")
+    print("clocks: wall = perf_counter; cpu = thread CPU time (excludes time descheduled, "
+          "includes the clock's ~0.5 us); min{r} = per-step minimum of the wall clock over "
+          "r repeats of the same deterministic run (removes preemption)")
+    q = measure("legacy" if args.json else "current", args.repeats, args.steps)
+    if args.json:
+        print("JSON " + json.dumps(q))
+        return
+    if args.legacy_src:
+        env = dict(os.environ, PYTHONPATH=os.path.abspath(args.legacy_src))
+        out = subprocess.run([sys.executable, __file__, "--json", "--steps", str(args.steps),
+                              "--repeats", str(args.repeats)], env=env, check=True,
+                             capture_output=True, text=True).stdout
+        print("\n".join(line for line in out.splitlines() if not line.startswith("JSON ")))
+        ql = json.loads(next(line for line in out.splitlines() if line.startswith("JSON "))[5:])
+        for cname in q:
+            a, b = ql[cname], q[cname]
+            print(f"legacy / current ({cname}): " + "  ".join(
+                f"{k} {a[k] / b[k]:.1f}x" for k in ("50", "99", "99.9", "max")))
+    for cname in q:
+        v = q[cname]["99.9"]
+        print(f"target p99.9 <= 20 us ({cname}): {'met' if v <= 20 else 'NOT met'} ({v:.2f} us)")
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
 

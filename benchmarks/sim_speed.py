@@ -68,7 +68,7 @@ def numpy_loop(sim: Simulator, W: np.ndarray, cols, sup: Supervisor, n: int):
     ones = np.ones(sim.mu)
     smask = np.ones(sim.my)
     mode = FaultMode()
-    cfg = sim._cfg_at(mode, 0, ones[None], smask[None], np.zeros(1, int), False, cols)
+    cfg = sim.config(mode, 0, tuple(ones), tuple(smask), (0.0,) * sim.mu, tuple(cols))
     Phi, Gam, H, J = cfg.Phi, cfg.Gam, cfg.H, cfg.J
     x = np.zeros(Phi.shape[0])
     modes = np.zeros(n, dtype=np.int64)
@@ -99,7 +99,7 @@ def numpy_loop(sim: Simulator, W: np.ndarray, cols, sup: Supervisor, n: int):
         if code != mode.code:
             old = cfg
             mode = FaultMode(tuple(a for a in range(sim.mu) if code >> a & 1))
-            cfg = sim._cfg_at(mode, 0, ones[None], smask[None], np.zeros(1, int), False, cols)
+            cfg = sim.config(mode, 0, tuple(ones), tuple(smask), (0.0,) * sim.mu, tuple(cols))
             assert cfg.sizes == old.sizes
             Phi, Gam, H, J = cfg.Phi, cfg.Gam, cfg.H, cfg.J
     return modes
@@ -144,8 +144,7 @@ def main() -> None:
     same = np.array_equal(modes, r.mode)
     print(f"per-step numpy loop (same matrices) : {us_np:8.3f} us/step  ({t_np:.3f} s)  "
           f"same modes as engine: {same}")
-    cfg = sim._cfg_at(FaultMode(), 0, np.ones((1, mu)), np.ones((1, my)), np.zeros(1, int),
-                      False, cols)
+    cfg = sim.config(FaultMode(), 0, (1.0,) * mu, (1.0,) * my, (0.0,) * mu, cols)
     dsys = (cfg.Phi, cfg.Gam, cfg.H, cfg.J, DT)
     with single_thread_blas():
         t_dl, _ = best_of(lambda: sig.dlsim(dsys, W, t=np.arange(n) * DT), n=1)
@@ -170,7 +169,7 @@ def main() -> None:
     for k in range(y.shape[0]):
         rt.step(y[k], dd)
     t_rt = time.perf_counter() - t0
-    print(f"runtime.step (40-state filter + supervisor + gain, NaN guard): "
+    print(f"runtime.step (40-state filter + supervisor + gain, signal guard): "
           f"{t_rt / y.shape[0] * 1e6:8.3f} us/sample")
 
 

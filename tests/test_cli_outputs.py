@@ -193,3 +193,36 @@ def test_parent_of_the_current_directory_is_never_replaced(tmp_path, monkeypatch
     monkeypatch.chdir(res / "sub")
     with pytest.raises(OutputError, match="current directory or one of its parents"):
         check_output_dir(res)
+
+
+# ----------------------------------------------------------------------- progress
+def test_progress_is_plain_lines_in_a_log_and_tqdm_on_a_terminal():
+    import io
+
+    from ftavc._progress import PlainProgress, progress_bar
+
+    log = io.StringIO()
+    bar = progress_bar(total=4, desc="study", stream=log)
+    assert isinstance(bar, PlainProgress)
+    bar.interval = 0.0
+    for _ in range(4):
+        bar.update()
+    bar.set_postfix_str("simulation")
+    bar.close()
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue() and lines[-1] == "study: 4/4 (100 %) simulation"
+    silent = io.StringIO()
+    with progress_bar(total=2, desc="x", enabled=False, stream=silent) as b:
+        b.update(2)
+    assert silent.getvalue() == ""
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    bar = progress_bar(total=2, desc="x", stream=tty)
+    assert not isinstance(bar, PlainProgress)
+    bar.update(2)
+    bar.close()
+    assert "\r" in tty.getvalue()

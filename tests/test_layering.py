@@ -28,7 +28,7 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "ftavc"
 
 LAYERS: list[set[str]] = [
-    {"exceptions", "_validation", "modes", "plotting", "__init__", "__version__"},
+    {"exceptions", "_validation", "_progress", "modes", "plotting", "__init__", "__version__"},
     {"lti"},
     {"models"},
     {"controllers", "fdi", "sysid"},

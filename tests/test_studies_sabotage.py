@@ -175,23 +175,23 @@ def test_m5_parametric_sabotage(tmp_path):
 def test_m2_feedthrough_sabotage(tmp_path):
     sc = _reduced("m2-feedthrough")
 
-    def slow_filter(st):  # the identified model is discrete: eigenvalues next to z = 1
-        st["fdi"]["eigenvalues"] = [0.9999, 0.9998]
+    def no_feedthrough(st):  # the filter designed as if D = 0: wrong for this plant
+        st["fdi"]["augment"] = "never"
 
     _assert_sabotage(sc, {"no-faults": no_faults, "moved": move_fault,
-                          "slow-filter": slow_filter}, tmp_path, baseline=False)
+                          "no-feedthrough": no_feedthrough}, tmp_path, baseline=False)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,keep", [("m3-discrete", ["sim"]), ("m4-h2-ftc", ["main"])])
+@pytest.mark.parametrize("name,keep", [("m3-discrete", ["lab"]), ("m4-h2-ftc", ["main"])])
 def test_discrete_studies_sabotage(name, keep, tmp_path):
     sc = _reduced(name, keep)
 
-    def slow_filter(st):  # detection eigenvalues next to z = 1
-        st["fdi"]["eigenvalues"] = [0.9999, 0.9998]
+    def wrong_model(st):  # filter and controllers designed on a 6-state identified model
+        st["identification"]["order"] = 6
 
     _assert_sabotage(sc, {"no-faults": no_faults, "moved": move_fault,
-                          "slow-filter": slow_filter}, tmp_path, baseline=False)
+                          "wrong-model": wrong_model}, tmp_path, baseline=False)
 
 
 @pytest.mark.slow
@@ -237,3 +237,51 @@ def test_sysid_seed_reseeds_the_identification(tmp_path):
     assert ((tmp_path / "0" / "timeseries.npz").read_bytes()
             != (tmp_path / "5" / "timeseries.npz").read_bytes())
     assert s0["metrics"]["fit_d_to_y_pct"] != s5["metrics"]["fit_d_to_y_pct"]
+
+
+# ---------------------------------------------------------------- the rule, seeds, identity
+
+
+def test_one_threshold_rule_in_every_shipped_study():
+    from ftavc.studies import list_studies
+
+    for name, _ in list_studies():
+        sc = get_scenario(name)
+        if sc.kind == "sysid":
+            continue
+        raw = sc.raw
+        assert "threshold" not in raw.get("supervisor", {}), name  # no hand threshold
+        assert "calibrate" not in raw.get("supervisor", {}), name  # no hand margin
+        for v in sc.variants:
+            th = v["settings"]["thresholds"]
+            assert th["rule"] == "false_alarm_rate", (name, v["name"])
+            assert (th["false_alarm_per_hour"], th["calibration_runs"]) == (1.0, 8)
+
+
+def test_a_hand_threshold_needs_the_fixed_rule():
+    from ftavc.exceptions import ScenarioError
+    from ftavc.studies import parse_scenario
+
+    with pytest.raises(ScenarioError, match="rule = 'fixed'"):
+        parse_scenario("[supervisor]\nthreshold = 0.3\n")
+    sc = parse_scenario("[supervisor]\nthreshold = 0.3\n[thresholds]\nrule = 'fixed'\n")
+    assert sc.settings["supervisor"]["threshold"] == 0.3
+
+
+def test_seed_reseeds_identification_and_edited_copy_says_where_it_comes_from(tmp_path):
+    from ftavc.studies import parse_scenario, scenario_text
+    from ftavc.studies.build import identification_seed
+    from ftavc.studies.runner import scenario_identity
+
+    sc = get_scenario("m3-discrete")
+    s0 = sc.primary["settings"]
+    s5 = sc.with_seed(5).primary["settings"]
+    assert identification_seed(s0) == derive_seed(0, "identification")
+    assert identification_seed(s5) == derive_seed(5, "identification") != identification_seed(s0)
+    text = scenario_text("m2-high-order").replace("n_modes = 20", "n_modes = 10")
+    (tmp_path / "mine.toml").write_text(text)
+    edited = parse_scenario(text, source=str(tmp_path / "mine.toml"))
+    ident = scenario_identity(edited, {"design": {"plant": {"states": 20}}})
+    assert ident["derived_from"] == "m2-high-order" and ident["study"] == "mine"
+    assert ident["edited_keys"] == ["plant.n_modes"] and "mine.toml" in ident["title"]
+    assert "derived_from" not in scenario_identity(get_scenario("m2-high-order"), {})

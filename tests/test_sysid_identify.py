@@ -62,7 +62,14 @@ def test_model_is_36_state_discrete_stable_with_feedthrough(full):
         assert list(m.output_labels) == [f"y{i}" for i in range(1, 7)]
         assert np.abs(np.linalg.eigvals(np.asarray(m.A))).max() < 1
         D = np.asarray(m.D)
-        assert np.linalg.norm(D) > 1e-3 * np.abs(ds.experiments[0].y).std()  # D != 0
+        # D != 0 where the held-out data support it (feedthrough="auto"), else D = 0
+        ft = res.info["feedthrough"]
+        assert ft["kept"] == (ft["val_fit_median_with_D"]
+                              >= ft["val_fit_median_without_D"] + 0.25)
+        if ft["kept"]:
+            assert np.linalg.norm(D) > 1e-3 * np.abs(ds.experiments[0].y).std()
+        else:
+            assert not np.any(D)
 
 
 @pytest.mark.slow

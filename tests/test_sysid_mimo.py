@@ -105,10 +105,13 @@ def test_lab_simultaneous_record(simultaneous):
 
 
 def test_low_band_modes_found_with_simultaneous_excitation(simultaneous):
+    # MIMO H1 needs >= 2 averages per input, so its lines are coarser than one-at-a-time
+    # (0.35 Hz here): 26 and 58.6 Hz within 2 %, the 6.5 Hz mode (40-80 dB below the band
+    # peak) within 5 % on a 30 s record (measured: -0.5..-2.8 % on 60 s over 7 seeds)
     modes = find_modes(simultaneous, (3.0, 70.0))
     f = [m["f_hz"] for m in modes]
-    for ft in (6.51, 26.04, 58.6):
-        assert min(abs(x / ft - 1) for x in f) < 0.03, f
+    for ft, tol in ((6.508, 0.05), (26.04, 0.02), (58.6, 0.02)):
+        assert min(abs(x / ft - 1) for x in f) < tol, f
 
 
 def test_frf_figure_with_all_inputs_excited_log_axis(tmp_path, simultaneous):

@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="dataset file (.npz, .csv or .mat)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random signal (0)")
     p.add_argument("--duration", type=float, default=60.0,
-                   help="record length per experiment, s (60)")
+                   help="record length per experiment, s (60; duration x rate at most "
+                   f"{MAX_SAMPLES:.0e} samples)")
     p.add_argument("--rate", type=float, default=2500.0, help="sample rate, Hz (2500)")
     p.add_argument("--noise", type=float, default=0.01,
                    help="sensor noise RMS as a fraction of each sensor's RMS (0.01)")
@@ -50,6 +51,8 @@ def validate(args: argparse.Namespace) -> None:
     from .._validation import array_bytes, check_memory
     from ..sysid.dataset import FORMATS
 
+    if args.seed < 0:
+        raise_input(f"--seed = {args.seed}: must be an integer >= 0")
     check_number(args.rate, "--rate", low=0.0, low_open=True)
     check_number(args.duration, "--duration", low=0.0, low_open=True)
     check_number(args.noise, "--noise", low=0.0)

@@ -155,15 +155,17 @@ class SweepCounts:
 
 
 def _held(r: np.ndarray, n_hold: int) -> np.ndarray:
-    """``h`` with ``h_i > c`` iff ``|r| > c`` held over samples ``i - n_hold + 1 .. i``."""
-    a = np.abs(r)
+    """``h (k, N)`` with ``h_i > c`` iff ``|r| > c`` held over samples
+    ``i - n_hold + 1 .. i``: the trailing running minimum of ``|r|`` (``-inf`` for the
+    first ``n_hold - 1`` samples; exact, a minimum does not round)."""
+    a = np.ascontiguousarray(np.abs(np.asarray(r, float)).T)
     if n_hold <= 1:
         return a
     from scipy.ndimage import minimum_filter1d
 
     # trailing window [i - n_hold + 1, i]: a centred filter shifted by its origin
-    h = minimum_filter1d(a, n_hold, axis=0, mode="nearest", origin=(n_hold - 1) // 2)
-    h[: n_hold - 1] = -np.inf
+    h = minimum_filter1d(a, n_hold, axis=1, mode="nearest", origin=(n_hold - 1) // 2)
+    h[:, : n_hold - 1] = -np.inf
     return h
 
 
@@ -207,7 +209,7 @@ def threshold_sweep(run: Any, thresholds: Any, scales: Sequence[float] | np.ndar
     base = np.broadcast_to(np.asarray(thresholds, float), (k,)).astype(float)
     sc = np.atleast_1d(np.asarray(scales, float))
     L = sc[None, :] * base[:, None]  # (k, S): the same products as base * s
-    h = np.ascontiguousarray(_held(r, max(1, int(round(min_duration / dt)))).T)  # (k, N)
+    h = _held(r, max(1, int(round(min_duration / dt))))  # (k, N)
     factT = np.ascontiguousarray(fact.T)
     free = fault_free_mask(fact, dt, guard, settle)
     any_f = factT.any(axis=0)

@@ -308,8 +308,8 @@ def run_task(d: CampaignDesign, stream: str, index: int,
                   disturbance=dist, sensor_noise=noise, seed=seed)
     t2 = time.thread_time()
     mode = np.asarray(res.mode, np.int64)
-    codes = sorted({m.code for m in all_modes(res.actuators)} | {int(c) for c in
-                                                                np.unique(mode)})
+    present = mode[np.r_[0, np.flatnonzero(mode[1:] != mode[:-1]) + 1]]
+    codes = sorted({m.code for m in all_modes(res.actuators)} | {int(c) for c in present})
     arrays = {"t": res.t, "mode": mode, "mode_codes": codes,
               "mode_names": [str(res.mode_names[c]) for c in codes],
               "fault_active": np.asarray(res.fault_active, bool),

@@ -466,12 +466,29 @@ def _validate_body(data: Mapping[str, Any], where: str) -> dict:
                 table[k] = _checks(f"[{sec}] {k}", raw.get(k, []))
         out[sec] = table
     _cross_checks(out, where)
+    _check_record_size(out)
     if "threshold" in data.get("supervisor", {}) and out["thresholds"]["rule"] != "fixed":
         raise ScenarioError("[supervisor] threshold is used only with [thresholds] rule = "
                             "'fixed' (the default rule sets the thresholds from "
                             "false_alarm_per_hour on fault-free runs); add [thresholds] "
                             "rule = 'fixed' or remove the threshold")
     return out
+
+
+RECORD_BYTES_PER_SAMPLE = 512
+"""Memory per simulated sample of a run (time series of ~20 channels, the engine's
+buffers and the saved copies: 64 float64 values), for the size guard."""
+
+
+def _check_record_size(s: dict) -> None:
+    """Refuse a run whose record cannot fit in memory (``[run] duration / dt`` samples)."""
+    from .._validation import check_memory
+
+    run = s["run"]
+    n = run["duration"] / run["dt"]
+    check_memory(int(n * RECORD_BYTES_PER_SAMPLE),
+                 f"[run] duration = {run['duration']:g} s at dt = {run['dt']:g} s "
+                 f"({n:.3g} samples)")
 
 
 def _cross_checks(s: dict, where: str) -> None:

@@ -77,18 +77,10 @@ def find_modes(data: Dataset, band: tuple[float, float] = (3.0, 40.0), ratio: fl
     """Lightly damped modes in ``band`` (Hz) from the H1 estimates of every path.
 
     The band is covered by overlapping sub-bands ``[f, ratio f]``; each gets a
-    4th-order common-denominator fit. The records are first decimated to about 8 times
-    the band edge (:func:`ftavc.sysid.rates.decimate_dataset`: zero-phase, both sides),
-    which leaves the H1 estimates in the band unchanged at a fraction of the FFT work.
-    Returns ``[{"f_hz", "zeta", "pole"}...]`` (continuous pole in rad/s), duplicates
-    (within 2 %) merged.
+    4th-order common-denominator fit. Returns ``[{"f_hz", "zeta", "pole"}...]``
+    (continuous pole in rad/s), duplicates (within 2 %) merged.
     """
     lo, hi = band
-    from .rates import decimate_dataset
-
-    q = int(max(1, np.floor(data.rate_hz / (8.0 * hi))))
-    data = decimate_dataset(data, q) if q > 1 and min(
-        e.n_samples for e in data.experiments) >= 64 * q else data
     if nperseg is None:
         # about 12 frequency lines across the half-power band of a 5 % mode at lo
         nperseg = int(2 ** np.ceil(np.log2(data.rate_hz / (0.1 * lo * 0.05 * 2))))

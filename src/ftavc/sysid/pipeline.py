@@ -182,7 +182,7 @@ def _identify_at_rate(data: Dataset, order, arx_orders, select, val_fraction, we
     t0 = time.perf_counter()
     orders = sorted({int(o) for o in arx_orders})
     est, starts = _estimation(data, val_fraction)
-    fit = _arx_factorisation(est, orders, arx_fit, solver, progress)
+    fit, orders = _arx_factorisation(est, orders, arx_fit, solver, progress)
     t_fit = time.perf_counter() - t0
     table = order_table(fit, orders)
     weight = _reduction_weight(data, weighted)
@@ -212,8 +212,24 @@ def _identify_at_rate(data: Dataset, order, arx_orders, select, val_fraction, we
 
 
 def _arx_factorisation(est: Dataset, orders: list[int], arx_fit: ArxFit | None, solver: str,
-                       progress: bool) -> ArxFit:
-    """One ARX least-squares factorisation at the largest candidate order (eq. 3-4)."""
+                       progress: bool) -> tuple[ArxFit, list[int]]:
+    """One ARX least-squares factorisation at the largest candidate order (eq. 3-4).
+
+    When the excitation is not persistently exciting for the largest order (an exactly
+    band-limited multisine oversampled 4x is numerically rank deficient at order 20),
+    the next lower candidate is tried; the error is raised only when none is.
+    """
+    while True:
+        try:
+            return _arx_at(est, orders, arx_fit, solver, progress), orders
+        except ModelError as exc:
+            if arx_fit is not None or len(orders) == 1 or "persistently" not in str(exc):
+                raise
+            orders = orders[:-1]
+
+
+def _arx_at(est: Dataset, orders: list[int], arx_fit: ArxFit | None, solver: str,
+            progress: bool) -> ArxFit:
     nmax = orders[-1]
     short = min(e.n_samples for e in est.experiments)
     if short <= nmax + 1:

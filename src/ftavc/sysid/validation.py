@@ -214,7 +214,7 @@ def h1_mimo(exp: Experiment, rate_hz: float, nperseg: int = 4096,
     return f, H, coh, inputs
 
 
-def frf_estimates(data: Dataset, nperseg: int = 4096, averages_per_input: int = 4
+def frf_estimates(data: Dataset, nperseg: int = 4096, averages_per_input: float = 2
                   ) -> dict[str, list[tuple[np.ndarray, ...]]]:
     """Non-parametric FRFs of every excited input: ``{label: [(f, H (nf, ny), coh)...]}``.
 
