@@ -129,10 +129,12 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="smaller sizes only")
     ap.add_argument("--skip-sof", action="store_true", help="skip the SOF library rows")
     ap.add_argument("--skip-h2", action="store_true", help="skip the H2 library rows")
+    ap.add_argument("--skip-bj", action="store_true", help="skip the Beard-Jones rows")
     args = ap.parse_args()
     print(f"plate4, strain-rate sensing; OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}"
           f"; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    bj_rows((100, 200) if args.quick else (100, 200, 400))
+    if not args.skip_bj:
+        bj_rows((100, 200) if args.quick else (100, 200, 400))
     if not args.skip_sof:
         lib_rows((60,) if args.quick else (100, 200), "sof")
     if not args.skip_h2:

@@ -296,7 +296,7 @@ def test_api_metric_typo_is_a_scenario_error():
 
 def test_every_shipped_claim_metric_is_known():
     from ftavc.studies import list_studies, parse_scenario, scenario_text
-    from ftavc.studies.schema import KNOWN_METRICS, _metric_name
+    from ftavc.studies.metric_names import KNOWN_METRICS, _metric_name
 
     for name, _ in list_studies():  # parses (and validates) every shipped scenario
         sc = parse_scenario(scenario_text(name), f"{name}.toml")

@@ -65,6 +65,12 @@ def test_os_error_prints_path_and_reason(monkeypatch, capsys):
     assert "/some/where.npz" in err and "Permission denied" in err and "Traceback" not in err
 
 
+def test_broken_pipe_is_quiet(monkeypatch, capsys):
+    _command(monkeypatch, BrokenPipeError(32, "Broken pipe"))
+    assert main(["model"]) == 141
+    assert capsys.readouterr().err == ""
+
+
 # ----------------------------------------------------------------------- staging
 def test_staged_output_publishes_with_marker(tmp_path):
     out = tmp_path / "a" / "b"

@@ -24,8 +24,8 @@ import pytest
 
 from ftavc.controllers import output_feedback, state_weight
 from ftavc.controllers.h2 import closed_loop_lft, generalized_plant, h2_design, h2_norm
-from ftavc.fdi import design_beard_jones, design_parity
 from ftavc.exceptions import DesignError
+from ftavc.fdi import design_beard_jones, design_parity
 from ftavc.fdi._linalg import gap_rank
 from ftavc.lti import balance, scale_state
 from ftavc.models import discretize, modal_reduction, preset
@@ -101,8 +101,8 @@ def _invariance(bj) -> float:
 def _bj_plants():
     b20 = preset("m1", n_modes=20).statespace()
     strain = modal_reduction(preset("m1", n_modes=30, sensing="strain"), 18, "residualize")
-    return {"m1-20-ct": b20, "m1-20-dt": discretize(b20, DT), "strain36-dt": discretize(
-        strain, DT)}
+    return {"m1-20-ct": b20, "m1-20-dt": discretize(b20, DT), "strain36-ct": strain,
+            "strain36-dt": discretize(strain, DT)}
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +110,7 @@ def bj_plants():
     return _bj_plants()
 
 
-@pytest.mark.parametrize("case", ["m1-20-ct", "m1-20-dt", "strain36-dt"])
+@pytest.mark.parametrize("case", ["m1-20-ct", "m1-20-dt", "strain36-ct", "strain36-dt"])
 def test_beard_jones_under_perturbation(case, bj_plants):
     sys = bj_plants[case]
     ref = design_beard_jones(sys, [0, 1])
@@ -278,3 +278,23 @@ def test_detection_order_guard_refuses_ambiguous_cb():
     amb = control.ss(A, Bb, Cb, np.zeros((2, 2)), inputs=["u1", "u2"], outputs=["y1", "y2"])
     with pytest.raises(DesignError, match="detection order.*not clear"):
         analyze_detectability(amb, [0])
+
+
+def test_ambiguous_rank_cf_is_reported_and_refused():
+    """sv(C F) = [1, 1.5e-9] against rank_tol 1e-9: the analysis reports the conservative rank
+    with the singular values, the design refuses (never a rank decided by rounding)."""
+    from ftavc.exceptions import DetectabilityError
+    from ftavc.fdi import analyze_detectability
+
+    A = np.array([[-1.0, 0.0, 0.0], [0.0, -2.0, 0.0], [0.0, 1.0, -3.0]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    F = np.array([[1.0, 1.0], [0.0, 1.0], [0.0, 3e-9]])  # sv(C F) / sv_max = [1, 1.5e-9]
+    sys = control.ss(A, np.zeros((3, 1)), C, np.zeros((2, 1)), inputs=["d"],
+                     outputs=["y1", "y2"])
+    rep = analyze_detectability(sys, F)
+    assert rep.rank_CF == 1 and not rep.output_separable
+    assert any("rank(C F) is not clear" in m for m in rep.messages)
+    with pytest.raises(DetectabilityError, match="not output separable"):
+        design_beard_jones(sys, F)
+    F[2, 1] = 0.3  # a clear gap
+    assert analyze_detectability(sys, F).rank_CF == 2

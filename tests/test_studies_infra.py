@@ -210,9 +210,10 @@ class _Kind:
 
 def test_runner_writes_every_file_and_checks_claim(tmp_path, monkeypatch):
     monkeypatch.setattr(runner_mod, "_kind_module", lambda kind: _Kind)
-    from ftavc.studies import schema  # the fabricated kind registers its metric names
+    from ftavc.studies import metric_names  # the fabricated kind registers its metric
 
-    monkeypatch.setattr(schema, "KNOWN_METRICS", schema.KNOWN_METRICS | {"study_metric"})
+    monkeypatch.setattr(metric_names, "KNOWN_METRICS",
+                        metric_names.KNOWN_METRICS | {"study_metric"})
     text = BASE + """
 [[variant]]
 name = "one"

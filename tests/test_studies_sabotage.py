@@ -143,12 +143,11 @@ def test_m1_parity_vs_bj_sabotage(tmp_path):
     sc = _reduced("m1-parity-vs-bj", ["bj-sequence", "parity-strain-sequence",
                                       "bj-mismatch-m1", "parity-mismatch-m1"])
 
-    def slow_filters(st):  # BJ detection eigenvalues and the parity target 1000x slower
-        st["fdi"]["eigenvalues"] = [-0.5, -0.6]
-        st["fdi"]["time_constant"] = 20.0
+    def wrong_plant(st):  # the filters' model has mode 2 at 2/3 of the plant's frequency
+        st["plant"]["mismatch_mode"], st["plant"]["mismatch_factor"] = 2, 1.5
 
     _assert_sabotage(sc, {"no-faults": no_faults, "moved": move_fault,
-                          "slow-filters": slow_filters}, tmp_path)
+                          "wrong-plant": wrong_plant}, tmp_path)
 
 
 @pytest.mark.slow

@@ -16,13 +16,16 @@ Exit codes (every command):
      operating-system error (file not found, not writable, disk full, ...)
 3    a study's claim fails only in declared deviations (DEVIATION)
 130  interrupted (Ctrl-C); nothing that looks complete is left behind
+141  standard output closed early (``ftavc study --list | head -1``)
 ===  ==========================================================================
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import pkgutil
 import sys
 import traceback
@@ -36,6 +39,7 @@ __all__ = ["build_parser", "main", "EXIT_INVALID", "EXIT_INTERNAL", "EXIT_INTERR
 EXIT_INTERNAL = 1
 EXIT_INVALID = 2
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, what a shell reports for a closed pipe
 
 _DEBUG_HELP = "show the full Python traceback of an error (for bug reports)"
 
@@ -104,6 +108,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             traceback.print_exc()
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # e.g. ``ftavc study --list | head -1``: stop quietly
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except FtavcError as exc:
         if debug:
             traceback.print_exc()

@@ -11,9 +11,10 @@ import control
 import numpy as np
 
 from .._validation import check_statespace, is_discrete
-from ..exceptions import DetectabilityError
+from ..exceptions import DesignError, DetectabilityError
 from ..lti import sample_time
 from ._linalg import (
+    GAP_BAND,
     balance_scaling,
     classify,
     gap_rank,
@@ -179,7 +180,17 @@ def _analyze_model(
         Fstar[:, i] = v
     CFs = Cs @ Fstar  # = C A^(k_i - 1) F in the model's units (similarity invariant)
     sv = np.linalg.svd(CFs, compute_uv=False) if k else np.zeros(0)
-    rank = gap_rank(sv, rank_tol, "C F") if sv.size else 0
+    try:
+        rank = gap_rank(sv, rank_tol, "C F") if sv.size else 0
+    except DesignError:
+        # no clear gap: report the clearly nonzero singular values only (conservative);
+        # the design refuses (rank < k) with the singular values in the message
+        rank = int(np.sum(sv > rank_tol * GAP_BAND * sv[0]))
+        messages.append(
+            f"rank(C F) is not clear: normalised singular values "
+            f"{', '.join(f'{v / sv[0]:.3g}' for v in sv)} have no gap around {rank_tol:g}; "
+            f"counted as {rank} (the decision would depend on rounding)"
+        )
     output_separable = rank == k and all(o > 0 for o in orders)
     for i, o in enumerate(orders):
         if o == 0:

@@ -393,4 +393,7 @@ class StagedOutput:
                 os.rename(final, old)
         os.rename(stage, final)
         if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            if old.is_symlink():  # --out was a link: drop the link, never its target
+                old.unlink()
+            else:
+                shutil.rmtree(old, ignore_errors=True)

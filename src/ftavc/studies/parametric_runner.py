@@ -263,21 +263,8 @@ def run_parametric_scenario(
     sup = Supervisor(threshold=bj_threshold, fault_names=env.pbj.fault_names, actuators=[0],
                      policy="latch", debounce=bj_debounce, conditioning=cond)
     timings["calibration_s"] = time.perf_counter() - t0
-    opts = {"alpha": alpha, "input_hold": {lab: "zoh" for lab in env.known}}
-    opts.update(dict(rls_options or {}))
-    detector = RLSDetector(env.lib, threshold=rls_threshold, debounce=rls_debounce)
-
-    def rls_detect(run: _Run) -> tuple[ParametricDetection, RLSResult]:
-        est = ContinuousRLS(env.lib.regression_model(), **opts)
-        inputs = {**{lab: run.d[:, i] for i, lab in enumerate(env.known)},
-                  **{f"u{i + 1}": run.u[:, i] for i in range(run.u.shape[1])}}
-        res = est.run(run.y, inputs, dt)
-        return detector.evaluate(res), res
-
-    def bj_detect(run: _Run) -> tuple[int, np.ndarray]:
-        # the start-up transient (first 0.5 s) is skipped, as in the calibration
-        return _scan_all(sup, env.pbj.fault_names, run.bj, skip, dt)
-
+    rls_detect, bj_detect = _detectors(env, sup, skip, dt, alpha, rls_options, rls_threshold,
+                                       rls_debounce)
     t0 = time.perf_counter()
     base = _simulate(env.sim, duration, events, dist, noise, seed, [(0.0, "nominal")], env.nbj)
     timings["simulation_s"] = time.perf_counter() - t0
@@ -305,6 +292,27 @@ def run_parametric_scenario(
     timings["total_s"] = time.perf_counter() - t_start
     out["timings"] = timings
     return out
+
+
+def _detectors(env, sup: Supervisor, skip: int, dt: float, alpha: float, rls_options,
+               rls_threshold: float, rls_debounce: float):
+    """The two causal detectors on a record: RLS + automaton, and the BJ supervisor."""
+    opts = {"alpha": alpha, "input_hold": {lab: "zoh" for lab in env.known}}
+    opts.update(dict(rls_options or {}))
+    detector = RLSDetector(env.lib, threshold=rls_threshold, debounce=rls_debounce)
+
+    def rls_detect(run: _Run) -> tuple[ParametricDetection, RLSResult]:
+        est = ContinuousRLS(env.lib.regression_model(), **opts)
+        inputs = {**{lab: run.d[:, i] for i, lab in enumerate(env.known)},
+                  **{f"u{i + 1}": run.u[:, i] for i in range(run.u.shape[1])}}
+        res = est.run(run.y, inputs, dt)
+        return detector.evaluate(res), res
+
+    def bj_detect(run: _Run) -> tuple[int, np.ndarray]:
+        # the start-up transient (first 0.5 s) is skipped, as in the calibration
+        return _scan_all(sup, env.pbj.fault_names, run.bj, skip, dt)
+
+    return rls_detect, bj_detect
 
 
 def _resimulate(c: SimpleNamespace, method: str, k_det: int, target: str | None,

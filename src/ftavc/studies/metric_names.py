@@ -1,0 +1,108 @@
+"""Claim metric names: a typo in a scenario's ``[claim]`` check is an invalid scenario.
+
+:func:`check_metric_names` runs when a scenario is parsed (``ftavc run`` / ``study``
+exit 2 before any simulation) and names the closest known metrics. The known names are
+:data:`KNOWN_METRICS` (what the study kinds write) and every metric a shipped scenario's
+checks use.
+"""
+
+from __future__ import annotations
+
+import functools
+import tomllib
+from collections.abc import Mapping
+from typing import Any
+
+from ..exceptions import ScenarioError
+
+__all__ = ["KNOWN_METRICS", "KIND_RUNS", "check_metric_names"]
+
+
+KNOWN_METRICS: set[str] = {
+    "alarm_delay", "arx_order", "arx_orders_tried", "attenuation_db", "bj_calibration",
+    "bj_detection_delay", "bj_direction_max_cos", "bj_direction_singular_values",
+    "bj_location_isolable", "bj_rank_all_positions", "bj_threshold", "bounded",
+    "calibration_peak_max", "calibration_peak_residual", "controllers_stable_on_plant",
+    "cross_alarms", "cross_talk", "D_norm", "delay_median_s", "delay_p95_s", "description",
+    "design", "detected", "detection_delay_reported", "detection_rate", "events",
+    "expected_mode_sequence", "false_alarm_list", "false_alarms",
+    "false_alarms_before_first_fault", "false_alarms_per_hour", "filter_augmented",
+    "filter_fixed_eigenvalues", "filter_states", "final_mode", "fit_all_median_pct",
+    "fit_all_min_pct", "fit_d_to_y_min_pct", "fit_d_to_y_pct", "frf_order_ok", "frf_rms_d_y1",
+    "identification_time_s", "identified_peaks_hz", "isolated", "isolation_positions_m",
+    "location_isolable", "mass_vs_actuator_max_cos", "max_detection_delay",
+    "max_peak_error_modes_3_to_9_pct", "max_pole", "max_spectral_radius", "mean_detection_delay",
+    "metrics", "missed", "mode_sequence", "mode_sequence_ok", "model_D_norm", "model_discrete",
+    "model_states", "n_sensors", "nominal_residual_peak_ratio", "order", "peak_errors_pct",
+    "peaks_3_to_9_within_2pct", "peaks_within_2pct", "prefix_consistent", "prefix_identical",
+    "prefix_rel_diff", "rate_hz", "reconfiguration_gain_min_db", "record_s_per_experiment",
+    "rls_detection_delay", "rls_final_frequencies_hz", "rls_location_isolable",
+    "rls_mode2_change_pct", "rls_modes_1_3_error_max_pct", "rls_modes_1_3_error_pct",
+    "rls_relative_change", "rls_signature_error_deg", "rls_signature_max_cos",
+    "rls_signature_min_angle_deg", "sensor_noise_rms", "simulator_bounded", "stable", "switches",
+    "switches_reported", "threshold_floor_active", "thresholds", "timeseries",
+    "true_frequencies_added_mass_hz", "true_frequencies_nominal_hz", "true_peaks_hz",
+    "true_relative_change", "u2_failure_worse_than_u1", "y1_rms_by_mode", "y_peak", "y_rms",
+}
+"""Top-level metric names the study kinds write (run and study level) and run-record keys.
+
+A claim check's metric (after its ``<variant>.`` or ``study.`` prefix) must be one of
+these or a metric named by a shipped scenario's checks; nested parts (``.none``,
+``.0``) are not checked. A kind that adds a metric adds its name here."""
+
+KIND_RUNS = {"parametric": ("rls", "bj"), "sysid": ("main",)}
+"""Run names of the kinds whose runs are not the scenario's variants."""
+
+
+@functools.lru_cache(maxsize=1)
+def _shipped_metric_names() -> frozenset[str]:
+    from importlib import resources
+
+    names: set[str] = set()
+    for p in (resources.files("ftavc.studies") / "scenarios").iterdir():
+        if not p.name.endswith(".toml"):
+            continue
+        try:
+            raw = tomllib.loads(p.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, OSError, UnicodeDecodeError):
+            continue
+        claim = raw.get("claim", {})
+        checks = claim.get("checks", []) if isinstance(claim, Mapping) else []
+        for c in checks if isinstance(checks, list) else []:
+            for key in ("metric", "ref"):
+                v = c.get(key) if isinstance(c, Mapping) else None
+                if isinstance(v, str) and v:
+                    names.update(v.split("."))
+    return frozenset(names)
+
+
+def _metric_name(path: str, runs: set[str]) -> str:
+    parts = path.split(".")
+    if len(parts) > 1 and (parts[0] in runs or parts[0] == "study"):
+        return parts[1]
+    return parts[0]
+
+
+def check_metric_names(settings: Mapping[str, Any], run_names: set[str]) -> None:
+    """Raise :class:`ScenarioError` for a claim check whose metric name is unknown.
+
+    Suggests the closest known names (a typo such as ``main.detcted``).
+    """
+    import difflib
+
+    kind = settings["study"]["kind"]
+    runs = set(KIND_RUNS.get(kind, ())) | set(run_names)
+    known = KNOWN_METRICS | _shipped_metric_names()
+    for i, c in enumerate(settings["claim"]["checks"]):
+        for key in ("metric", "ref"):
+            path = c.get(key) or ""
+            if not path:
+                continue
+            name = _metric_name(path, runs)
+            if name in known:
+                continue
+            close = difflib.get_close_matches(name, sorted(known), n=3, cutoff=0.6)
+            hint = (f"; did you mean {', '.join(repr(x) for x in close)}?" if close
+                    else "; see docs/studies.md for the metrics each kind writes")
+            raise ScenarioError(f"[claim] checks[{i}] {key} = {path!r}: unknown metric "
+                                f"{name!r}{hint}")
