@@ -97,7 +97,7 @@ def test_same_results_on_a_dask_local_cluster(reference, tmp_path, processes):
     ref, _ = reference
     net = {"host": "127.0.0.1"} if processes else {}  # threads: in-process transport
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=processes,
-                                  dashboard_address=None, **net) as cluster, \
+                                  dashboard_address=":0", **net) as cluster, \
             distributed.Client(cluster) as client:
         res = run_campaign(small_demo(), tmp_path / "dask", runs=8, calibration_runs=4,
                            scheduler=client, progress=False)

@@ -133,7 +133,7 @@ def test_beard_jones_under_perturbation(case, bj_plants):
                                    np.sort_complex(ref.fixed_eigenvalues), rtol=1e-6, atol=1e-6)
         np.testing.assert_array_equal(bj.detection_eigenvalues, ref.detection_eigenvalues)
         T = np.stack([_fault_to_monitor(bj, x) for x in pts])
-        assert _rel(T, T_ref) < 1e-6, (label, _rel(T, T_ref))
+        assert _rel(T, T_ref) < 1e-8, (label, _rel(T, T_ref))  # measured <= 1.5e-11
         offdiag = np.abs(T[:, 0, 1]).max() + np.abs(T[:, 1, 0]).max()
         assert offdiag < 1e-6 * np.abs(T_ref).max(), (label, offdiag)
 
@@ -154,6 +154,8 @@ def test_sof_gain_invariant_under_state_transform(discrete):
     Ti = np.linalg.inv(TU)
     res_o = output_feedback(other, Qo, 1.0, X0=Ti @ Ti.T)
     pert = output_feedback(_perturbed(plant, 4), Q, 1.0)
+    # measured 3e-14 / 4e-11; the tolerance allows for the optimiser's stopping rule (relative
+    # gradient 1e-7)
     for res, label, tol in ((res_o, "orthogonal", 1e-5), (pert, "1e-12", 1e-6)):
         assert res.converged, label
         assert _rel(res.gain, ref.gain) < tol, (label, _rel(res.gain, ref.gain))
@@ -180,7 +182,7 @@ def test_h2_controller_invariant(discrete):
         assert abs(r["norm"] - rec["norm"]) <= 1e-7 * rec["norm"], label
         assert abs(r["optimal_norm"] - r["norm"]) <= 1e-6 * r["norm"], label
         Kx = np.stack([_tf(Ko, x) for x in pts])
-        assert _rel(Kx, K_ref) < 1e-6, (label, _rel(Kx, K_ref))
+        assert _rel(Kx, K_ref) < 1e-8, (label, _rel(Kx, K_ref))  # measured <= 4.5e-11
         cl = closed_loop_lft(other, Ko, nm, nc)
         assert abs(h2_norm(cl) - rec["norm"]) <= 1e-7 * rec["norm"], label
 
@@ -199,7 +201,7 @@ def test_parity_generator_invariant(discrete):
         assert g.decoupled == ref.decoupled and g.fault_names == ref.fault_names, label
         assert np.asarray(g.marginal_poles).size == np.asarray(ref.marginal_poles).size, label
         W = np.stack([_tf(g.generator, x) for x in pts])
-        assert _rel(W, W_ref) < 1e-6, (label, _rel(W, W_ref))
+        assert _rel(W, W_ref) < 1e-8, (label, _rel(W, W_ref))  # measured <= 6.8e-11
         # defining property on the perturbed plant: W S = [Z, 0] (monitored u1, u2 -> Z;
         # the decoupled u3 -> 0)
         Su = other[:, [other.input_labels[i] for i in iu]]

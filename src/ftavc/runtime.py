@@ -58,6 +58,10 @@ _IH = 18
 # Float header Fb[:_FH]
 _WDT, _BOUND = range(2)
 _FH = 2
+# Named slices (index into O, the (offset, size) table; order of _layout)
+(_SX, _SXGOOD, _SYG, _SYLAST, _SYFS, _SDV, _SDLAST, _SDFS, _SULIM, _SOUT, _SR, _SC,
+ _SFSTATE, _SFPAR, _STH, _SGUARDED, _SCOUNT, _SRUN, _SSFAULT, _SDCOUNT, _SBITS, _SM,
+ _SISTATE, _SMODE, _SIPAR, _SACT, _SCODE2IDX, _SKEEP, _SCODES, _SGFLAG) = range(30)
 
 
 def _layout(nx: int, my: int, nd: int, mu: int, kz: int, rows: int, nm: int,
@@ -73,6 +77,7 @@ def _layout(nx: int, my: int, nd: int, mu: int, kz: int, rows: int, nm: int,
           ("bits", kz), ("m", 1), ("istate", 3 * kz), ("mode_arr", 5), ("ipar", 7),
           ("act_bits", kz), ("code2idx", ncode), ("keep", nm * nm), ("codes", nm),
           ("gflag", 1))
+    assert len(fl) + len(il) == _SGFLAG + 1
     res = []
     for table, o in ((fl, _FH), (il, _IH)):
         offs = {}
@@ -139,19 +144,20 @@ def _rt_step(M3, Q, Fb, Ib, O, y, d):  # pragma: no cover - compiled
     def i_(name):
         return Ib[O[name, 0]:O[name, 0] + O[name, 1]]
 
-    x, xgood, yg, ylast, yfs = f(0), f(1), f(2), f(3), f(4)
-    dv, dlast, dfs, ulim, out = f(5), f(6), f(7), f(8), f(9)
-    r = f(10).reshape((1, kz))
-    c = f(11).reshape((1, kz))
-    fstate = f(12).reshape((9, kz))
-    fpar = f(13)
-    th = f(14).reshape((4, kz))
-    guarded, count, run, sfault, dcount = i_(15), i_(16), i_(17), i_(18), i_(19)
-    b = i_(20).reshape((1, kz))
-    m = i_(21)
-    istate = i_(22).reshape((3, kz))
-    mode_arr, ipar, act_bits = i_(23), i_(24), i_(25)
-    code2idx, keep, gflag = i_(26), i_(27), i_(29)
+    x, xgood, yg, ylast, yfs = f(_SX), f(_SXGOOD), f(_SYG), f(_SYLAST), f(_SYFS)
+    dv, dlast, dfs, ulim, out = f(_SDV), f(_SDLAST), f(_SDFS), f(_SULIM), f(_SOUT)
+    r = f(_SR).reshape((1, kz))
+    c = f(_SC).reshape((1, kz))
+    fstate = f(_SFSTATE).reshape((9, kz))
+    fpar = f(_SFPAR)
+    th = f(_STH).reshape((4, kz))
+    guarded, count, run = i_(_SGUARDED), i_(_SCOUNT), i_(_SRUN)
+    sfault, dcount = i_(_SSFAULT), i_(_SDCOUNT)
+    b = i_(_SBITS).reshape((1, kz))
+    m = i_(_SM)
+    istate = i_(_SISTATE).reshape((3, kz))
+    mode_arr, ipar, act_bits = i_(_SMODE), i_(_SIPAR), i_(_SACT)
+    code2idx, keep, gflag = i_(_SCODE2IDX), i_(_SKEEP), i_(_SGFLAG)
     after = Ib[_AFTER]
     # 1. guard
     for i in range(ny):

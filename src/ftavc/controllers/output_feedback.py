@@ -46,7 +46,7 @@ import scipy.optimize as sopt
 
 from .._validation import as_matrix, check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
-from ..lti import balance
+from ..lti import balance, gap_rank
 from ..models.signals import input_indices
 from ._lyap import LyapunovPair, lyap_residual
 from .weights import check_weight
@@ -563,6 +563,68 @@ def _structure_mask(structure: object, E: np.ndarray | None, m: int,
     return (None, "full") if mask.all() else (mask, "mask")
 
 
+def _iterate(prob: _Problem, ev: _Eval, opts: dict[str, Any], t0: float):
+    """Levine-Athans descent from the stabilising start ``ev``: Anderson-Moore directions
+    (Newton near the optimum) with an Armijo line search keeping the loop stable, or the
+    plain fixed-point step. Returns ``(ev, iterations, stop_reason, costs, rel_gradients,
+    step_lengths, step_kinds)``."""
+    costs, rels, alphas, kinds = [ev.J], [ev.rel], [], []
+    stop = "max_iter reached"
+    it = 0
+    c1 = float(opts["c1"])
+    stalled = 0
+    for it in range(1, int(opts["max_iter"]) + 1):  # noqa: B007
+        if ev.rel <= opts["tol"]:
+            stop = "relative gradient below tol"
+            it -= 1
+            break
+        if opts["max_time"] is not None and time.perf_counter() - t0 > opts["max_time"]:
+            stop = "max_time reached"
+            it -= 1
+            break
+        d = prob.direction(ev)
+        if opts["step"] == "fixed":
+            new = prob.evaluate(ev.K + opts["relax"] * d)
+            if new is None:
+                stop = f"closed loop unstable after the fixed step at iteration {it}"
+                it -= 1
+                break
+            ev = new
+            alphas.append(float(opts["relax"]))
+            kinds.append("fixed")
+        else:
+            acc, alpha, kind = None, 0.0, "anderson-moore"
+            if opts["newton"] and ev.rel <= opts["newton_switch"]:
+                dn = _newton_direction(prob, ev)
+                if dn is not None:
+                    acc, alpha = _line_search(prob, ev, dn, c1, expand=False, newton=True)
+                    kind = "newton"
+            if acc is None:
+                kind = "anderson-moore"
+                acc, alpha = _line_search(prob, ev, d, c1, expand=True, newton=False)
+            if acc is None:
+                stop = "line search found no decrease (cost at rounding level)"
+                it -= 1
+                break
+            if acc.G is None:
+                prob.gradient(acc)
+            tiny = ev.J - acc.J <= 8 * np.finfo(float).eps * abs(ev.J)
+            stalled = stalled + 1 if tiny else 0
+            ev = acc
+            alphas.append(alpha)
+            kinds.append(kind)
+            if stalled >= 5:
+                costs.append(ev.J)
+                rels.append(ev.rel)
+                stop = "stalled: five steps with cost decrease at rounding level"
+                break
+        costs.append(ev.J)
+        rels.append(ev.rel)
+    else:
+        it = int(opts["max_iter"])
+    return ev, it, stop, costs, rels, alphas, kinds
+
+
 def output_feedback(
     sys: control.StateSpace,
     Q: object,
@@ -664,9 +726,9 @@ def output_feedback(
     Qm = check_weight(Q, "Q", n)
     Rm = check_weight(R, "R", m, positive=True)
     X0m = np.eye(n) if X0 is None else check_weight(X0, "X0", n)
-    if np.linalg.matrix_rank(C) < p:
-        raise ModelError(f"C has rank {np.linalg.matrix_rank(C)} < {p} sensors: drop a "
-                         "redundant sensor")
+    rank_c = gap_rank(np.linalg.svd(C, compute_uv=False), 1e-10, "C")
+    if rank_c < p:
+        raise ModelError(f"C has rank {rank_c} < {p} sensors: drop a redundant sensor")
     check_stabilisable(A, B, C, discrete)
     E = collocation_matrix([labels_in[i] for i in cols], list(sys.output_labels))
     free, struct_name = _structure_mask(structure, E, m, p)
@@ -691,60 +753,7 @@ def output_feedback(
             "through the closed loop; use a positive definite X0"
         )
     record["initial_cost"] = ev.J
-    costs, rels, alphas, kinds = [ev.J], [ev.rel], [], []
-    stop = "max_iter reached"
-    it = 0
-    c1 = float(opts["c1"])
-    stalled = 0
-    for it in range(1, int(opts["max_iter"]) + 1):  # noqa: B007
-        if ev.rel <= opts["tol"]:
-            stop = "relative gradient below tol"
-            it -= 1
-            break
-        if opts["max_time"] is not None and time.perf_counter() - t0 > opts["max_time"]:
-            stop = "max_time reached"
-            it -= 1
-            break
-        d = prob.direction(ev)
-        if opts["step"] == "fixed":
-            new = prob.evaluate(ev.K + opts["relax"] * d)
-            if new is None:
-                stop = f"closed loop unstable after the fixed step at iteration {it}"
-                it -= 1
-                break
-            ev = new
-            alphas.append(float(opts["relax"]))
-            kinds.append("fixed")
-        else:
-            acc, alpha, kind = None, 0.0, "anderson-moore"
-            if opts["newton"] and ev.rel <= opts["newton_switch"]:
-                dn = _newton_direction(prob, ev)
-                if dn is not None:
-                    acc, alpha = _line_search(prob, ev, dn, c1, expand=False, newton=True)
-                    kind = "newton"
-            if acc is None:
-                kind = "anderson-moore"
-                acc, alpha = _line_search(prob, ev, d, c1, expand=True, newton=False)
-            if acc is None:
-                stop = "line search found no decrease (cost at rounding level)"
-                it -= 1
-                break
-            if acc.G is None:
-                prob.gradient(acc)
-            tiny = ev.J - acc.J <= 8 * np.finfo(float).eps * abs(ev.J)
-            stalled = stalled + 1 if tiny else 0
-            ev = acc
-            alphas.append(alpha)
-            kinds.append(kind)
-            if stalled >= 5:
-                costs.append(ev.J)
-                rels.append(ev.rel)
-                stop = "stalled: five steps with cost decrease at rounding level"
-                break
-        costs.append(ev.J)
-        rels.append(ev.rel)
-    else:
-        it = int(opts["max_iter"])
+    ev, it, stop, costs, rels, alphas, kinds = _iterate(prob, ev, opts, t0)
     poles = ev.eigs
     record.update({
         "iterations": int(it),
