@@ -173,3 +173,34 @@ def test_cli_campaign_and_input_errors(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(small_demo().text.replace("calibration_runs = 50", "calibration_runs = 1"))
     assert main(["campaign", str(bad), "--out", str(tmp_path / "z")]) == 2
+
+
+def test_sabotage_broken_filter_fails_the_detection_claim(tmp_path, monkeypatch):
+    """Thresholds calibrated on the sound filter, faulty runs through a filter whose
+    residual gain is cut to 0.1 %: the campaign's detection interval excludes 0.95 and
+    the claim fails (the check can fail)."""
+    import control
+
+    import ftavc.studies.campaign_runner as cr
+
+    real = cr.design
+
+    def broken(spec, progress=None):
+        d = real(spec, progress)
+        m = d.mon.monitor
+        d.mon = control.ss(m.A, m.B, 1e-3 * np.asarray(m.C), 1e-3 * np.asarray(m.D), m.dt,
+                           inputs=m.input_labels, outputs=m.output_labels)
+        return d
+
+    monkeypatch.setattr(cr, "design", broken)
+    text = small_demo().text
+    head, camp = text[: text.index("[campaign]")], text[text.index("[campaign]"):]
+    camp = camp.replace("checks = [\n", 'checks = [\n  { metric = "faults.u1.detection_rate_ci'
+                        '.1", op = ">=", value = 0.95 },\n', 1)
+    sc = parse_scenario(head + camp, source="demo-broken.toml")
+    res = run_campaign(sc, tmp_path / "broken", runs=10, calibration_runs=4, progress=False)
+    u1 = res.campaign["faults"]["u1"]
+    assert u1["detection_rate_ci"][1] < 0.95
+    assert res.verdict == "FAIL"
+    assert not next(c for c in res.checks if c["metric"] == "faults.u1.detection_rate_ci.1"
+                    )["passed"]

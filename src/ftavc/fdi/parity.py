@@ -79,6 +79,8 @@ import scipy.linalg as sla
 
 from .._validation import as_vector, check_positive, check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
+from ..lti import sample_time, zoh
+from ..lti.interconnect import closed_loop as lti_closed_loop
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode, mode_from_name
 from ._linalg import balance_scaling, gap_rank, invariant_zeros, is_negligible
@@ -243,9 +245,7 @@ def simulate_lti(sys: control.StateSpace, t: np.ndarray, U: np.ndarray) -> np.nd
             raise ModelError(f"t has step {dt}, the discrete system has dt={sys.dt}")
         Phi, Gam = np.asarray(sys.A, float), np.asarray(sys.B, float)
     else:
-        E = sla.expm(np.block([[np.asarray(sys.A), np.asarray(sys.B)],
-                               [np.zeros((m, n + m))]]) * dt)
-        Phi, Gam = E[:n, :n], E[:n, n:]
+        Phi, Gam = zoh(np.asarray(sys.A, float), np.asarray(sys.B, float).reshape(n, m), dt)
     C, D = np.asarray(sys.C, float), np.asarray(sys.D, float)
     U = np.asarray(U, float)
     single = U.ndim <= 2
@@ -277,12 +277,11 @@ def _ss(A, B, C, D, dt, inputs=None, outputs=None, name=None) -> control.StateSp
     return control.ss(A, B, C, D, 0 if dt is None else dt, **kw)
 
 
-def _dt(sys: control.StateSpace) -> float | None:
-    return float(sys.dt) if is_discrete(sys) else None
-
-
 def closed_loop(plant: control.StateSpace, controller: control.StateSpace) -> control.StateSpace:
     """Closed loop of ``plant`` with ``u = K(q) y + p`` (additive actuator faults ``p``).
+
+    Built by :func:`ftavc.lti.interconnect.closed_loop` (``actuator_faults=True``) and
+    relabelled: the commands ``u1..um`` are called ``uc1..ucm`` here.
 
     Parameters
     ----------
@@ -299,9 +298,17 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace) -> co
         Inputs: the plant's non-actuator inputs (labels kept), then ``p1..pm``; outputs
         ``y1..yp`` followed by the commands ``uc1..ucm``. States: plant, then controller.
     """
+    iu = _check_loop(plant, controller)
+    cl = lti_closed_loop(plant, _all_to_all(controller, plant, iu), actuator_faults=True)
+    outputs = list(plant.output_labels) + [f"uc{j + 1}" for j in range(len(iu))]
+    return _ss(cl.A, cl.B, cl.C, cl.D, sample_time(plant), list(cl.input_labels), outputs,
+               name="closed_loop")
+
+
+def _check_loop(plant: control.StateSpace, controller: control.StateSpace) -> list[int]:
+    """Named errors for a plant / controller pair that :func:`closed_loop` cannot wire."""
     check_statespace(plant, "plant")
     iu = input_indices(plant, "u")
-    io = [i for i in range(plant.ninputs) if i not in iu]
     iy = output_indices(plant, "y")
     if not iu:
         raise ModelError("plant has no actuator inputs labelled 'u1..um'")
@@ -321,34 +328,18 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace) -> co
         raise ModelError(
             f"plant (dt={plant.dt}) and controller (dt={K.dt}) must share the time base"
         )
-    A, B, C, D = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C, plant.D))
-    Bu, Bo, Du, Do = B[:, iu], B[:, io], D[:, iu], D[:, io]
+    return iu
+
+
+def _all_to_all(K: control.StateSpace, plant: control.StateSpace,
+                iu: list[int]) -> control.StateSpace:
+    """``K`` with its inputs labelled by the plant's sensors and outputs by its actuators, in
+    order (the all-sensors-to-all-actuators convention, whatever ``K``'s own labels)."""
     Ak, Bk, Ck, Dk = (np.asarray(m, float).reshape(s) for m, s in (
         (K.A, (K.nstates, K.nstates)), (K.B, (K.nstates, K.ninputs)),
         (K.C, (K.noutputs, K.nstates)), (K.D, (K.noutputs, K.ninputs))))
-    ny = C.shape[0]
-    L = np.eye(ny) - Du @ Dk
-    if np.linalg.cond(L) > 1e12:
-        raise DesignError("closed loop is ill-posed: I - D_u D_K is singular")
-    E = np.linalg.inv(L)
-    n, nk = A.shape[0], Ak.shape[0]
-    # y = E (C x + Du Ck xk + Do w + Du p)
-    Cy = E @ np.hstack([C, Du @ Ck])
-    Dyw, Dyp = E @ Do, E @ Du
-    # uc = Ck xk + Dk y
-    Cu = np.hstack([np.zeros((Ck.shape[0], n)), Ck]) + Dk @ Cy
-    Duw, Dup = Dk @ Dyw, Dk @ Dyp
-    # x' = A x + Bo w + Bu (uc + p);  xk' = Ak xk + Bk y
-    Acl = np.vstack([np.hstack([A, np.zeros((n, nk))]) + Bu @ Cu,
-                     np.hstack([np.zeros((nk, n)), Ak]) + Bk @ Cy])
-    Bcl = np.hstack([np.vstack([Bo + Bu @ Duw, Bk @ Dyw]),
-                     np.vstack([Bu + Bu @ Dup, Bk @ Dyp])])
-    Ccl = np.vstack([Cy, Cu])
-    Dcl = np.block([[Dyw, Dyp], [Duw, Dup]])
-    m = len(iu)
-    inputs = [plant.input_labels[i] for i in io] + [f"p{j + 1}" for j in range(m)]
-    outputs = list(plant.output_labels) + [f"uc{j + 1}" for j in range(m)]
-    return _ss(Acl, Bcl, Ccl, Dcl, _dt(plant), inputs, outputs, name="closed_loop")
+    return _ss(Ak, Bk, Ck, Dk, sample_time(plant), list(plant.output_labels),
+               [plant.input_labels[i] for i in iu])
 
 
 def _column_relative_degree(A, b, C, d, tol) -> int:
@@ -488,7 +479,7 @@ def design_parity(
     check_statespace(sys)
     if dc_zeros not in DC_ZERO_POLICIES:
         raise ModelError(f"dc_zeros must be one of {DC_ZERO_POLICIES}, got {dc_zeros!r}")
-    dt = _dt(sys)
+    dt = sample_time(sys)
     iu = input_indices(sys, "u")
     if not iu:
         raise ModelError("sys has no actuator inputs labelled 'u1..um'")
@@ -1026,53 +1017,39 @@ def fault_loop(
         Inputs ``[plant non-actuator inputs (d...), p1..pm, n1..np]``; outputs
         ``[y1..yp, uc1..ucm, f1..fk]``. Discretise it exactly (ZOH) to simulate.
     """
-    cl = closed_loop(plant, controller)
-    ny = plant.noutputs
-    iu = input_indices(plant, "u")
-    m = len(iu)
+    iu = _check_loop(plant, controller)
+    if not isinstance(monitor, control.StateSpace):
+        raise ModelError(f"monitor must be a python-control StateSpace, got "
+                         f"{type(monitor).__name__}")
+    ny, m = plant.noutputs, len(iu)
     other = [lab for i, lab in enumerate(plant.input_labels) if i not in iu]
+    ylab = list(plant.output_labels)
+    # sensor noise as a plant augmentation: inputs n reach only the monitor's copy of the
+    # sensors, the outputs "_ym.." = y + n (not sensor labels: the controller reads y)
+    noisy = [f"_ym{j + 1}" for j in range(ny)]
+    A, B, C, D = (np.asarray(x, float) for x in (plant.A, plant.B, plant.C, plant.D))
+    n = A.shape[0]
+    aug = _ss(A, np.hstack([B, np.zeros((n, ny))]), np.vstack([C, C]),
+              np.block([[D, np.zeros((ny, ny))], [D, np.eye(ny)]]), sample_time(plant),
+              list(plant.input_labels) + [f"_n{j + 1}" for j in range(ny)], ylab + noisy)
+    bad = [lab for lab in monitor.input_labels
+           if lab not in ylab and lab not in plant.input_labels]
+    if bad:
+        raise ModelError(f"monitor input {bad[0]!r} is not a plant signal")
+    rename = dict(zip(ylab, noisy))
+    mon = _ss(monitor.A, monitor.B, monitor.C, monitor.D, sample_time(plant),
+              [rename.get(lab, lab) for lab in monitor.input_labels],
+              list(monitor.output_labels))
+    cl = lti_closed_loop(aug, _all_to_all(controller, plant, iu), mon, actuator_faults=True)
     no = len(other)
-    dt = _dt(plant)
-    # signals available to the monitor: [y + n, uc, exogenous]
-    Acl, Bcl, Ccl, Dcl = (np.asarray(x, float) for x in (cl.A, cl.B, cl.C, cl.D))
-    nin = no + m + ny
-    B1 = np.hstack([Bcl, np.zeros((Acl.shape[0], ny))])
-    D1 = np.hstack([Dcl, np.zeros((ny + m, ny))])
-    D1[:ny, no + m:] = np.eye(ny)          # noise on the monitor's copy of y
-    sel = {}
-    for j in range(ny):
-        sel[plant.output_labels[j]] = ("out", j)
-    for j in range(m):
-        sel[plant.input_labels[iu[j]]] = ("out", ny + j)
-    for j, lab in enumerate(other):
-        sel[lab] = ("in", j)
-    rows_C = []
-    rows_D = []
-    for lab in monitor.input_labels:
-        if lab not in sel:
-            raise ModelError(f"monitor input {lab!r} is not a plant signal")
-        kind, j = sel[lab]
-        if kind == "out":
-            rows_C.append(Ccl[j])
-            rows_D.append(D1[j])
-        else:
-            rows_C.append(np.zeros(Acl.shape[0]))
-            e = np.zeros(nin)
-            e[j] = 1.0
-            rows_D.append(e)
-    Cv, Dv = np.array(rows_C), np.array(rows_D)
-    Am, Bm, Cm, Dm = (np.asarray(x, float) for x in (monitor.A, monitor.B, monitor.C,
-                                                     monitor.D))
-    nc, nm = Acl.shape[0], Am.shape[0]
-    A = np.block([[Acl, np.zeros((nc, nm))], [Bm @ Cv, Am]])
-    B = np.vstack([B1, Bm @ Dv])
-    Cy = np.hstack([Ccl, np.zeros((ny + m, nm))])
-    C = np.vstack([Cy, np.hstack([Dm @ Cv, Cm])])
-    Dy = np.hstack([Dcl, np.zeros((ny + m, ny))])  # y outputs are the clean sensors
-    D = np.vstack([Dy, Dm @ Dv])
+    # columns [other, noise, p] -> [other, p, noise]; rows [y, y + n, u_c, f] -> [y, u_c, f]
+    cols = list(range(no)) + list(range(no + ny, no + ny + m)) + list(range(no, no + ny))
+    rows = list(range(ny)) + list(range(2 * ny, cl.noutputs))
+    Bc, Cc, Dc = (np.asarray(x, float) for x in (cl.B, cl.C, cl.D))
     inputs = other + [f"p{j + 1}" for j in range(m)] + [f"n{j + 1}" for j in range(ny)]
-    outputs = list(cl.output_labels) + list(monitor.output_labels)
-    return _ss(A, B, C, D, dt, inputs, outputs, "fault_loop")
+    outputs = ylab + [f"uc{j + 1}" for j in range(m)] + list(monitor.output_labels)
+    return _ss(cl.A, Bc[:, cols], Cc[rows], Dc[np.ix_(rows, cols)], sample_time(plant),
+               inputs, outputs, "fault_loop")
 
 
 # --------------------------------------------------------------------------- parity space
