@@ -259,7 +259,9 @@ def test_unstable_loop_is_reported_unstable():
 
 
 def test_without_cvxpy_graceful(monkeypatch):
-    monkeypatch.setattr(sw, "cvxpy_available", lambda: False)
+    from ftavc.analysis import systems
+
+    monkeypatch.setattr(systems, "cvxpy_available", lambda: False)
     S = SwitchedSystem.from_matrices([B1, B2])
     assert common_lyapunov(S).verdict == "not checked: cvxpy missing"
     rep = check_switching_stability(S, min_dwell=0.1)

@@ -2,7 +2,7 @@
 
 Data flows one way::
 
-    exceptions, _validation, modes, plotting  (foundation)
+    exceptions, _validation, _json, modes, plotting  (foundation)
     lti                                       (dt-aware LTI core)
     models                                    (plants)
     controllers | fdi | sysid                 (designs on models; siblings do not import each other)
@@ -28,7 +28,8 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "ftavc"
 
 LAYERS: list[set[str]] = [
-    {"exceptions", "_validation", "_progress", "modes", "plotting", "__init__", "__version__"},
+    {"exceptions", "_validation", "_progress", "_json", "modes", "plotting", "__init__",
+     "__version__"},
     {"lti"},
     {"models"},
     {"controllers", "fdi", "sysid"},

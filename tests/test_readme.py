@@ -5,7 +5,7 @@ session: its blocks run in order in one namespace (later blocks continue earlier
 in a temporary working directory. A block preceded by ``<!-- not-run -->`` is skipped
 (only where running it is impossible, e.g. it needs hardware). ``SETUP`` creates the
 files a page's shell commands would have produced (``ftavc study ... --out results/m2``)
-before its blocks run. Pages whose blocks take long are marked slow in ``SLOW``.
+before the block that needs them. Pages whose blocks take long are marked slow in ``SLOW``.
 """
 
 from __future__ import annotations
@@ -23,15 +23,21 @@ DOCS = sorted((ROOT / "docs").glob("*.md"))
 NOT_RUN = "<!-- not-run -->"
 BLOCK = re.compile(r"(<!--\s*not-run\s*-->\s*\n)?```python\n(.*?)```", flags=re.S)
 
-#: Python run before a page's blocks: the files its shell examples would have written.
+#: Python run before block ``i`` of a page (``(page, i)``; ``i = 0``: before the first): the
+#: files the page's shell examples would have written, made the cheapest honest way.
 SETUP = {
-    "studies.md": (
+    ("studies.md", 0): (
         "from pathlib import Path\n"
         "from ftavc.studies import run_study, scenario_text\n"
         "run_study('m2-high-order', 'results/m2', quick=True, progress=False)  "
         "# ftavc study m2-high-order --out results/m2 --quick\n"
         "Path('mine.toml').write_text(scenario_text('m2-high-order'))  "
         "# ftavc study m2-high-order --print > mine.toml\n"),
+    ("sysid.md", 2): (  # ftavc identify ... --out ident/ (here: the model of block 0)
+        "from pathlib import Path\n"
+        "from ftavc.sysid import save_model\n"
+        "Path('ident').mkdir(exist_ok=True)\n"
+        "save_model(model, 'ident/model')\n"),
 }
 
 #: Pages whose blocks take more than ~20 s on a loaded 2-core machine.
@@ -75,9 +81,9 @@ def test_docs_examples_run(page, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
     namespace: dict = {"__name__": "__docs__"}
-    if page.name in SETUP:
-        exec(compile(SETUP[page.name], f"{page.name}[setup]", "exec"), namespace)
     for i, (run, code) in enumerate(blocks(page)):
+        if (page.name, i) in SETUP:
+            exec(compile(SETUP[page.name, i], f"{page.name}[setup {i}]", "exec"), namespace)
         if not run:
             continue
         with contextlib.redirect_stdout(io.StringIO()):

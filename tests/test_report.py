@@ -96,7 +96,13 @@ def figs(tmp_path):
     return [(_png(tmp_path / "frf_modes.png"), "closed-loop FRF per fault mode"),
             (_png(tmp_path / "timeseries.png"), "time history, run 'main'"),
             (_png(tmp_path / "timeseries_noisy.png"), "time history, run 'noisy'"),
-            (_png(tmp_path / "automaton.png"), "supervisor automaton")]
+            (_svg(tmp_path / "automaton.svg"), "supervisor automaton")]
+
+
+def _svg(path: Path) -> Path:
+    path.write_text("<svg xmlns='http://www.w3.org/2000/svg' width='40' height='20'>"
+                    "<rect width='40' height='20' fill='#888'/></svg>")
+    return path
 
 
 class Outline(HTMLParser):
@@ -165,6 +171,7 @@ def test_sections_read_top_down(figs):
     # the automaton diagram comes first among the figures, then the study figure
     imgs = [lab for k, lab in o.events if k == "img"]
     assert imgs[0].lower().startswith("supervisor automaton")
+    assert "data:image/svg+xml;base64," in render_report(_summary(), SCENARIO, figs)
     assert imgs[1].lower().startswith("closed-loop frf")
     # every figure is before the figures of merit; details hold design and scenario
     assert max(i for i, (k, _) in enumerate(o.events) if k == "img") < o.first(

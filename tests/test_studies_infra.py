@@ -256,21 +256,3 @@ def test_study_kind_dispatch_names_unknown_study():
         runner_mod.get_scenario("nope")
 
 
-def test_missing_layer_gives_a_clear_not_available_error(tmp_path, monkeypatch, capsys):
-    import importlib
-
-    from ftavc.cli import main
-    from ftavc.studies import NotAvailableError, build, run_study
-
-    real = importlib.import_module
-
-    def fake(name, *a, **k):
-        if name == "ftavc.fdi.beard_jones":
-            raise ImportError("No module named 'ftavc.fdi.beard_jones'")
-        return real(name, *a, **k)
-
-    monkeypatch.setattr(build.importlib, "import_module", fake)
-    with pytest.raises(NotAvailableError, match="not available: ftavc.fdi.beard_jones"):
-        run_study("m2-high-order", tmp_path, quick=True, progress=False)
-    assert main(["study", "m2-high-order", "--out", str(tmp_path), "--no-progress"]) == 2
-    assert "not available: ftavc.fdi.beard_jones" in capsys.readouterr().err

@@ -6,11 +6,15 @@
 * :func:`h2_controller` / :func:`h2_design` -- H2-optimal dynamic output feedback
   (Chapter V), continuous (``control.h2syn``, guarded) or discrete (own, Riccati);
   :func:`generalized_plant` builds ``P`` from a beam model; :func:`h2_norm`.
+* :func:`decentralised_h2` -- block-diagonal H2, one SISO loop per collocated pair.
 * :class:`ControllerLibrary` -- one controller per fault mode, with spillover checks
   on an evaluation plant, frequency responses and figures.
-* :func:`switching_stability` -- minimum dwell time and common-Lyapunov test.
+
+Switching stability of a library is analysed in :mod:`ftavc.analysis`
+(:func:`ftavc.analysis.switching_stability`, :func:`ftavc.analysis.check_switching_stability`).
 """
 
+from .decentralised import decentralised_h2, decentralised_h2_design
 from .h2 import closed_loop_lft, generalized_plant, h2_controller, h2_design, h2_norm
 from .library import ControllerLibrary, closed_loop, loop_poles
 from .output_feedback import (
@@ -21,7 +25,6 @@ from .output_feedback import (
     static_controller,
     static_library,
 )
-from .switching import dwell_time, switching_stability
 from .weights import check_weight, modal_selector, state_weight
 
 __all__ = [
@@ -32,7 +35,8 @@ __all__ = [
     "closed_loop",
     "closed_loop_lft",
     "collocation_matrix",
-    "dwell_time",
+    "decentralised_h2",
+    "decentralised_h2_design",
     "generalized_plant",
     "h2_controller",
     "h2_design",
@@ -43,5 +47,4 @@ __all__ = [
     "state_weight",
     "static_controller",
     "static_library",
-    "switching_stability",
 ]

@@ -21,6 +21,7 @@ from typing import Any
 import control
 import numpy as np
 
+from .._json import jsonable as _jsonable
 from .._validation import check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
 from ..lti.interconnect import closed_loop
@@ -43,22 +44,6 @@ def loop_poles(plant: control.StateSpace, controller: control.StateSpace) -> dic
         return {"poles": poles, "spectral_radius": rad, "stable": rad < 1.0}
     mre = float(np.max(poles.real)) if poles.size else -np.inf
     return {"poles": poles, "max_real_part": mre, "stable": mre < 0.0}
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        if np.iscomplexobj(obj):
-            return [[float(v.real), float(v.imag)] for v in obj.ravel()]
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return str(obj)
-    return obj
 
 
 def _disconnect(plant: control.StateSpace, failed: Sequence[int]) -> control.StateSpace:
@@ -91,9 +76,10 @@ class ControllerLibrary(Mapping):
     monitored : sequence of int
         0-based actuators that can fail; one controller per subset
         (:func:`ftavc.modes.all_modes`), failed actuators removed from the loop.
-    method : {"sof", "h2"}
-        Levine-Athans static output feedback (:func:`output_feedback`) or H2 dynamic
-        output feedback (:func:`h2_controller`).
+    method : {"sof", "h2", "h2-decentralised"}
+        Levine-Athans static output feedback (:func:`output_feedback`), H2 dynamic
+        output feedback (:func:`h2_controller`), or block-diagonal H2 with one SISO loop
+        per collocated pair (:mod:`ftavc.controllers.decentralised`).
     Ws, Wm, R : weights
         Sensor penalty, modal penalty (on ``q``; optional) and control penalty (scalar
         or one entry per actuator; the working actuators' block is used), held
@@ -162,8 +148,9 @@ class ControllerLibrary(Mapping):
     ) -> None:
         t0 = time.perf_counter()
         self.plant = check_statespace(plant, "plant")
-        if method not in ("sof", "h2"):
-            raise ModelError(f"method must be 'sof' or 'h2', got {method!r}")
+        if method not in ("sof", "h2", "h2-decentralised"):
+            raise ModelError("method must be 'sof', 'h2' or 'h2-decentralised', got "
+                             f"{method!r}")
         self.method = method
         self.iu = input_indices(self.plant, "u")
         self.idist = input_indices(self.plant, "d")
@@ -206,7 +193,7 @@ class ControllerLibrary(Mapping):
             if method == "sof":
                 K, rec = self._design_sof(working, sof_options or {}, structure)
             else:
-                K, rec = self._design_h2(working)
+                K, rec = self._design_h2(working, method == "h2-decentralised")
             rec["mode"] = mode.name
             rec["failed"] = [f"u{i + 1}" for i in mode.failed]
             rec["working"] = [f"u{i + 1}" for i in working]
@@ -333,7 +320,7 @@ class ControllerLibrary(Mapping):
         rec["gain"] = res.gain
         return static_controller(Kf, self.dt, ins, outs, name="sof"), rec
 
-    def _design_h2(self, working: list[int]):
+    def _design_h2(self, working: list[int], decentralised: bool = False):
         ins, outs = self._labels()
         m, p = len(self.iu), self.plant.noutputs
         if not working:
@@ -344,7 +331,13 @@ class ControllerLibrary(Mapping):
         P, nmeas, ncon = generalized_plant(self.plant, Ws=o["Ws"], Wm=o["Wm"], R=Rw,
                                            noise=o["noise"], actuators=working)
         t0 = time.perf_counter()
-        K, rec = h2_design(P, nmeas, ncon)
+        if decentralised:  # block-diagonal, one SISO loop per collocated pair
+            from .decentralised import collocated_pairs, decentralised_h2_design
+
+            K, rec = decentralised_h2_design(P, nmeas, ncon,
+                                             collocated_pairs(self.plant, working))
+        else:
+            K, rec = h2_design(P, nmeas, ncon)
         rec["time_s"] = time.perf_counter() - t0
         nk = K.nstates
         Ck = np.zeros((m, nk))
@@ -492,12 +485,6 @@ class ControllerLibrary(Mapping):
         ax.set_title(f"{self.method.upper()} library: disturbance to {sensor}")
         ax.legend()
         return plotting.save(fig, path, formats)
-
-    def switching_stability(self, plant: control.StateSpace | None = None) -> dict[str, Any]:
-        """Dwell-time bound and common-Lyapunov test (:func:`switching_stability`)."""
-        from .switching import switching_stability
-
-        return _jsonable(switching_stability(self, plant))
 
     def summary(self) -> dict[str, Any]:
         """JSON-safe description: method, weights, and per mode the design diagnostics."""

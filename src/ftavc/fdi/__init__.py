@@ -1,46 +1,51 @@
 """Fault detection and isolation: Beard-Jones filters, parity relations, RLS.
 
-Names are loaded lazily from their modules (``beard_jones``, ``parity``, ``rls``,
-``parametric``) so that each module can be imported on its own.
+* :mod:`.beard_jones` (``bj_*`` modules) -- Beard-Jones detection filters (Chapter III);
+* :mod:`.parity` -- parity-relation residual generators, the observer library and the
+  Chow-Willsky parity space (Chapter II, eq. 2-6..2-8);
+* :mod:`.rls` -- continuous / discrete recursive least squares on the modal regression;
+* :mod:`.parametric` -- parametric (stiffness) faults: system library, RLS detector and
+  the parametric Beard-Jones design.
+
+Plain imports: every name is loaded with the package (no lazy ``__getattr__``).
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from .beard_jones import (
+    BeardJonesFilter,
+    DedicatedFilterBank,
+    DetectabilityReport,
+    analyze_detectability,
+    design_beard_jones,
+    design_dedicated_bank,
+)
+from .parametric import RLSDetector, SystemLibrary, design_parametric_beard_jones
+from .parity import (
+    ObserverLibrary,
+    ParityGenerator,
+    ParitySpaceGenerator,
+    design_parity,
+    design_parity_space,
+)
+from .rls import ContinuousRLS, DiscreteRLS, ModalRegressionModel
 
-_EXPORTS = {
-    # Beard-Jones detection filters (issue 4)
-    "design_beard_jones": "beard_jones",
-    "BeardJonesFilter": "beard_jones",
-    "design_dedicated_bank": "beard_jones",
-    "DedicatedFilterBank": "beard_jones",
-    "analyze_detectability": "beard_jones",
-    "DetectabilityReport": "beard_jones",
-    # parity relations and the observer library (issue 5)
-    "design_parity": "parity",
-    "ParityGenerator": "parity",
-    "ObserverLibrary": "parity",
-    "design_parity_space": "parity",
-    "ParitySpaceGenerator": "parity",
-    # recursive least squares and parametric faults (issue 8)
-    "ContinuousRLS": "rls",
-    "DiscreteRLS": "rls",
-    "design_parametric_beard_jones": "parametric",
-    "SystemLibrary": "parametric",
-    "RLSDetector": "parametric",
-    "ModalRegressionModel": "rls",
-}
-
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        module = importlib.import_module(f"{__name__}.{_EXPORTS[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__all__ = [
+    "BeardJonesFilter",
+    "ContinuousRLS",
+    "DedicatedFilterBank",
+    "DetectabilityReport",
+    "DiscreteRLS",
+    "ModalRegressionModel",
+    "ObserverLibrary",
+    "ParityGenerator",
+    "ParitySpaceGenerator",
+    "RLSDetector",
+    "SystemLibrary",
+    "analyze_detectability",
+    "design_beard_jones",
+    "design_dedicated_bank",
+    "design_parametric_beard_jones",
+    "design_parity",
+    "design_parity_space",
+]

@@ -79,8 +79,9 @@ import scipy.linalg as sla
 
 from .._validation import as_vector, check_positive, check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
-from ..lti import sample_time, zoh
+from ..lti import classify, sample_time, stability, zoh
 from ..lti.interconnect import closed_loop as lti_closed_loop
+from ..lti.interconnect import label_indices, ss_matrices
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode, mode_from_name
 from ._linalg import balance_scaling, gap_rank, invariant_zeros, is_negligible
@@ -172,12 +173,7 @@ class ParityGenerator:
     @property
     def is_stable(self) -> bool:
         """Asymptotic stability of the monitor (boundary poles count as not stable)."""
-        p = self.poles
-        if p.size == 0:
-            return True
-        if self.dt is None:
-            return bool(np.max(p.real) < 0)
-        return bool(np.max(np.abs(p)) < 1)
+        return bool(stability(None, self.dt, eigenvalues=self.poles)["stable"])
 
     def summary(self) -> dict[str, Any]:
         """Plain-data description (JSON friendly)."""
@@ -335,9 +331,7 @@ def _all_to_all(K: control.StateSpace, plant: control.StateSpace,
                 iu: list[int]) -> control.StateSpace:
     """``K`` with its inputs labelled by the plant's sensors and outputs by its actuators, in
     order (the all-sensors-to-all-actuators convention, whatever ``K``'s own labels)."""
-    Ak, Bk, Ck, Dk = (np.asarray(m, float).reshape(s) for m, s in (
-        (K.A, (K.nstates, K.nstates)), (K.B, (K.nstates, K.ninputs)),
-        (K.C, (K.noutputs, K.nstates)), (K.D, (K.noutputs, K.ninputs))))
+    Ak, Bk, Ck, Dk = ss_matrices(K)
     return _ss(Ak, Bk, Ck, Dk, sample_time(plant), list(plant.output_labels),
                [plant.input_labels[i] for i in iu])
 
@@ -480,11 +474,85 @@ def design_parity(
     if dc_zeros not in DC_ZERO_POLICIES:
         raise ModelError(f"dc_zeros must be one of {DC_ZERO_POLICIES}, got {dc_zeros!r}")
     dt = sample_time(sys)
+    u_labels, faults_t, tau = _check_faults(sys, faults, time_constant)
+    base, labels = _design_model(sys, controller, mode, u_labels, faults_t, dt)
+    known = _known_inputs(sys, base, labels, known_inputs, controller is not None)
+    dec = _decoupled_inputs(sys, base, labels, known, decouple, u_labels, faults_t)
+    k, q, ny = len(faults_t), len(faults_t) + len(dec), sys.noutputs
+    fault_names = [u_labels[f] for f in faults_t]
+    dec_names = [u_labels[int(lab[1:]) - 1] if lab.startswith("p") and lab[1:].isdigit()
+                 and controller is not None else lab for lab in dec]
+    names = fault_names + dec_names
+    if q > ny:
+        raise DesignError(
+            f"S(q) is non-square ({ny} sensors x {q} columns: faults {fault_names}"
+            + (f" + decoupled {dec_names}" if dec else "")
+            + "): W S = Z needs a left inverse, which does not exist with more columns than "
+            "sensors"
+        )
+    in_labels = list(base.input_labels)
+    A, Bb, C, Db = (np.asarray(x, float) for x in (base.A, base.B, base.C, base.D))
+    cols = [in_labels.index(lab) for lab in labels["fault"] + dec]
+    Bs, Ds = Bb[:, cols], Db[:, cols]
+    kidx = [in_labels.index(lab) for lab in known]
+    model = _ss(A, Bb[:, kidx], C, Db[:, kidx], dt, known, list(sys.output_labels), "M")
+    rho, ords = _orders(A, Bs, C, Ds, order, k, names)
+    # decoupled columns get a target too (its rows are dropped); use the fastest tau
+    a_all = np.concatenate([1.0 / tau, np.full(q - k, 1.0 / tau.min())])
+    inv = _invert(A, Bs, C, Ds, rho, a_all, dt, names)
+    zeros = _classify_zeros(A, Bs, C, Ds, inv, dt, boundary_tol, dc_zeros, names)
+    W = _ss(inv["Aw"], inv["Bw"], inv["Cw"], inv["Dw"], dt)
+    # series extra filters for Z orders above the relative degree
+    extra = [_first_order(a_all[j], dt, int(ords[j] - rho[j])) for j in range(q)]
+    Wk = control.series(W, _diag(extra, dt))[list(range(k)), :]
+    tw = None
+    marginal = np.zeros(0, complex)
+    if zeros["dc"].size and dc_zeros == "washout":
+        tw = 20.0 * float(tau.max()) if washout_time_constant is None else float(
+            washout_time_constant)
+        check_positive(tw, "washout_time_constant")
+    elif zeros["dc"].size:
+        marginal = np.sort_complex(np.asarray(zeros["dc"], complex))
+    target = _target(tau, ords, k, tw, dt)
+    S = _ss(A, Bs[:, :k], C, Ds[:, :k], dt, [f"p{f + 1}" for f in faults_t],
+            list(sys.output_labels), "S")
+    Sdec = _ss(A, Bs[:, k:], C, Ds[:, k:], dt, dec_names, list(sys.output_labels), "S_dec") \
+        if q > k else None
+    Wk, prop = _verified_generator(Wk, S, Sdec, target, dt, tw, zeros["boundary_tol"])
+    Wk = _ss(Wk.A, Wk.B, Wk.C, Wk.D, dt, [f"e{i + 1}" for i in range(ny)],
+             [f"f{f + 1}" for f in faults_t], "W")
+    monitor = _assemble_monitor(model, Wk, dt, known, list(sys.output_labels), faults_t)
+    sv = inv["sv"]
+    info: dict[str, Any] = {
+        "relative_degree": rho,
+        "order": [int(o) for o in ords[:k]],
+        "decoupling_matrix_cond": float(sv[0] / sv[-1]),
+        "boundary_zeros": np.sort_complex(np.asarray(zeros["boundary"], complex)),
+        "boundary_tol": float(zeros["boundary_tol"]),
+        "dc_zeros": dc_zeros,
+        "closed_loop": controller is not None,
+        "projection": inv["projection"],
+        "known_inputs": known,
+    }
+    info.update(prop)
+    return ParityGenerator(
+        monitor=monitor, generator=Wk, model=model, fault_transfer=S,
+        decoupled_transfer=Sdec, target=target, faults=faults_t, fault_names=fault_names,
+        decoupled=dec_names, time_constant=tau.copy(), washout_time_constant=tw,
+        zeros=np.sort_complex(np.asarray(zeros["zeros"], complex)), marginal_poles=marginal,
+        mode=mode, info=info,
+    )
+
+
+# ---- the named steps of design_parity
+def _check_faults(sys: control.StateSpace, faults: Sequence[int] | None,
+                  time_constant: float | Sequence[float]
+                  ) -> tuple[list[str], tuple[int, ...], np.ndarray]:
+    """Step 1 (arguments): actuator labels, the monitored actuators, one ``tau`` per fault."""
     iu = input_indices(sys, "u")
     if not iu:
         raise ModelError("sys has no actuator inputs labelled 'u1..um'")
-    iy = output_indices(sys, "y")
-    if len(iy) != sys.noutputs:
+    if len(output_indices(sys, "y")) != sys.noutputs:
         raise ModelError("all outputs of sys must be sensors labelled 'y1..yp'")
     n_act = len(iu)
     u_labels = [sys.input_labels[i] for i in iu]
@@ -498,117 +566,116 @@ def design_parity(
     tau = np.broadcast_to(as_vector(time_constant, "time_constant"), (k,)).astype(float) \
         if np.ndim(time_constant) == 0 else as_vector(time_constant, "time_constant", k)
     check_positive(tau, "time_constant")
-    other = [lab for i, lab in enumerate(sys.input_labels) if i not in iu]
+    return u_labels, faults_t, tau
 
-    # ---- the model the generator inverts: plant (open loop) or closed loop
+
+def _design_model(sys, controller, mode, u_labels, faults_t, dt):
+    """Step 2: the model the generator inverts, the plant (open loop) or the closed loop
+    ``u = K y + p`` (eq. 2-6 with ``S`` from the faults ``p``), which must be stable.
+
+    Returns the model (sensor outputs only) and the label sets ``fault`` (its fault
+    inputs), ``default_known`` and ``actuator`` (plant actuator label -> model input)."""
+    iu = input_indices(sys, "u")
+    other = [lab for i, lab in enumerate(sys.input_labels) if i not in iu]
+    dist = [other[i] for i in label_indices(other, "d")]
     if controller is None:
-        base = sys
-        fault_labels = [u_labels[f] for f in faults_t]
-        default_known = u_labels + [lab for lab in other if lab.startswith("d")]
-        label_of_actuator = dict(zip(u_labels, u_labels))
-    else:
-        base = closed_loop(sys, controller)
-        ecl = np.linalg.eigvals(np.asarray(base.A)) if base.nstates else np.zeros(0)
-        unstable = ecl[(ecl.real >= 0) if dt is None else (np.abs(ecl) >= 1)]
-        if unstable.size:
-            raise DesignError(
-                f"the closed loop (mode {mode.name if mode else '?'}) is not asymptotically "
-                f"stable: poles {np.round(unstable, 6).tolist()}"
-            )
-        fault_labels = [f"p{f + 1}" for f in faults_t]
-        default_known = [lab for lab in other if lab.startswith("d")]
-        label_of_actuator = {u: f"p{j + 1}" for j, u in enumerate(u_labels)}
-        base = base[list(range(sys.noutputs)), :]  # keep the sensors only
+        return sys, {"fault": [u_labels[f] for f in faults_t], "default_known": u_labels + dist,
+                     "actuator": dict(zip(u_labels, u_labels))}
+    base = closed_loop(sys, controller)
+    ecl = np.linalg.eigvals(np.asarray(base.A)) if base.nstates else np.zeros(0)
+    unstable = ecl[[lab != "stable" for lab in classify(ecl, dt is not None, 0.0)]]
+    if unstable.size:
+        raise DesignError(
+            f"the closed loop (mode {mode.name if mode else '?'}) is not asymptotically "
+            f"stable: poles {np.round(unstable, 6).tolist()}"
+        )
+    labels = {"fault": [f"p{f + 1}" for f in faults_t], "default_known": dist,
+              "actuator": {u: f"p{j + 1}" for j, u in enumerate(u_labels)}}
+    return base[list(range(sys.noutputs)), :], labels  # keep the sensors only
+
+
+def _known_inputs(sys, base, labels, known_inputs, closed: bool) -> list[str]:
+    """Step 3a: the inputs the monitor reads, in the monitor's order (u's, then the others;
+    docs/CONVENTIONS.md)."""
     in_labels = list(base.input_labels)
+    u_labels = list(labels["actuator"])
     if known_inputs is None:
-        known = default_known
+        known = labels["default_known"]
     else:
         known = [str(lab) for lab in known_inputs]
         bad = [lab for lab in known if lab not in sys.input_labels]
         if bad:
             raise ModelError(f"known_inputs {bad} are not inputs of sys {sys.input_labels}")
-        if controller is not None:
+        if closed:
             known = [lab for lab in known if lab in in_labels]
-    # monitor input order: u's, then d's/others, then y's (CONVENTIONS.md)
-    known = [lab for lab in in_labels if lab in known and lab in u_labels] + [
+    return [lab for lab in in_labels if lab in known and lab in u_labels] + [
         lab for lab in in_labels if lab in known and lab not in u_labels]
+
+
+def _decoupled_inputs(sys, base, labels, known, decouple, u_labels, faults_t) -> list[str]:
+    """Step 3b: the inputs the residuals are decoupled from (unknown exogenous inputs, then
+    unmonitored actuators while ``S`` is not square, or the user's list)."""
+    in_labels = list(base.input_labels)
+    act = labels["actuator"]
     # sensor-noise inputs ('n1..', add_noise_inputs) are neither known nor decoupled
     noise_labels = {sys.input_labels[i] for i in input_indices(sys, "n")}
-    unknown_exo = [lab for lab in in_labels if lab not in known and lab not in noise_labels
-                   and lab not in label_of_actuator.values()]
-    # unmonitored actuators (candidates for decoupling)
-    unmonitored = [label_of_actuator[u_labels[j]] for j in range(n_act) if j not in faults_t]
-    ny = sys.noutputs
+    dec = [lab for lab in in_labels if lab not in known and lab not in noise_labels
+           and lab not in act.values()]
     if decouple is None:
-        dec = list(unknown_exo)
-    elif isinstance(decouple, str):
+        return dec
+    if isinstance(decouple, str):
         if decouple != "auto":
             raise ModelError(f"decouple must be 'auto', None or a list of labels, got {decouple!r}")
-        dec = list(unknown_exo)
+        unmonitored = [act[u_labels[j]] for j in range(len(u_labels)) if j not in faults_t]
         for lab in unmonitored:
-            if k + len(dec) >= ny:
+            if len(faults_t) + len(dec) >= sys.noutputs:
                 break
             dec.append(lab)
-    else:
-        dec = list(unknown_exo)
-        for lab in decouple:
-            lab2 = label_of_actuator.get(str(lab), str(lab))
-            if lab2 not in in_labels:
-                raise ModelError(f"decouple label {lab!r} is not an input of the design model")
-            if lab2 in fault_labels:
-                raise ModelError(f"decouple label {lab!r} is a monitored fault")
-            if lab2 not in dec:
-                dec.append(lab2)
-    q = k + len(dec)
-    fault_names = [u_labels[f] for f in faults_t]
-    dec_names = [u_labels[int(lab[1:]) - 1] if lab.startswith("p") and lab[1:].isdigit()
-                 and controller is not None else lab for lab in dec]
-    if q > ny:
-        raise DesignError(
-            f"S(q) is non-square ({ny} sensors x {q} columns: faults {fault_names}"
-            + (f" + decoupled {dec_names}" if dec else "")
-            + "): W S = Z needs a left inverse, which does not exist with more columns than "
-            "sensors"
-        )
-    A = np.asarray(base.A, float)
-    C = np.asarray(base.C, float)
-    Bb = np.asarray(base.B, float)
-    Db = np.asarray(base.D, float)
-    cols = [in_labels.index(lab) for lab in fault_labels + dec]
-    Bs, Ds = Bb[:, cols], Db[:, cols]
-    kidx = [in_labels.index(lab) for lab in known]
-    model = _ss(A, Bb[:, kidx], C, Db[:, kidx], dt, known, list(sys.output_labels), "M")
+        return dec
+    for lab in decouple:
+        lab2 = act.get(str(lab), str(lab))
+        if lab2 not in in_labels:
+            raise ModelError(f"decouple label {lab!r} is not an input of the design model")
+        if lab2 in labels["fault"]:
+            raise ModelError(f"decouple label {lab!r} is a monitored fault")
+        if lab2 not in dec:
+            dec.append(lab2)
+    return dec
 
-    # ---- relative degrees and the target orders
-    rho = []
+
+def _orders(A, Bs, C, Ds, order, k: int, names: list[str]) -> tuple[list[int], np.ndarray]:
+    """Step 4: relative degree ``rho_i`` of each column of ``S`` (in exactly balanced
+    coordinates) and the order of each target ``Z_i`` (at least ``rho_i``)."""
     bal = balance_scaling(A)  # structure tests in balanced coordinates (exact similarity)
     Ab, Bb_s, Cb_s = A * (1 / bal)[:, None] * bal[None, :], Bs / bal[:, None], C * bal[None, :]
-    for j in range(q):
+    rho = []
+    for j in range(Bs.shape[1]):
         r = _column_relative_degree(Ab, Bb_s[:, j], Cb_s, Ds[:, j], 1e-12)
         if r < 0:
-            name = (fault_names + dec_names)[j]
-            raise DesignError(f"S(q) column of {name!r} is identically zero: the input does "
-                              "not reach the sensors (undetectable)")
+            raise DesignError(f"S(q) column of {names[j]!r} is identically zero: the input "
+                              "does not reach the sensors (undetectable)")
         rho.append(r)
     rho_a = np.array(rho)
     if order is None:
-        ords = np.maximum(rho_a, 1)
-    else:
-        ords = np.broadcast_to(np.asarray(order, int), (k,)) if np.ndim(order) == 0 else \
-            np.asarray(order, int)
-        if ords.size != k:
-            raise ModelError(f"order must have {k} entries (one per fault), got {ords.size}")
-        if np.any(ords < rho_a[:k]):
-            bad = [fault_names[j] for j in range(k) if ords[j] < rho_a[j]]
-            raise DesignError(
-                f"order {ords.tolist()} below the relative degree {rho_a[:k].tolist()} of "
-                f"S for {bad}: W = Z S^-1 would be improper"
-            )
-        ords = np.concatenate([ords, np.maximum(rho_a[k:], 1)])
-    # decoupled columns get a target too (its rows are dropped); use the fastest tau
-    a_all = np.concatenate([1.0 / tau, np.full(q - k, 1.0 / tau.min())])
-    roots = []
-    leads = []
+        return rho, np.maximum(rho_a, 1)
+    ords = np.broadcast_to(np.asarray(order, int), (k,)) if np.ndim(order) == 0 else \
+        np.asarray(order, int)
+    if ords.size != k:
+        raise ModelError(f"order must have {k} entries (one per fault), got {ords.size}")
+    if np.any(ords < rho_a[:k]):
+        bad = [names[j] for j in range(k) if ords[j] < rho_a[j]]
+        raise DesignError(
+            f"order {ords.tolist()} below the relative degree {rho_a[:k].tolist()} of "
+            f"S for {bad}: W = Z S^-1 would be improper"
+        )
+    return rho, np.concatenate([ords, np.maximum(rho_a[k:], 1)])
+
+
+def _invert(A, Bs, C, Ds, rho, a_all, dt, names) -> dict[str, Any]:
+    """Step 5: ``W = (S diag(p))^-1`` in state space (module docstring): ``Bt = [p_i(A) b_i]``,
+    the decoupling matrix ``Dt``, its inverse (after projecting a tall ``S``)."""
+    q, ny = Bs.shape[1], C.shape[0]
+    roots, leads = [], []
     for j in range(q):
         if dt is None:
             roots.append([-a_all[j]] * rho[j])
@@ -619,6 +686,8 @@ def design_parity(
             leads.append((1 - rz) ** (-rho[j]))
     Bt = np.column_stack([_poly_of_matrix(A, roots[j], leads[j], Bs[:, j]) for j in range(q)])
     # conditioning of the inversion: p_i(A) b_i amplifies by ~ (|A| tau)^rho_i
+    bal = balance_scaling(A)
+    Ab, Bb_s = A * (1 / bal)[:, None] * bal[None, :], Bs / bal[:, None]
     amp = max(float(np.linalg.norm(_poly_of_matrix(Ab, roots[j], leads[j], Bb_s[:, j]))
                     / max(np.linalg.norm(Bb_s[:, j]), 1e-300)) for j in range(q))
     if amp > 1e8:
@@ -628,37 +697,38 @@ def design_parity(
             "For a filter common to all sensors (anti-aliasing F(s) I) design on the "
             "unfiltered model: W(q) then gives r = F(q) Z(q) p on the filtered error"
         )
-    Mk = []
-    for j in range(q):
-        if rho[j] == 0:
-            Mk.append(Ds[:, j])
-        else:
-            Mk.append(leads[j] * C @ np.linalg.matrix_power(A, rho[j] - 1) @ Bs[:, j])
-    Dt = np.column_stack(Mk)
+    Dt = np.column_stack([Ds[:, j] if rho[j] == 0 else
+                          leads[j] * C @ np.linalg.matrix_power(A, rho[j] - 1) @ Bs[:, j]
+                          for j in range(q)])
     projection = None
+    Cp, Dtp = C, Dt
     if q < ny:
         # tall: project the sensors on q combinations that make the decoupling matrix I
         projection = np.linalg.pinv(Dt)
         Cp, Dtp = projection @ C, projection @ Dt
-    else:
-        Cp, Dtp = C, Dt
     sv = np.linalg.svd(Dtp, compute_uv=False)
     if gap_rank(sv, 1e-10, "the decoupling matrix of S(q)") < sv.size:
         raise DesignError(
             f"S(q) is rank deficient at high frequency: the decoupling matrix "
-            f"[c C A^(rho-1) b_i] of {fault_names + dec_names} (relative degrees {rho}) has "
+            f"[c C A^(rho-1) b_i] of {names} (relative degrees {rho}) has "
             f"rank {int(np.sum(sv > 1e-10 * sv[0]))} < {q}; no proper W with diagonal Z exists"
         )
     Dti = np.linalg.inv(Dtp)
-    Aw = A - Bt @ Dti @ Cp
-    Bw = Bt @ Dti
-    Cw = -Dti @ Cp
-    Dw = Dti.copy()
+    Bw, Dw = Bt @ Dti, Dti.copy()
     if projection is not None:
         Bw, Dw = Bw @ projection, Dw @ projection
-    # ---- zeros of S (poles of W other than the target's), classification
+    return {"Aw": A - Bt @ Dti @ Cp, "Bw": Bw, "Cw": -Dti @ Cp, "Dw": Dw, "Cp": Cp,
+            "projection": projection, "sv": sv}
+
+
+def _classify_zeros(A, Bs, C, Ds, inv, dt, boundary_tol, dc_zeros, names) -> dict[str, Any]:
+    """Step 6: invariant zeros of ``S`` (the poles of ``W`` besides the target's): refuse
+    non-minimum-phase and non-DC boundary zeros, find the DC zeros (``s = 0`` / ``z = 1``)."""
+    q, ny = Bs.shape[1], C.shape[0]
+    projection = inv["projection"]
     zer = invariant_zeros(A, Bs, C, Ds) if q == ny else invariant_zeros(
-        A, Bs, Cp, projection @ Ds)
+        A, Bs, inv["Cp"], projection @ Ds)
+    Aw = inv["Aw"]
     wpoles = np.linalg.eigvals(Aw) if Aw.size else np.zeros(0, complex)
     if boundary_tol is None:
         rad = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 1.0
@@ -676,7 +746,7 @@ def design_parity(
     if unstable.size:
         what = "tall S projected on its decoupling directions, " if projection is not None else ""
         raise DesignError(
-            f"S(q) of {fault_names + dec_names} has non-minimum-phase zeros at {var} = "
+            f"S(q) of {names} has non-minimum-phase zeros at {var} = "
             f"{_fmt(unstable)} ({what}the instability factor of the inversion): W = Z S^-1 "
             "would be unstable"
         )
@@ -692,66 +762,34 @@ def design_parity(
             "(strain-rate sensing: a static fault is invisible); W = Z S^-1 would integrate. "
             "Use dc_zeros='washout' or 'marginal'"
         )
-    W = _ss(Aw, Bw, Cw, Dw, dt)
-    # series extra filters for Z orders above the relative degree
-    extra = [_first_order(a_all[j], dt, int(ords[j] - rho[j])) for j in range(q)]
-    W = control.series(W, _diag(extra, dt))
-    Wk = W[list(range(k)), :]
-    tw = None
-    marginal = np.zeros(0, complex)
-    if dc.size and dc_zeros == "washout":
-        tw = 20.0 * float(tau.max()) if washout_time_constant is None else float(
-            washout_time_constant)
-        check_positive(tw, "washout_time_constant")
-    elif dc.size:
-        marginal = np.sort_complex(np.asarray(dc, complex))
-    # ---- targets
+    return {"zeros": zer, "boundary": boundary, "dc": dc, "boundary_tol": boundary_tol}
+
+
+def _target(tau, ords, k: int, tw: float | None, dt) -> control.StateSpace:
+    """Step 7a: the diagonal target ``Z`` (eq. 2-8), with the washout factor when used."""
     zt = [_first_order(1.0 / tau[j], dt, int(ords[j])) for j in range(k)]
     if tw is not None:
         hp = _highpass(1.0 / tw, dt)
         zt = [control.series(z, hp) for z in zt]
-    target = _diag(zt, dt)
-    S = _ss(A, Bs[:, :k], C, Ds[:, :k], dt, [f"p{f + 1}" for f in faults_t],
-            list(sys.output_labels), "S")
-    Sdec = _ss(A, Bs[:, k:], C, Ds[:, k:], dt, dec_names, list(sys.output_labels), "S_dec") \
-        if q > k else None
-    e_labels = [f"e{i + 1}" for i in range(ny)]
-    f_labels = [f"f{f + 1}" for f in faults_t]
-    if tw is not None:
-        # two realisations, equal in exact arithmetic (with / without an exact power-of-two
-        # balancing of A_W): keep the one that satisfies W S = Z' better
-        best = None
-        for balance in (False, True):
-            cand = _washout(Wk, dt, 1.0 / tw, boundary_tol, balance)
-            chk = _check_property(cand, S, Sdec, target, dt)
-            score = chk["property_error"] + chk["decoupling_error"]
-            if best is None or score < best[0]:
-                best = (score, cand, chk)
-        assert best is not None
-        Wk, prop = best[1], best[2]
-    else:
-        prop = _check_property(Wk, S, Sdec, target, dt)
-    Wk = _ss(Wk.A, Wk.B, Wk.C, Wk.D, dt, e_labels, f_labels, "W")
-    monitor = _assemble_monitor(model, Wk, dt, known, list(sys.output_labels), faults_t)
-    info: dict[str, Any] = {
-        "relative_degree": rho,
-        "order": [int(o) for o in ords[:k]],
-        "decoupling_matrix_cond": float(sv[0] / sv[-1]),
-        "boundary_zeros": np.sort_complex(np.asarray(boundary, complex)),
-        "boundary_tol": float(boundary_tol),
-        "dc_zeros": dc_zeros,
-        "closed_loop": controller is not None,
-        "projection": projection,
-        "known_inputs": known,
-    }
-    info.update(prop)
-    return ParityGenerator(
-        monitor=monitor, generator=Wk, model=model, fault_transfer=S,
-        decoupled_transfer=Sdec, target=target, faults=faults_t, fault_names=fault_names,
-        decoupled=dec_names, time_constant=tau.copy(), washout_time_constant=tw,
-        zeros=np.sort_complex(np.asarray(zer, complex)), marginal_poles=marginal,
-        mode=mode, info=info,
-    )
+    return _diag(zt, dt)
+
+
+def _verified_generator(Wk, S, Sdec, target, dt, tw, boundary_tol):
+    """Step 7b: the generator (washed out when ``tw`` is set) and the check of its defining
+    property ``W S = Z`` (eq. 2-8) and of the decoupling ``W S_dec = 0``."""
+    if tw is None:
+        return Wk, _check_property(Wk, S, Sdec, target, dt)
+    # two realisations, equal in exact arithmetic (with / without an exact power-of-two
+    # balancing of A_W): keep the one that satisfies W S = Z' better
+    best = None
+    for balance in (False, True):
+        cand = _washout(Wk, dt, 1.0 / tw, boundary_tol, balance)
+        chk = _check_property(cand, S, Sdec, target, dt)
+        score = chk["property_error"] + chk["decoupling_error"]
+        if best is None or score < best[0]:
+            best = (score, cand, chk)
+    assert best is not None
+    return best[1], best[2]
 
 
 def _fmt(z: np.ndarray) -> str:
@@ -1155,7 +1193,8 @@ def design_parity_space(
         raise ModelError(f"faults must be distinct actuator indices in 0..{len(iu) - 1}")
     labels = list(sys.input_labels)
     if known_inputs is None:
-        known = [lab for lab in labels if lab in u_labels or lab.startswith("d")]
+        dist = {labels[i] for i in label_indices(labels, "d")}
+        known = [lab for lab in labels if lab in u_labels or lab in dist]
     else:
         known = [str(x) for x in known_inputs]
         bad = [x for x in known if x not in labels]

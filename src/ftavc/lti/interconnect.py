@@ -24,7 +24,7 @@ import numpy as np
 from ..exceptions import ModelError
 from ._time import sample_time
 
-__all__ = ["closed_loop", "label_indices"]
+__all__ = ["closed_loop", "label_indices", "ss_matrices"]
 
 #: largest condition number of ``I - D_yu D_K`` accepted for the algebraic loop
 ALGEBRAIC_LOOP_COND = 1e10
@@ -44,7 +44,9 @@ def label_indices(labels: Sequence[str], prefix: str) -> list[int]:
     return out
 
 
-def _mats(sys: control.StateSpace) -> tuple[np.ndarray, ...]:
+def ss_matrices(sys: control.StateSpace) -> tuple[np.ndarray, ...]:
+    """``(A, B, C, D)`` of ``sys`` as float arrays of consistent shapes (also for 0 states,
+    where python-control may return empty arrays of other shapes)."""
     n, m, p = sys.nstates, sys.ninputs, sys.noutputs
     return tuple(np.asarray(M, float).reshape(s) for M, s in (
         (sys.A, (n, n)), (sys.B, (n, m)), (sys.C, (p, n)), (sys.D, (p, m))))
@@ -145,8 +147,8 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace,
     sens = _wire(controller.input_labels, y_labels, "controller input", "u")
     acts = _wire(controller.output_labels, u_labels, "controller output", "y")
 
-    A, B, C, D = _mats(plant)
-    Ak, Bk, Ck, Dk = _mats(controller)
+    A, B, C, D = ss_matrices(plant)
+    Ak, Bk, Ck, Dk = ss_matrices(controller)
     n, nk, m, ny, nw = A.shape[0], Ak.shape[0], len(iu), C.shape[0], len(iw)
     # controller in plant coordinates: u_c = Kc xk + Kd y (all plant outputs)
     S = np.zeros((len(sens), ny))
@@ -177,7 +179,7 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace,
     out_labels = [sig_labels[i] for i in out_rows]
     Ccl, Dw_cl, Dp_cl = SX[out_rows], SW[out_rows], SP[out_rows]
     if monitor is not None:
-        Am, Bm, Cm, Dm = _mats(monitor)
+        Am, Bm, Cm, Dm = ss_matrices(monitor)
         rows = _wire(monitor.input_labels, sig_labels, "monitor input", "u")
         VX, VW, VP = SX[rows], SW[rows], SP[rows]
         nm = Am.shape[0]

@@ -1,14 +1,12 @@
 """From scenario settings to models, controller libraries, residual generators, faults.
 
 Each builder takes the validated settings of one run (``Scenario.variants[i]["settings"]``)
-and calls the public APIs of the layers below. A layer that is not installed gives a
-:class:`~ftavc.studies.runner.NotAvailableError` naming what is missing.
+and calls the public APIs of the layers below (plain imports: the layers ship together).
 """
 
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
 import math
 from types import SimpleNamespace
@@ -33,22 +31,9 @@ from ..models.beam import PiezoBeam
 from ..models.materials import Patch
 from ..modes import FaultMode, all_modes
 
-__all__ = ["need", "beam_of", "design_key", "simulated_plant", "design_models",
+__all__ = ["beam_of", "design_key", "simulated_plant", "design_models",
            "controller_library", "residual_generator", "supervisor_of", "fault_events",
            "closed_loop", "frf_by_mode", "select_io"]
-
-
-def need(module: str, name: str | None = None, what: str = "") -> Any:
-    """Import ``module`` (and attribute ``name``) or raise a clear 'not available' error."""
-    from .runner import NotAvailableError
-
-    try:
-        mod = importlib.import_module(module)
-        return getattr(mod, name) if name else mod
-    except (ImportError, AttributeError) as exc:
-        target = f"{module}.{name}" if name else module
-        raise NotAvailableError(f"not available: {target} ({what or 'needed by this study'}): "
-                                f"{exc}") from None
 
 
 def design_key(*parts: Any) -> str:
@@ -137,8 +122,8 @@ def identified(s: dict, ctx) -> SimpleNamespace:
         effective["dataset_stat"] = list(_file_stamp(idn["dataset"]))
 
     def make():
-        sysid = need("ftavc.sysid", what="system identification (issue 7)")
-        pipeline = need("ftavc.sysid.pipeline", what="system identification (issue 7)")
+        from .. import sysid
+        from ..sysid import pipeline
         setup = sysid.LabSetup(rate_hz=idn["rate_hz"], n_modes=idn["lab_modes"],
                                noise=idn["noise_fraction"])
         if idn["dataset"]:
@@ -311,7 +296,7 @@ def ctx_model_key(model: control.StateSpace) -> str:
 
 
 def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
-    controllers = need("ftavc.controllers", what="controller library (issue 3)")
+    from .. import controllers
     u_labels = [model.input_labels[i] for i in input_indices(model, "u")]
     y_labels = [model.output_labels[i] for i in output_indices(model, "y")]
     dt = model.dt if model.isdtime(strict=True) else None
@@ -334,7 +319,7 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
         records["library"] = "ftavc.controllers.ControllerLibrary"
         return lib, records
     if c["type"] == "h2":
-        h2 = need("ftavc.controllers", "h2_controller", "H2 controller design (issue 3)")
+        from ..controllers import h2_controller as h2
         for m in all_modes(monitored):
             working = [u_labels[i] for i in m.working(len(u_labels))]
             P = h2_plant(model, working, c)
@@ -475,11 +460,9 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
     info: dict[str, Any] = {"method": f["method"]}
     if f["method"] in ("beard_jones", "beard_jones_bank"):
         if f["method"] == "beard_jones":
-            design = need("ftavc.fdi.beard_jones", "design_beard_jones",
-                          "Beard-Jones filter (issue 4)")
+            from ..fdi.beard_jones import design_beard_jones as design
         else:
-            design = need("ftavc.fdi.beard_jones", "design_dedicated_bank",
-                          "dedicated bank of Beard-Jones filters (issue 4)")
+            from ..fdi.beard_jones import design_dedicated_bank as design
         kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else "ignore",
                               "q": f["completion_q"], "r": f["completion_r"]}
         kw["augment"] = {"auto": "auto", "always": True, "never": False}[f["augment"]]
@@ -503,7 +486,7 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
                 if getattr(bj, k, None) is not None:
                     info[f"bank_{k}"] = [float(x) for x in np.ravel(getattr(bj, k))]
     elif f["method"] == "parity":
-        Lib = need("ftavc.fdi.parity", "ObserverLibrary", "parity observer library (issue 5)")
+        from ..fdi.parity import ObserverLibrary as Lib
         kw = {"closed_loop": f["observer_library"]}
         if f["time_constant"]:
             kw["time_constant"] = f["time_constant"]
@@ -558,7 +541,7 @@ def _bj_info(bj, A) -> dict:
 
 # ------------------------------------------------------------------ supervisor, faults
 def supervisor_of(s: dict, threshold: Any):
-    core = need("ftavc.supervisor.core", what="supervisor (issue 6)")
+    from ..supervisor import core
     v = s["supervisor"]
     probing = core.Probing(amplitude=v["probe_amplitude"] or None,
                            frequency_hz=v["probe_frequency_hz"], dwell=v["probe_dwell"])
@@ -572,7 +555,7 @@ def supervisor_of(s: dict, threshold: Any):
 
 
 def fault_events(s: dict) -> list:
-    fl = need("ftavc.simulation.faults", what="fault injection (issue 6)")
+    from ..simulation import faults as fl
     out = []
     for e in s["faults"]["events"]:
         a = e["actuator"] - 1

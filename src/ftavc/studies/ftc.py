@@ -46,8 +46,8 @@ def _ideal_schedule(s: dict) -> list:
 
 def _simulate(s: dict, plant, lib, mon, sup, faults, seed: int, noise_rms=None,
               duration: float | None = None, mode_schedule=None):
-    eng = build.need("ftavc.simulation.engine", "simulate", "closed-loop simulator (issue 6)")
-    fl = build.need("ftavc.simulation.faults", what="fault injection (issue 6)")
+    from ..simulation import faults as fl
+    from ..simulation.engine import simulate as eng
     d = s["disturbance"]
     dist = None if d["kind"] == "none" or d["rms"] == 0 else fl.Disturbance(
         rms=d["rms"], band=tuple(d["band_hz"]))
@@ -267,9 +267,24 @@ def execute(sc, ctx: Context) -> StudyOutput:
                 m, figs = _frf_study(s, plant, lib, ctx.out, sc.name)
                 study_metrics.update(m)
                 figures += figs
+                figures.append(_automaton_figure(sup, res, ctx.out, sc.name, v["name"]))
     finally:
         bar.close()
     return StudyOutput(runs=runs, metrics=study_metrics, figures=figures, notes=notes)
+
+
+def _automaton_figure(sup, res, out_dir, study: str, run: str) -> tuple:
+    """``automaton.dot`` and ``automaton.svg`` of the run's supervisor, bound as the
+    simulator bound it (:mod:`ftavc.supervisor.diagram`); returns the report figure."""
+    from ..supervisor.diagram import write_automaton
+
+    names = list(res.fault_names)
+    bound = sup.bind(names, len(names))
+    _, svg = write_automaton(bound, out_dir, dt=float(res.t[1] - res.t[0]),
+                             title=f"{study} [{run}]: supervisor automaton")
+    return (svg, f"hybrid automaton of run '{run}' generated from its supervisor: fault modes, "
+                 "guards on the discrete residual vector d, resets (dissertation Figures 2-4 / "
+                 "6-5); also automaton.dot")
 
 
 def _reconfiguration_gain(pu, lib: dict, f: np.ndarray) -> dict:

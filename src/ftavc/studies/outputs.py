@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -47,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from .._json import jsonable
 from ..exceptions import OutputError
 
 __all__ = ["REQUIRED_ARRAYS", "save_timeseries", "load_timeseries", "jsonable", "write_json",
@@ -114,30 +114,6 @@ def save_timeseries_mat(path: str | Path, arrays: Mapping[str, Any]) -> Path:
 def load_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     with np.load(Path(path), allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
-
-
-def jsonable(obj: Any) -> Any:
-    """Plain JSON types; non-finite floats become ``None``."""
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | set):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex | np.complexfloating):
-        return {"re": jsonable(obj.real), "im": jsonable(obj.imag)}
-    if obj is None or isinstance(obj, str):
-        return obj
-    if isinstance(obj, Path):
-        return str(obj)
-    return str(obj)
 
 
 def write_json(path: str | Path, obj: Any) -> Path:

@@ -29,7 +29,7 @@ __all__ = ["execute"]
 
 def execute(sc, ctx: Context) -> StudyOutput:
     s = sc.primary["settings"]
-    par = build.need("ftavc.fdi.parametric", what="parametric faults (issue 8)")
+    from ..fdi import parametric as par
     from . import parametric_runner
     from .runner import derive_seed
     p = s["parametric"]

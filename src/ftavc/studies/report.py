@@ -241,7 +241,8 @@ def _img(path: Path, caption: str, anchor: str | None = None) -> str:
     data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
     ident = f" id='{_esc(anchor)}'" if anchor else ""
     cap = _sentence(caption)
-    return (f"<figure{ident}><img alt='{_esc(cap)}' src='data:image/png;base64,{data}'>"
+    mime = "image/svg+xml" if Path(path).suffix.lower() == ".svg" else "image/png"
+    return (f"<figure{ident}><img alt='{_esc(cap)}' src='data:{mime};base64,{data}'>"
             f"<figcaption>{_esc(cap)}</figcaption></figure>")
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..exceptions import ModelError, ScenarioError
+from ..lti.interconnect import label_indices
 from ..models import PLATE_PRESETS, PiezoPlate, PlatePatch, load_modal
 from ..models.modal_structure import ModalStructure
 from ..models.plate import PlateProperties
@@ -89,7 +90,7 @@ def check_structure(s: dict, where: str) -> int:
     p = _resolve(plant, where)
     plant["file"] = str(p)
     ms = modal_file_of(s)
-    if not any(n.startswith("d") for n in ms.input_names):
+    if not label_indices(ms.input_names, "d"):
         raise ScenarioError(f"[plant] file {str(p)!r}: no disturbance input (d..): the studies "
                             "drive the structure through its disturbance input")
-    return sum(n.startswith("u") for n in ms.input_names)
+    return len(label_indices(ms.input_names, "u"))

@@ -30,7 +30,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
         ctx.stage("virtual lab + identification")
         idn = build.identified(s, ctx)
         bar.update()
-        sysid = build.need("ftavc.sysid", what="system identification (issue 7)")
+        from .. import sysid
         res, ds, setup = idn.result, idn.dataset, idn.setup
         model = res.model
         info = res.info

@@ -24,6 +24,7 @@ import control
 import numpy as np
 
 from ..exceptions import ModelError
+from ..models.signals import input_indices
 from .arx import ArxFit, ArxModel, fit_arx, order_table
 from .dataset import Dataset
 from .lab import LabSetup, run_experiment, true_plant
@@ -404,7 +405,7 @@ def _missing(red: control.StateSpace, modes: list[dict[str, Any]], tol: float = 
 def _subset(sys: control.StateSpace, pairs: Sequence[int]) -> control.StateSpace:
     ins = list(sys.input_labels)
     outs = list(sys.output_labels)
-    ii = [i for i, lab in enumerate(ins) if lab.startswith("d")]
+    ii = input_indices(sys, "d")
     ii += [ins.index(f"u{p + 1}") for p in pairs]
     oo = [outs.index(f"y{p + 1}") for p in pairs]
     nd = len(ii) - len(pairs)
