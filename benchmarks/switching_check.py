@@ -86,9 +86,7 @@ def run_one(P, lib, n_modes, kind, t_lib, sup, quick) -> dict:
               f"{tau * 1e3:.1f} ms: {'>= bound' if dwell >= tau else '< bound'}")
     c_pm = dwell_time_bound(system, use_lmi=False)
     print(f"  per-mode bound (no CQLF) {c_pm.details['tau_seconds'] * 1e3:.1f} ms "
-          f"(mu = {c_pm.details['mu']:.4g}, {c_pm.details['method']}); "
-          f"ftavc.controllers.switching.dwell_time on the same loops: "
-          f"{c_pm.details['controllers_switching_dwell_s'] * 1e3:.1f} ms")
+          f"(mu = {c_pm.details['mu']:.4g}, {c_pm.details['method']})")
     s_all = closed_loop_modes(P, lib, "all")
     d_all = falsify_switching(s_all, sup.debounce, max_length=3)
     print(f"  scenario 'all' ({len(s_all)} loops, wrong isolation too): {d_all.message}")

@@ -185,6 +185,8 @@ def test_m2_feedthrough_sabotage(tmp_path):
 @pytest.mark.parametrize("name,keep", [("m3-discrete", ["lab"]), ("m4-h2-ftc", ["main"])])
 def test_discrete_studies_sabotage(name, keep, tmp_path):
     sc = _reduced(name, keep)
+    if name == "m4-h2-ftc":  # a shorter record (faults at 2 s and 3 s): same checks
+        sc = _each(sc, lambda st: st["run"].update(quick_duration=4.0))
 
     def wrong_model(st):  # filter and controllers designed on a 6-state identified model
         st["identification"]["order"] = 6

@@ -130,31 +130,7 @@ def closed_loop_modes(plant: control.StateSpace, library, scenario: str = "recon
         if any(a >= mu for a in m.failed):
             raise ModelError(f"fault mode {m} names an actuator the plant does not have "
                              f"({mu} actuators)")
-    ctrls = {}
-    dts = set()
-    for m in modes:
-        K = library[m]
-        if not isinstance(K, control.StateSpace):
-            raise ModelError(f"controller for mode {m} is not a StateSpace")
-        if K.ninputs != my or K.noutputs != mu:
-            raise ModelError(f"controller for mode {m} maps {K.ninputs} -> {K.noutputs} "
-                             f"signals; expected all {my} sensors -> all {mu} actuators")
-        if is_discrete(K):
-            if K.dt is True:
-                raise ModelError(f"controller for mode {m} is discrete with dt=True")
-            dts.add(float(K.dt))
-        ctrls[m] = K
-    if is_discrete(plant):
-        if plant.dt is True:
-            raise ModelError("plant is discrete with unspecified dt=True")
-        dts.add(float(plant.dt))
-    if dt is not None:
-        check_positive(dt, "dt")
-        if dts and any(abs(d - dt) > 1e-12 * dt for d in dts):
-            raise ModelError(f"dt={dt} differs from the controllers'/plant's sample time {dts}")
-        dts.add(float(dt))
-    if len(dts) > 1:
-        raise ModelError(f"controllers and plant have different sample times {sorted(dts)}")
+    ctrls, dts = _controllers(plant, library, modes, my, mu, dt)
     sampled = bool(dts)
     Ap, Bp, Cp, Dp = ss_matrices(plant)
     Bpu, Cpy, Dpu = Bp[:, iu], Cp[iy], Dp[np.ix_(iy, iu)]
@@ -182,6 +158,37 @@ def closed_loop_modes(plant: control.StateSpace, library, scenario: str = "recon
             "plant_states": int(Ap.shape[0]), "modes": [m.name for m in modes],
             "excluded": "residual generator (cascade; marginal fixed eigenvalues at s=0)"}
     return SwitchedSystem(loops, h, jumps, None, info)
+
+
+def _controllers(plant, library, modes, my: int, mu: int, dt: float | None):
+    """The library's controllers of ``modes`` (checked: all sensors to all actuators) and
+    the set of sample times of plant, controllers and ``dt`` (at most one allowed)."""
+    ctrls = {}
+    dts = set()
+    for m in modes:
+        K = library[m]
+        if not isinstance(K, control.StateSpace):
+            raise ModelError(f"controller for mode {m} is not a StateSpace")
+        if K.ninputs != my or K.noutputs != mu:
+            raise ModelError(f"controller for mode {m} maps {K.ninputs} -> {K.noutputs} "
+                             f"signals; expected all {my} sensors -> all {mu} actuators")
+        if is_discrete(K):
+            if K.dt is True:
+                raise ModelError(f"controller for mode {m} is discrete with dt=True")
+            dts.add(float(K.dt))
+        ctrls[m] = K
+    if is_discrete(plant):
+        if plant.dt is True:
+            raise ModelError("plant is discrete with unspecified dt=True")
+        dts.add(float(plant.dt))
+    if dt is not None:
+        check_positive(dt, "dt")
+        if dts and any(abs(d - dt) > 1e-12 * dt for d in dts):
+            raise ModelError(f"dt={dt} differs from the controllers'/plant's sample time {dts}")
+        dts.add(float(dt))
+    if len(dts) > 1:
+        raise ModelError(f"controllers and plant have different sample times {sorted(dts)}")
+    return ctrls, dts
 
 
 def _jump(li: LoopMode, lj: LoopMode, Kj, rule: str, my: int) -> np.ndarray:

@@ -99,20 +99,35 @@ def common_lyapunov(system: SwitchedSystem, *, solver: str | None = None,
     det = {"n": n, "n_loops": len(system), "n_jump_constraints": len(jumps), "solver": used,
            "solver_status": status, "solve_time_s": t_solve}
     if P.value is None:
-        msg = f"no CQLF found (solver {used}: {status})"
-        if not jumps and n <= dual_max_states:
-            cert = _dual_certificate(co.A, system.discrete, solver)
-            det["no_cqlf_certificate"] = cert is not None
-            if cert is not None:
-                det["certificate_min_eig"] = cert["min_eig"]
-                T = co.T[0]
-                zdata = {"Z": [T @ Z @ T.T for Z in cert["Z"]]}  # original coordinates
-                msg = ("no CQLF exists: dual certificate Z_i >= 0 with sum of "
-                       f"{'A Z A^T - Z' if system.discrete else 'A Z + Z A^T'} > 0 "
-                       f"validated (min eigenvalue {cert['min_eig']:.3g})")
-                return CheckRecord(name, NOT_PROVEN, msg, det, zdata)
-        return CheckRecord(name, NOT_PROVEN, msg, det)
-    Pt = (P.value + P.value.T) / 2
+        return _infeasible(name, system, co, det, jumps, used, status, solver, dual_max_states)
+    return _certify(name, system, co, (P.value + P.value.T) / 2, jumps, det, status, solver,
+                    rel_margin, decay_max_states)
+
+
+def _infeasible(name, system, co, det, jumps, used, status, solver, dual_max_states):
+    """No P: try the dual certificate that no CQLF exists (no jumps, small loops only)."""
+    n = co.A[0].shape[0]
+    msg = f"no CQLF found (solver {used}: {status})"
+    if not jumps and n <= dual_max_states:
+        cert = _dual_certificate(co.A, system.discrete, solver)
+        det["no_cqlf_certificate"] = cert is not None
+        if cert is not None:
+            det["certificate_min_eig"] = cert["min_eig"]
+            T = co.T[0]
+            zdata = {"Z": [T @ Z @ T.T for Z in cert["Z"]]}  # original coordinates
+            msg = ("no CQLF exists: dual certificate Z_i >= 0 with sum of "
+                   f"{'A Z A^T - Z' if system.discrete else 'A Z + Z A^T'} > 0 "
+                   f"validated (min eigenvalue {cert['min_eig']:.3g})")
+            return CheckRecord(name, NOT_PROVEN, msg, det, zdata)
+    return CheckRecord(name, NOT_PROVEN, msg, det)
+
+
+def _certify(name, system, co, Pt, jumps, det, status, solver, rel_margin, decay_max_states):
+    """Validate the solver's P (and, for small continuous loops, the one with the largest
+    common decay rate) with numpy; the verdict rests on this check, not on the solver."""
+    n = Pt.shape[0]
+    T = co.T[0]
+    Tinv = np.linalg.inv(T)
     ok, val = _validate_common(system, co, Pt, jumps, rel_margin)
     det.update(val)
     if ok and n <= decay_max_states and not system.discrete:

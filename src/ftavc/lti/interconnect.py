@@ -148,14 +148,9 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace,
     acts = _wire(controller.output_labels, u_labels, "controller output", "y")
 
     A, B, C, D = ss_matrices(plant)
-    Ak, Bk, Ck, Dk = ss_matrices(controller)
+    Ak = ss_matrices(controller)[0]
     n, nk, m, ny, nw = A.shape[0], Ak.shape[0], len(iu), C.shape[0], len(iw)
-    # controller in plant coordinates: u_c = Kc xk + Kd y (all plant outputs)
-    S = np.zeros((len(sens), ny))
-    S[np.arange(len(sens)), [iy[j] for j in sens]] = 1.0
-    T = np.zeros((m, len(acts)))
-    T[acts, np.arange(len(acts))] = 1.0
-    Kd, Kc, Kb = T @ Dk @ S, T @ Ck, Bk @ S
+    Kd, Kc, Kb = _in_plant_coordinates(controller, [iy[j] for j in sens], acts, ny, m)
     Bw, Bu, Dw, Du = B[:, iw], B[:, iu], D[:, iw], D[:, iu]
     L = np.eye(ny) - Du @ Kd
     if np.linalg.cond(L) > ALGEBRAIC_LOOP_COND:
@@ -179,16 +174,9 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace,
     out_labels = [sig_labels[i] for i in out_rows]
     Ccl, Dw_cl, Dp_cl = SX[out_rows], SW[out_rows], SP[out_rows]
     if monitor is not None:
-        Am, Bm, Cm, Dm = ss_matrices(monitor)
         rows = _wire(monitor.input_labels, sig_labels, "monitor input", "u")
-        VX, VW, VP = SX[rows], SW[rows], SP[rows]
-        nm = Am.shape[0]
-        Acl = np.block([[Acl, np.zeros((n + nk, nm))], [Bm @ VX, Am]])
-        Bw_cl = np.vstack([Bw_cl, Bm @ VW])
-        Bp_cl = np.vstack([Bp_cl, Bm @ VP])
-        Ccl = np.block([[Ccl, np.zeros((Ccl.shape[0], nm))], [Dm @ VX, Cm]])
-        Dw_cl = np.vstack([Dw_cl, Dm @ VW])
-        Dp_cl = np.vstack([Dp_cl, Dm @ VP])
+        Acl, Bw_cl, Bp_cl, Ccl, Dw_cl, Dp_cl = _append_monitor(
+            monitor, (SX[rows], SW[rows], SP[rows]), Acl, Bw_cl, Bp_cl, Ccl, Dw_cl, Dp_cl)
         out_labels += list(monitor.output_labels)
     in_labels = [plant.input_labels[i] for i in iw]
     Bcl, Dcl = Bw_cl, Dw_cl
@@ -198,3 +186,28 @@ def closed_loop(plant: control.StateSpace, controller: control.StateSpace,
     args = (Acl, Bcl.reshape(Acl.shape[0], len(in_labels)), Ccl, Dcl)
     kw = {"inputs": in_labels, "outputs": out_labels}
     return control.ss(*args, dt, **kw) if dt is not None else control.ss(*args, **kw)
+
+
+def _in_plant_coordinates(controller: control.StateSpace, sensor_rows: list[int],
+                          acts: list[int], ny: int, m: int) -> tuple[np.ndarray, ...]:
+    """The controller on all plant outputs and all actuators: ``u_c = Kc xk + Kd y``,
+    ``xk' = Ak xk + Kb y`` (selection matrices from the label wiring)."""
+    _, Bk, Ck, Dk = ss_matrices(controller)
+    S = np.zeros((len(sensor_rows), ny))
+    S[np.arange(len(sensor_rows)), sensor_rows] = 1.0
+    T = np.zeros((m, len(acts)))
+    T[acts, np.arange(len(acts))] = 1.0
+    return T @ Dk @ S, T @ Ck, Bk @ S
+
+
+def _append_monitor(monitor: control.StateSpace, V: tuple[np.ndarray, ...], Acl, Bw_cl,
+                    Bp_cl, Ccl, Dw_cl, Dp_cl) -> tuple[np.ndarray, ...]:
+    """Cascade a monitor reading the loop signals ``v = VX x + VW w + VP p``: its states
+    after the loop's, its outputs after the loop's."""
+    Am, Bm, Cm, Dm = ss_matrices(monitor)
+    VX, VW, VP = V
+    nm, nl = Am.shape[0], Acl.shape[0]
+    Acl = np.block([[Acl, np.zeros((nl, nm))], [Bm @ VX, Am]])
+    Ccl = np.block([[Ccl, np.zeros((Ccl.shape[0], nm))], [Dm @ VX, Cm]])
+    return (Acl, np.vstack([Bw_cl, Bm @ VW]), np.vstack([Bp_cl, Bm @ VP]), Ccl,
+            np.vstack([Dw_cl, Dm @ VW]), np.vstack([Dp_cl, Dm @ VP]))

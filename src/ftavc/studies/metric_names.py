@@ -50,7 +50,7 @@ A claim check's metric (after its ``<variant>.`` or ``study.`` prefix) must be o
 these or a metric named by a shipped scenario's checks; nested parts (``.none``,
 ``.0``) are not checked. A kind that adds a metric adds its name here."""
 
-KIND_RUNS = {"parametric": ("rls", "bj"), "sysid": ("main",)}
+KIND_RUNS = {"parametric": ("rls", "bj"), "sysid": ("main",), "c2d": ("direct", "c2d")}
 """Run names of the kinds whose runs are not the scenario's variants."""
 
 

@@ -30,7 +30,7 @@ __all__ = ["Context", "RunData", "StudyOutput", "StudyResult", "list_studies",
            "scenario_text", "get_scenario", "run_scenario", "run_study", "KINDS",
            "NotAvailableError"]
 
-KINDS = {"ftc": "ftc", "sysid": "sysid_kind", "parametric": "parametric_kind"}
+KINDS = {"ftc": "ftc", "sysid": "sysid_kind", "parametric": "parametric_kind", "c2d": "c2d_kind"}
 
 
 class NotAvailableError(ScenarioError):
@@ -160,6 +160,8 @@ def _kind_module(kind: str):
         from . import sysid_kind as module
     elif kind == "parametric":
         from . import parametric_kind as module
+    elif kind == "c2d":
+        from . import c2d_kind as module
     else:
         raise ScenarioError(f"unknown study kind {kind!r}; kinds: {', '.join(KINDS)}")
     return module

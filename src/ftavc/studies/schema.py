@@ -69,7 +69,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "title": Key("str", "", "one-line title"),
         "description": Key("str", "", "what the study shows"),
         "kind": Key("str", "ftc", "which runner executes it",
-                    choices=("ftc", "sysid", "parametric")),
+                    choices=("ftc", "sysid", "parametric", "c2d")),
         "figures": Key("strs", [], "dissertation figures this study reproduces"),
         "chapter": Key("str", "", "dissertation chapter / manuscript"),
     },
