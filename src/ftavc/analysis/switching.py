@@ -31,8 +31,10 @@ input, which the supervisor's DC block handles).
 
 from __future__ import annotations
 
+from . import __all__ as _package_all
 from .dwell import dwell_time_bound
 from .falsify import falsify_switching
+from .library import switching_stability
 from .loops import closed_loop_modes
 from .lyapunov import common_lyapunov
 from .records import CheckRecord, mode_stability
@@ -48,18 +50,9 @@ from .systems import (
     cvxpy_available,
 )
 
-__all__ = [
-    "CheckRecord",
-    "LoopMode",
-    "SwitchedSystem",
-    "SwitchingReport",
-    "check_switching_stability",
-    "closed_loop_modes",
-    "common_lyapunov",
-    "cvxpy_available",
-    "dwell_time_bound",
-    "falsify_switching",
-    "mode_stability",
-]
+__all__ = list(_package_all)
 
 _ = (CONTROLLER_INIT, NOT_PROVEN, PROVEN, SCENARIOS, UNSTABLE)  # re-exported constants
+_ = (CheckRecord, LoopMode, SwitchedSystem, SwitchingReport, check_switching_stability,
+     closed_loop_modes, common_lyapunov, cvxpy_available, dwell_time_bound, falsify_switching,
+     mode_stability, switching_stability)

@@ -167,3 +167,10 @@ def _check_property(W, S, Sdec, target, dt) -> dict[str, float]:
         if Sdec is not None:
             dec = max(dec, float(np.max(np.abs(_eval(W, x) @ _eval(Sdec, x))) / ref))
     return {"property_error": err, "decoupling_error": dec}
+
+
+def _monitor_order(labels, known, u_labels) -> list[str]:
+    """The known inputs in the monitor's order: actuators first, then the others, each in
+    the model's input order (docs/CONVENTIONS.md)."""
+    return [lab for lab in labels if lab in known and lab in u_labels] + [
+        lab for lab in labels if lab in known and lab not in u_labels]

@@ -27,6 +27,7 @@ from .parity_blocks import (
     _first_order,
     _fmt,
     _highpass,
+    _monitor_order,
     _poly_of_matrix,
     _washout,
 )
@@ -352,8 +353,7 @@ def _known_inputs(sys, base, labels, known_inputs, closed: bool) -> list[str]:
             raise ModelError(f"known_inputs {bad} are not inputs of sys {sys.input_labels}")
         if closed:
             known = [lab for lab in known if lab in in_labels]
-    return [lab for lab in in_labels if lab in known and lab in u_labels] + [
-        lab for lab in in_labels if lab in known and lab not in u_labels]
+    return _monitor_order(in_labels, known, u_labels)
 
 
 def _decoupled_inputs(sys, base, labels, known, decouple, u_labels, faults_t) -> list[str]:

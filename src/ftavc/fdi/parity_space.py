@@ -15,6 +15,7 @@ from ..exceptions import DesignError, ModelError
 from ..lti.interconnect import label_indices
 from ..models.signals import input_indices
 from ._linalg import gap_rank, is_negligible
+from .parity_blocks import _monitor_order
 from .parity_loop import _ss
 
 
@@ -150,8 +151,7 @@ def _space_labels(sys, faults, known_inputs, decouple):
         bad = [x for x in known if x not in labels]
         if bad:
             raise ModelError(f"known_inputs {bad} are not inputs of sys")
-    known = [lab for lab in labels if lab in known and lab in u_labels] + [
-        lab for lab in labels if lab in known and lab not in u_labels]
+    known = _monitor_order(labels, known, u_labels)
     fault_lab = [u_labels[f] for f in faults_t]
     dec = [lab for lab in labels if lab not in known and lab not in u_labels]
     for lab in decouple or ():

@@ -16,6 +16,7 @@ import scipy.signal as sig
 from .._validation import as_vector, check_positive, check_statespace, is_discrete
 from ..exceptions import ModelError
 from ..lti import zoh
+from ..lti.interconnect import label_indices as _label_indices
 
 __all__ = [
     "add_antialiasing",
@@ -39,15 +40,6 @@ def input_indices(sys: control.StateSpace, prefix: str) -> list[int]:
 def output_indices(sys: control.StateSpace, prefix: str = "y") -> list[int]:
     """Indices of outputs whose label is ``prefix`` or ``prefix`` + digits."""
     return _label_indices(sys.output_labels, prefix)
-
-
-def _label_indices(labels: Sequence[str], prefix: str) -> list[int]:
-    out = []
-    for i, lab in enumerate(labels):
-        rest = lab[len(prefix):]
-        if lab.startswith(prefix) and (rest == "" or rest.isdigit()):
-            out.append(i)
-    return out
 
 
 def butterworth(order: int = 4, cutoff_hz: float = 600.0) -> tuple[np.ndarray, ...]:

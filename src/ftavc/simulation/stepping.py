@@ -279,11 +279,11 @@ class BlockRun:
         kz, my = self.sim.n_faults, self.sim.my
         y = Z[:, kz:kz + my]
         u = Z[:, kz + my:self.nz]
-        # the state is finite at a segment's start, so a non-finite sample in its first
-        # row comes from an input (a replaced sample), later ones end the segment there
+        # inputs are finite (NaN dropouts are masked, fault signals checked), so a
+        # non-finite output is the loop diverging: left to the divergence check
         with np.errstate(invalid="ignore"):
-            bad_y = ~(np.abs(y) <= self.fs)
-            bad_u = ~(np.abs(u) <= self.ulim)
+            bad_y = np.isfinite(y) & (np.abs(y) > self.fs)
+            bad_u = np.isfinite(u) & (np.abs(u) > self.ulim)
         rows = np.flatnonzero(bad_y.any(axis=1) | bad_u.any(axis=1))
         if rows.size == 0:
             return -1
@@ -302,8 +302,7 @@ class BlockRun:
             self._use_columns(6)
             for a in np.flatnonzero(bad_u[0]):
                 self.cmask[pos, a] = 1.0
-                v = np.sign(u[0, a]) * self.ulim[a] if np.isfinite(u[0, a]) else 0.0
-                self.W[pos, self._wcol(int(self.ow[6] + a))] = v
+                self.W[pos, self._wcol(int(self.ow[6] + a))] = np.sign(u[0, a]) * self.ulim[a]
                 self.clipped[a] += 1
         if pos + 1 < self.n and pos + 1 not in self.bounds:
             bisect.insort(self.bounds, pos + 1)

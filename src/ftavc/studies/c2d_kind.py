@@ -113,6 +113,12 @@ def _run(name: str, s: dict, plant, lib, mon, ctx: Context, description: str) ->
 
 
 def execute(sc, ctx: Context) -> StudyOutput:
+    """Both filters' metrics and closed-loop runs; the scenario's variants must be exactly
+    ``direct`` and ``c2d`` (they name the two runs, both use the primary settings)."""
+    names = sorted(v["name"] for v in sc.variants)
+    if names != ["c2d", "direct"]:
+        raise ScenarioError(f"a 'c2d' study has exactly the variants 'direct' and 'c2d', got "
+                            f"{names}")
     s = sc.primary["settings"]
     rate = s["controller"]["sample_rate_hz"]
     if not rate or s["plant"]["source"] not in ("beam", "plate", "modal-file"):

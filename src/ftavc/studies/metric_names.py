@@ -19,6 +19,10 @@ __all__ = ["KNOWN_METRICS", "KIND_RUNS", "check_metric_names"]
 
 
 KNOWN_METRICS: set[str] = {
+    # kind "c2d" (ftavc.studies.c2d_kind)
+    *(f"{w}_{k}" for w in ("direct", "c2d_zoh", "c2d_tustin", "c2d_euler")
+      for k in ("spectral_radius", "nominal_leakage", "cross_ratio")),
+    "continuous_filter_max_real_part", "sample_rate_hz",
     "alarm_delay", "arx_order", "arx_orders_tried", "attenuation_db", "bj_calibration",
     "bj_detection_delay", "bj_direction_max_cos", "bj_direction_singular_values",
     "bj_location_isolable", "bj_rank_all_positions", "bj_threshold", "bounded",
@@ -50,7 +54,7 @@ A claim check's metric (after its ``<variant>.`` or ``study.`` prefix) must be o
 these or a metric named by a shipped scenario's checks; nested parts (``.none``,
 ``.0``) are not checked. A kind that adds a metric adds its name here."""
 
-KIND_RUNS = {"parametric": ("rls", "bj"), "sysid": ("main",), "c2d": ("direct", "c2d")}
+KIND_RUNS = {"parametric": ("rls", "bj"), "sysid": ("main",)}
 """Run names of the kinds whose runs are not the scenario's variants."""
 
 

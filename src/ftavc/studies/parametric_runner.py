@@ -44,6 +44,7 @@ from ..fdi.parametric import (
 )
 from ..fdi.rls import ContinuousRLS, RLSResult
 from ..models.beam import PiezoBeam
+from ..models.signals import input_indices
 from ..simulation import PlantChange, Simulator
 from ..simulation.faults import Disturbance, SensorNoise
 from ..supervisor.core import Conditioning, Supervisor
@@ -149,7 +150,7 @@ def _setup(lib: SystemLibrary, fault: str, bj_case: str | None, controllers, dt:
     sys0 = lib.statespace("nominal")
     pbj = design_parametric_beard_jones(sys0, lib.statespace(bj_case),
                                         **{"names": [bj_case], **dict(bj_options or {})})
-    known = [lab for lab in sys0.input_labels if lab.startswith("d")]
+    known = [sys0.input_labels[i] for i in input_indices(sys0, "d")]
     mon = _passthrough_monitor(pbj.monitor, known)
     return SimpleNamespace(lib=lib, fault=fault, bj_case=bj_case, controllers=controllers,
                            sys0=sys0, sys1=lib.statespace(fault), pbj=pbj, known=known,

@@ -22,6 +22,7 @@ import scipy.io
 
 from ..exceptions import DatasetError
 from ..lti import is_discrete
+from ..lti.interconnect import label_indices
 
 __all__ = ["load_model", "n_actuators", "save_model", "scenario_snippet", "study_model"]
 
@@ -162,7 +163,7 @@ def study_model(path: str | Path) -> control.StateSpace:
         raise DatasetError(f"{src}: no disturbance input 'd' (inputs {ins}): the studies drive "
                            "the plant through it")
     acts = [s for s in ins if s.startswith("u") and s[1:].isdigit()]
-    if not acts or not any(s.startswith("y") for s in outs):
+    if not acts or not label_indices(outs, "y"):
         raise DatasetError(f"{src}: need actuator inputs u1.. and sensor outputs y1.. "
                            f"(inputs {ins}, outputs {outs})")
     return sys
