@@ -217,10 +217,19 @@ def test_sysid(tmp_path_factory):
     assert np.all(fit > 80)  # whole record (incl. the estimation part), from the files
 
 
-def _noise_swamps_fault(ts) -> bool:
-    """The documented deviation: thresholds above every post-fault residual."""
+def _noise_swamps_fault(ts, debounce: float = 0.01) -> bool:
+    """The documented deviation: after the faults no residual stays above its threshold
+    for the debounce time (the calibrated thresholds lie above the fault's residual)."""
     after = ts["fault_active"].any(axis=1)
-    return bool(np.all(np.abs(ts["residual"][after]) < ts["threshold"][None, :]))
+    over = np.abs(ts["residual"][after]) >= ts["threshold"][None, :]
+    n_hold = int(round(debounce / float(ts["t"][1] - ts["t"][0])))
+    for col in over.T:
+        run = 0
+        for v in col:
+            run = run + 1 if v else 0
+            if run >= n_hold:
+                return False
+    return True
 
 
 def test_m3_discrete(tmp_path_factory):
