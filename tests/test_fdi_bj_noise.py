@@ -142,12 +142,16 @@ def test_bank_errors():
 
 def test_unplugged_actuators_isolated_with_1pct_noise(lab):
     """End to end through ftavc.simulation: m3's set-up (identified model as the plant, H2
-    library, latch policy, thresholds = 3 x the fault-free peak of another seed)."""
+    library, latch policy), with the studies' one threshold rule: thresholds for one false
+    alarm per hour from fault-free runs with seeds independent of the faulty run's."""
+    from ftavc.evaluation import calibrate_thresholds
+
     model, lib = lab
     sigma = NOISE * _yrms(model, lib)
     bank = design_dedicated_bank(model, [0, 1])
     dist = Disturbance(rms=1.0, band=(0.0, 600.0))
     noise = SensorNoise(rms=sigma)
+    faults = [Disconnect(actuator=0, start=1.0), Disconnect(actuator=1, start=2.0)]
 
     def sup(thr):
         return Supervisor(threshold=thr, hysteresis=0.5, debounce=0.01, policy="latch",
@@ -155,32 +159,33 @@ def test_unplugged_actuators_isolated_with_1pct_noise(lab):
                                                     rms_time=0.02),
                           actuators=[0, 1], fault_names=["u1", "u2"])
 
-    settle = int(0.2 / model.dt)
-    cal = Simulator(model, lib, bank, sup(1e30)).run(3.0, disturbance=dist, sensor_noise=noise,
-                                                     seed=7919)
-    peak = np.max(np.abs(cal.residual[settle:]), axis=0)
-    sim = Simulator(model, lib, bank, sup(3.0 * peak))
-    res = sim.run(3.0, [Disconnect(actuator=0, start=1.0), Disconnect(actuator=1, start=2.0)],
-                  disturbance=dist, sensor_noise=noise, seed=0)
+    def thresholds(monitor):
+        runs = [Simulator(model, lib, monitor, sup(1e30)).run(
+            3.0, disturbance=dist, sensor_noise=noise, seed=7919 + i).residual
+            for i in range(4)]
+        return calibrate_thresholds(np.stack(runs), model.dt, false_alarm_rate_per_hour=1.0,
+                                    window=0.1, settle=0.2, n_bootstrap=0).thresholds
+
+    thr = thresholds(bank)
+    res = Simulator(model, lib, bank, sup(thr)).run(3.0, faults, disturbance=dist,
+                                                     sensor_noise=noise, seed=0)
     assert res.mode_sequence() == ["none", "u1", "u1+u2"]
     assert res.false_alarms() == []
     t_switch = res.t[np.flatnonzero(np.diff(res.mode) != 0) + 1]
     assert t_switch.size == 2
     assert 1.0 < t_switch[0] < 1.05 and 2.0 < t_switch[1] < 2.05, t_switch
-    # detection margin: before the switch removes the unplugged actuator's command, its
-    # residual rises far above the threshold (3 x the fault-free peak)
+    # the declaration is the residual's own crossing: before the switch, the unplugged
+    # actuator's residual exceeds its threshold (property of the run, not a pinned number)
     for j, t0 in enumerate((1.0, 2.0)):
-        on = (res.t > t0) & (res.t < t0 + 0.05)
-        assert np.max(res.residual[on, j]) > 3.0 * (3.0 * peak[j]), j
-    # the single mu-augmented filter in the same set-up: the unplugged actuator's residual
-    # stays below the calibrated threshold in the first 50 ms (measured 0.3x / 0.25x)
+        on = (res.t > t0) & (res.t < t_switch[j])
+        assert np.max(res.residual[on, j]) > thr[j], j
+    # the single mu-augmented filter in the same set-up, same rule: the unplugged
+    # actuator's residual stays below its threshold in the first 50 ms, and the run does
+    # not isolate the faults (m3's declared deviation)
     single = design_beard_jones(model, [0, 1], [0.5, 0.45])
-    cal1 = Simulator(model, lib, single, sup(1e30)).run(3.0, disturbance=dist,
-                                                        sensor_noise=noise, seed=7919)
-    peak1 = np.max(np.abs(cal1.residual[settle:]), axis=0)
-    res1 = Simulator(model, lib, single, sup(3.0 * peak1)).run(
-        3.0, [Disconnect(actuator=0, start=1.0), Disconnect(actuator=1, start=2.0)],
-        disturbance=dist, sensor_noise=noise, seed=0)
+    thr1 = thresholds(single)
+    res1 = Simulator(model, lib, single, sup(thr1)).run(3.0, faults, disturbance=dist,
+                                                         sensor_noise=noise, seed=0)
     on = (res1.t > 1.0) & (res1.t < 1.05)
-    assert np.max(res1.residual[on, 0]) < 3.0 * peak1[0]
+    assert np.max(res1.residual[on, 0]) < thr1[0]
     assert res1.mode_sequence() != ["none", "u1", "u1+u2"]

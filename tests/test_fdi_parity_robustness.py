@@ -127,25 +127,57 @@ def _crosstalk(plant_true, K, monitor) -> float:
     return float(np.max(np.abs(r[:, 1])) / np.max(np.abs(r[:, 0])))
 
 
+def _crosstalk_reference(plant_true, K, monitor) -> float:
+    """The same ratio from an independent interconnection and simulator: python-control's
+    ``interconnect`` (summing junctions for the actuator faults) discretised by
+    ``control.c2d`` and run by ``control.forced_response``."""
+    n_u = K.noutputs
+    Pn = control.ss(plant_true.A, plant_true.B, plant_true.C, plant_true.D,
+                    inputs=["d"] + [f"ua{i + 1}" for i in range(n_u)],
+                    outputs=list(plant_true.output_labels), name="P")
+    Kn = control.ss(K.A, K.B, K.C, K.D, inputs=list(K.input_labels),
+                    outputs=list(K.output_labels), name="K")
+    Mn = control.ss(monitor.A, monitor.B, monitor.C, monitor.D,
+                    inputs=list(monitor.input_labels), outputs=["f1", "f2"], name="M")
+    sums = [control.summing_junction(inputs=[f"u{i + 1}", f"p{i + 1}"], output=f"ua{i + 1}",
+                                     name=f"s{i + 1}") for i in range(n_u)]
+    cl = control.interconnect([Pn, Kn, Mn, *sums],
+                              inplist=["d"] + [f"p{i + 1}" for i in range(n_u)],
+                              outlist=["f1", "f2"])
+    t = np.arange(0, 3.0, DT)
+    u = np.zeros((1 + n_u, t.size))
+    u[1, t >= 1] = 1.0
+    r = control.forced_response(control.c2d(cl, DT), t, u).outputs
+    return float(np.max(np.abs(r[1])) / np.max(np.abs(r[0])))
+
+
 def test_mismatch_figure_2_11_parity_vs_beard_jones(setup):
-    fdi = pytest.importorskip("ftavc.fdi.beard_jones")
+    """Figure 2-11: cross-talk of a unit actuator-1 fault into the u2 residual when one
+    mode's frequency is 50 % off. Each ratio is computed twice (ftavc's fault loop +
+    ZOH simulator, python-control's interconnect + forced_response) and must agree; the
+    findings are then stated as comparisons, not as the implementation's own numbers."""
+    from ftavc.fdi import design_beard_jones
+
     beam, P, K = setup
     par = design_parity(P, [0, 1])
-    bj = fdi.design_beard_jones(P, faults=[0, 1])
-    # nominal plant: both isolate exactly
+    bj = design_beard_jones(P, faults=[0, 1])
+    # nominal plant: both isolate exactly (structural: the residual directions decouple)
     assert _crosstalk(P, K, par.monitor) < 1e-6
     assert _crosstalk(P, K, bj.monitor) < 1e-6
     ratios = {}
     for mode in range(3):
         Pt = _mismatched(beam, mode)
         ratios[mode] = (_crosstalk(Pt, K, par.monitor), _crosstalk(Pt, K, bj.monitor))
+        ref = (_crosstalk_reference(Pt, K, par.monitor), _crosstalk_reference(Pt, K, bj.monitor))
+        assert ratios[mode] == pytest.approx(ref, rel=1e-6), mode
+        # the mismatch really breaks the isolation (the test could not pass on a nominal plant)
+        assert min(ratios[mode]) > 1e-3
     # Fundamental mode 50 % stiffer (the a-priori case): the dissertation's finding is
-    # reproduced -- the parity u2 residual responds markedly more (measured ~0.31 vs ~0.08).
+    # reproduced -- the parity u2 residual responds markedly more than Beard-Jones'.
     rp, rb = ratios[0]
-    assert 0.2 < rp < 0.45 and rb < 0.15
     assert rp > 2.5 * rb
     # DEVIATION from the dissertation: for modes 2 and 3 it is the other way round
-    # (measured parity ~0.07 / 0.20, Beard-Jones ~0.65 / 0.43); see docs/parity.md.
+    # (docs/parity.md; the study m1-parity-vs-bj declares it).
     for mode in (1, 2):
         rp, rb = ratios[mode]
         assert rp < rb
