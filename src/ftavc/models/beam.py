@@ -45,7 +45,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-import control
 import numpy as np
 
 from .._validation import check_positive
@@ -53,6 +52,7 @@ from ..exceptions import ModelError
 from . import piezo
 from .materials import BeamProperties, Patch
 from .piezo import SENSING, sin_overlap
+from .ritz import RitzModel
 
 __all__ = ["PiezoBeam", "sin_overlap", "SENSING"]
 
@@ -83,7 +83,7 @@ class StiffnessChange:
 
 
 @dataclass(frozen=True)
-class PiezoBeam:
+class PiezoBeam(RitzModel):
     """A simply supported beam with PZT patches, any number of assumed modes.
 
     Parameters
@@ -115,6 +115,9 @@ class PiezoBeam:
     >>> sys.ninputs, sys.noutputs, sys.nstates
     (4, 3, 6)
     """
+
+    model_name = "piezo_beam"
+
 
     patches: tuple[Patch, ...]
     n_modes: int = 3
@@ -256,94 +259,9 @@ class PiezoBeam:
             K = K + (sc.factor - 1.0) * EI * np.outer(k**2, k**2) * S
         return (K + K.T) / 2
 
-    def eigen(self) -> tuple[np.ndarray, np.ndarray]:
-        """Undamped natural frequencies (rad/s) and mass-normalised eigenvectors."""
-        return piezo.eigen(self.stiffness_matrix, self.mass_matrix)
-
-    @property
-    def natural_frequencies_hz(self) -> np.ndarray:
-        return self.eigen()[0] / (2 * np.pi)
-
     @property
     def damping_ratios(self) -> np.ndarray:
         return np.broadcast_to(np.asarray(self.beam.damping, float), (self.n_modes,)).copy()
-
-    @property
-    def damping_matrix(self) -> np.ndarray:
-        w, phi = self.eigen()
-        return piezo.damping_matrix(self.mass_matrix, w, phi, self.damping_ratios)
-
-    @property
-    def actuation_matrix(self) -> np.ndarray:
-        """``Theta`` for the control inputs, n_modes x n_actuators."""
-        cols = [self.coupling(p) for p in self.drive_patches]
-        return np.column_stack(cols) if cols else np.zeros((self.n_modes, 0))
-
-    @property
-    def disturbance_matrix(self) -> np.ndarray:
-        """``Theta_d`` for the disturbance inputs, n_modes x n_disturbances."""
-        cols = [self.coupling(p) for p in self.disturbance_patches]
-        return np.column_stack(cols) if cols else np.zeros((self.n_modes, 0))
-
-    @property
-    def sensing_matrix(self) -> np.ndarray:
-        """``Theta_s^T``, n_sensors x n_modes (charge per unit generalised coordinate)."""
-        rows = [self.coupling(p) for p in self.sensor_patches]
-        return np.vstack(rows) if rows else np.zeros((0, self.n_modes))
-
-    # ------------------------------------------------------------------ names
-    @property
-    def input_names(self) -> list[str]:
-        return piezo.input_names(len(self.disturbance_patches), len(self.drive_patches))
-
-    @property
-    def output_names(self) -> list[str]:
-        return [f"y{i + 1}" for i in range(len(self.sensor_patches))]
-
-    @property
-    def state_names(self) -> list[str]:
-        n = self.n_modes
-        return [f"q{i + 1}" for i in range(n)] + [f"dq{i + 1}" for i in range(n)]
-
-    # ------------------------------------------------------------------ state space
-    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(A, B, C, D)`` of eq. 3-3 with ``x = [q, qdot]``, ``u = [d..., u...]``."""
-        Theta = np.hstack([self.disturbance_matrix, self.actuation_matrix])
-        return piezo.second_order_matrices(
-            self.mass_matrix, self.stiffness_matrix, self.damping_matrix, Theta,
-            self.sensing_matrix, self.sensing, self.transimpedance, self.charge_gain,
-        )
-
-    def statespace(self) -> control.StateSpace:
-        """Continuous-time python-control model with named inputs, outputs and states."""
-        A, B, C, D = self.matrices()
-        self._check_io(B, C)
-        return control.ss(
-            A, B, C, D,
-            inputs=self.input_names, outputs=self.output_names, states=self.state_names,
-            name=f"piezo_beam_{self.n_modes}modes",
-        )
-
-    def modal_statespace(self) -> control.StateSpace:
-        """The same model in decoupled modal coordinates ``x = [eta, eta_dot]``.
-
-        ``q = Phi eta`` with ``Phi^T M Phi = I``; each mode is
-        ``eta_n'' + 2 zeta_n w_n eta_n' + w_n^2 eta_n = phi_n^T Theta u``.
-        """
-        w, phi = self.eigen()
-        n = self.n_modes
-        z = self.damping_ratios
-        Theta = np.hstack([self.disturbance_matrix, self.actuation_matrix])
-        A, B, C, D = piezo.modal_matrices(
-            w, z, phi.T @ Theta, self.sensing_matrix @ phi, self.sensing, self.transimpedance,
-            self.charge_gain,
-        )
-        self._check_io(B, C)
-        states = [f"eta{i + 1}" for i in range(n)] + [f"deta{i + 1}" for i in range(n)]
-        return control.ss(
-            A, B, C, D, inputs=self.input_names, outputs=self.output_names, states=states,
-            name=f"piezo_beam_modal_{n}modes",
-        )
 
     def _check_io(self, B: np.ndarray, C: np.ndarray) -> None:
         piezo.check_io(B, C)

@@ -75,7 +75,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import control
 import numpy as np
 
 from .._validation import check_positive
@@ -83,6 +82,7 @@ from ..exceptions import ModelError
 from . import piezo
 from .materials import ROLES, PiezoMaterial
 from .piezo import SENSING, cos_overlap, sin_integral, sin_overlap
+from .ritz import RitzModel
 
 __all__ = ["PLATE_PRESETS", "PiezoPlate", "PlatePatch", "PlateProperties", "plate_preset",
            "plot_plate"]
@@ -245,7 +245,7 @@ def _select_modes(n_modes: int, a: float, b: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class PiezoPlate:
+class PiezoPlate(RitzModel):
     """A simply supported rectangular plate with PZT patches, any number of modes.
 
     Parameters
@@ -271,6 +271,9 @@ class PiezoPlate:
     >>> sys.ninputs, sys.noutputs, sys.nstates
     (5, 4, 20)
     """
+
+    model_name = "piezo_plate"
+
 
     patches: tuple[PlatePatch, ...]
     n_modes: int = 10
@@ -427,79 +430,9 @@ class PiezoPlate:
                 K = K + self._patch_matrices(p)[1]
         return (K + K.T) / 2
 
-    def eigen(self) -> tuple[np.ndarray, np.ndarray]:
-        """Undamped natural frequencies (rad/s) and mass-normalised eigenvectors."""
-        return piezo.eigen(self.stiffness_matrix, self.mass_matrix)
-
-    @property
-    def natural_frequencies_hz(self) -> np.ndarray:
-        return self.eigen()[0] / (2 * np.pi)
-
     @property
     def damping_ratios(self) -> np.ndarray:
         return np.broadcast_to(np.asarray(self.plate.damping, float), (self.n_modes,)).copy()
-
-    @property
-    def damping_matrix(self) -> np.ndarray:
-        w, phi = self.eigen()
-        return piezo.damping_matrix(self.mass_matrix, w, phi, self.damping_ratios)
-
-    def _columns(self, patches: list[PlatePatch]) -> np.ndarray:
-        cols = [self.coupling(p) for p in patches]
-        return np.column_stack(cols) if cols else np.zeros((self.n_modes, 0))
-
-    @property
-    def actuation_matrix(self) -> np.ndarray:
-        return self._columns(self.drive_patches)
-
-    @property
-    def disturbance_matrix(self) -> np.ndarray:
-        return self._columns(self.disturbance_patches)
-
-    @property
-    def sensing_matrix(self) -> np.ndarray:
-        return self._columns(self.sensor_patches).T
-
-    # ------------------------------------------------------------------ names, models
-    @property
-    def input_names(self) -> list[str]:
-        return piezo.input_names(len(self.disturbance_patches), len(self.drive_patches))
-
-    @property
-    def output_names(self) -> list[str]:
-        return [f"y{i + 1}" for i in range(len(self.sensor_patches))]
-
-    @property
-    def state_names(self) -> list[str]:
-        n = self.n_modes
-        return [f"q{i + 1}" for i in range(n)] + [f"dq{i + 1}" for i in range(n)]
-
-    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(A, B, C, D)`` with ``x = [q, qdot]``, ``u = [d..., u...]``."""
-        Theta = np.hstack([self.disturbance_matrix, self.actuation_matrix])
-        return piezo.second_order_matrices(
-            self.mass_matrix, self.stiffness_matrix, self.damping_matrix, Theta,
-            self.sensing_matrix, self.sensing, self.transimpedance, self.charge_gain)
-
-    def statespace(self) -> control.StateSpace:
-        """Continuous-time python-control model with named inputs, outputs and states."""
-        A, B, C, D = self.matrices()
-        piezo.check_io(B, C)
-        return control.ss(A, B, C, D, inputs=self.input_names, outputs=self.output_names,
-                          states=self.state_names, name=f"piezo_plate_{self.n_modes}modes")
-
-    def modal_statespace(self) -> control.StateSpace:
-        """The same model in decoupled modal coordinates ``x = [eta, eta_dot]``."""
-        w, phi = self.eigen()
-        Theta = np.hstack([self.disturbance_matrix, self.actuation_matrix])
-        A, B, C, D = piezo.modal_matrices(w, self.damping_ratios, phi.T @ Theta,
-                                          self.sensing_matrix @ phi, self.sensing,
-                                          self.transimpedance, self.charge_gain)
-        piezo.check_io(B, C)
-        n = self.n_modes
-        states = [f"eta{i + 1}" for i in range(n)] + [f"deta{i + 1}" for i in range(n)]
-        return control.ss(A, B, C, D, inputs=self.input_names, outputs=self.output_names,
-                          states=states, name=f"piezo_plate_modal_{n}modes")
 
     def with_modes(self, n_modes: int) -> PiezoPlate:
         return replace(self, n_modes=n_modes, mode_set=None)
