@@ -37,6 +37,7 @@ import os
 import pickle
 import threading
 from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -449,11 +450,27 @@ def _run_dask(blob, key, stream, indices, thr, scheduler, take, chunk) -> None:
     try:
         nw = max(1, len(client.scheduler_info().get("workers", {})))
         size = max(1, min(chunk, -(-len(indices) // (2 * nw))))
-        blob_f = client.scatter(blob, broadcast=True)
-        futs = [client.submit(_run_chunk, blob_f, key, stream, c, thr, pure=False, retries=3)
-                for c in _chunks(indices, size)]
-        for f in as_completed(futs):
-            take(f.result())
+        pending = _chunks(indices, size)
+        for _attempt in range(4):
+            # hash=False: a fresh key per phase and attempt. With the default content hash,
+            # the calibration and faulty phases scatter the same blob under the same key, and
+            # the release of one phase's future can race with the next scatter ("lost
+            # dependencies"). A chunk cancelled for any reason (lost worker or data) is
+            # resubmitted: it is deterministic in its seeds, so the result is the same.
+            blob_f = client.scatter(blob, broadcast=True, hash=False)
+            futs = {client.submit(_run_chunk, blob_f, key, stream, c, thr, pure=False,
+                                  retries=3): i for i, c in enumerate(pending)}
+            lost: list[list[int]] = []
+            for f in as_completed(list(futs)):
+                try:
+                    take(f.result())
+                except CancelledError:
+                    lost.append(pending[futs[f]])
+            if not lost:
+                return
+            pending = lost
+        raise RuntimeError(f"dask kept cancelling campaign chunks; {sum(map(len, pending))} "
+                           "runs lost")
     finally:
         if own:
             client.close()
