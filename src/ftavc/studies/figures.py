@@ -138,6 +138,21 @@ def run_figure(arrays: Mapping[str, Any], title: str, path: str | Path,
     return save(timeseries_fig(arrays, title, sensor), path, ("png",))
 
 
+def _decorate_frf(ax, f: np.ndarray, ylabel: str, title: str,
+                  band_hz: Sequence[float] | None, natural_hz: Sequence[float],
+                  natural_label: str = "natural frequencies") -> None:
+    """The common finish of every FRF figure: log frequency axis, the disturbance band
+    and the labelled natural frequencies, title, legend outside the axes."""
+    frf_axes(ax, ylabel)
+    ax.set_xlim(float(f[0]), float(f[-1]))
+    if band_hz is not None:
+        mark_band(ax, float(band_hz[0]), min(float(band_hz[1]), float(f[-1])),
+                  label=f"disturbance band {band_hz[0]:g}-{band_hz[1]:g} Hz")
+    mark_natural_frequencies(ax, natural_hz, float(f[-1]), label=natural_label)
+    ax.set_title(title, pad=18)
+    legend(ax, outside=True)
+
+
 @styled
 def frf_modes_fig(f: np.ndarray, H: Mapping[str, np.ndarray], title: str,
                   band_hz: Sequence[float] | None = None,
@@ -154,14 +169,7 @@ def frf_modes_fig(f: np.ndarray, H: Mapping[str, np.ndarray], title: str,
         ol = k in ("open loop", "open_loop")
         ax.plot(f, frf_db(v), lw=1.4 if ol else 1.0, color="0.4" if ol else None,
                 ls="--" if ol else "-", label=mode_label(k))
-    frf_axes(ax, ylabel)
-    ax.set_xlim(float(f[0]), float(f[-1]))
-    if band_hz is not None:
-        mark_band(ax, float(band_hz[0]), min(float(band_hz[1]), float(f[-1])),
-                  label=f"disturbance band {band_hz[0]:g}-{band_hz[1]:g} Hz")
-    mark_natural_frequencies(ax, natural_hz, float(f[-1]))
-    ax.set_title(title, pad=18)
-    legend(ax, outside=True)
+    _decorate_frf(ax, f, ylabel, title, band_hz, natural_hz)
     return fig
 
 
@@ -185,15 +193,8 @@ def parametric_frf_fig(f: np.ndarray, curves: Mapping[str, tuple[np.ndarray, np.
         nm = mode_label(case)
         ax.plot(f, frf_db(Ho), ls="--", color=f"C{i}", lw=1.0, label=f"{nm}, open loop")
         ax.plot(f, frf_db(Hc), color=f"C{i}", lw=1.3, label=f"{nm}, its controller")
-    frf_axes(ax, "|d -> y1| (dB re 1 V/V)")
-    ax.set_xlim(float(f[0]), float(f[-1]))
-    if band_hz is not None:
-        mark_band(ax, float(band_hz[0]), min(float(band_hz[1]), float(f[-1])),
-                  label=f"disturbance band {band_hz[0]:g}-{band_hz[1]:g} Hz")
-    mark_natural_frequencies(ax, natural_hz, float(f[-1]), label="natural frequencies "
-                             "(nominal)")
-    ax.set_title(title, pad=18)
-    legend(ax, outside=True)
+    _decorate_frf(ax, f, "|d -> y1| (dB re 1 V/V)", title, band_hz, natural_hz,
+                  natural_label="natural frequencies (nominal)")
     return fig
 
 
