@@ -12,7 +12,6 @@ model), ``input_labels``, ``output_labels`` and a JSON ``header`` (labels, ``dt`
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +22,7 @@ import scipy.io
 from ..exceptions import DatasetError
 from ..lti import is_discrete
 from ..lti.interconnect import label_indices
+from .readers import _read_npz
 
 __all__ = ["load_model", "n_actuators", "save_model", "scenario_snippet", "study_model"]
 
@@ -53,14 +53,7 @@ def _read(path: Path) -> dict[str, Any]:
     src = path.name
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        if not zipfile.is_zipfile(path):
-            raise DatasetError(f"{src}: not a zip archive (an NPZ is a zip of .npy arrays): "
-                               "the file is truncated or not an NPZ")
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                return {k: z[k] for k in z.files}
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
-            raise DatasetError(f"{src}: not a readable NPZ (zip) model file ({exc})") from None
+        return _read_npz(path, src)
     if suffix == ".mat":
         try:
             return scipy.io.loadmat(path)
