@@ -2,31 +2,43 @@
 
 For a fault mode (controller, monitor), a plant, actuator gains ``g``, a sensor mask and
 the guard's overrides, :func:`assemble` builds ``x+ = Phi x + Gamma w, z = H x + J w``
-with ``x = [x_plant, x_controller, x_monitor, (x_delay)]`` and the exogenous inputs
-``w = [d, noise, p, bias, dither, hold, clip]``:
+with ``x = [x_plant, x_controller, x_monitor, (x_delay)]``, the exogenous inputs
+``w = [d, noise, p, bias, dither, hold, clip]`` and the outputs ``z = [r, y_meas, u_cmd]``.
 
-* ``hold`` (one per sensor) enters the measured sensor signal *after* the mask: a
-  replaced sensor sample (mask 0) takes the value of this input (the guard's last good
-  value, ``Guard(policy="hold")``), 0 when it is not used;
-* ``clip`` (one per actuator) replaces the command of an actuator whose command mask is
-  set (the guard's actuator limit): ``u_cmd = clip`` instead of ``C_k x_k + D_k y + q``.
+The loop itself is the one interconnection of the project,
+:func:`ftavc.lti.closed_loop`; what this module adds is the model of the hardware
+between the plant and the controller, :func:`interface_plant` (the plant as the
+controller sees it):
 
-The algebraic signals ``s = [y_meas, u_cmd, u_app]`` are solved from
-``(I - M_s) s = N_x x + N_w w`` (checked for an ill-posed loop); a continuous loop is
-then discretised exactly (ZOH, :func:`ftavc.lti.zoh`).
+* **ADC**: ``y_meas = S (y + noise + bias) + hold``: the sensor mask ``S`` (0 for a
+  failed or replaced sensor), sensor noise (at the sensor unless the plant has noise
+  inputs ``n1..``), a bias, and ``hold`` (one per sensor), the value a replaced sample
+  takes (the guard's last good value, ``Guard(policy="hold")``; 0 when unused);
+* **DAC**: ``u_cmd = (1 - c) (v + q_mask q) + c clip``, with ``v`` the controller's
+  output, the probing dither ``q`` and the guard's actuator-limit override ``clip``
+  (command mask ``c``), an optional one-sample DAC delay, and the applied actuation
+  ``u_app = g u_cmd + p`` (actuator gains ``g``: 0 for a failed actuator; additive
+  faults ``p``).
+
+The monitor reads ``u_cmd`` (the command actually sent, at the DAC when delayed),
+``y_meas`` and the known disturbance.  A continuous loop is discretised exactly (ZOH,
+:func:`ftavc.lti.zoh`).
 """
 
 from __future__ import annotations
 
+import control
 import numpy as np
 
 from ..exceptions import ModelError
 from ..lti import zoh
+from ..lti.interconnect import closed_loop
 from .lifting import Config
 
-__all__ = ["N_BASE_GROUPS", "assemble", "input_offsets", "monitor_input"]
+__all__ = ["N_BASE_GROUPS", "assemble", "input_offsets", "interface_plant", "monitor_input"]
 
 N_BASE_GROUPS = 5  # d, noise, p, bias, dither; then hold, clip (only when used)
+_GROUPS = ("n", "p", "b", "q", "h", "c")  # labels of the w groups after d
 
 
 def input_offsets(nd: int, my: int, mu: int) -> np.ndarray:
@@ -53,126 +65,122 @@ def monitor_input(sim, lab: str) -> tuple[str, int]:
     )
 
 
-def _algebraic(sim, plant, ctrl, g, smask, dmask, cmask, ox, ow, nwf):
-    """``s = Sx x + Sw w`` for the algebraic signals ``s = [y_meas, u_cmd, u_app]``."""
-    _, Bp, Cp, Dp = plant
-    _, _, Ck, Dk = ctrl
-    mu, my, nd = sim.mu, sim.my, len(sim.d_idx)
-    os_ = np.cumsum([0, my, mu, mu])
-    ns, nx = int(os_[-1]), int(ox[-1])
-    Ms = np.zeros((ns, ns))
-    Nx = np.zeros((ns, nx))
-    Nw = np.zeros((ns, nwf))
-    S = np.diag(smask)
-    Dpu = Dp[sim.y_idx][:, sim.u_idx]
-    ym, uc, ua = (slice(os_[i], os_[i + 1]) for i in range(3))
-    xp, xk, xd = slice(ox[0], ox[1]), slice(ox[1], ox[2]), slice(ox[3], ox[4])
-    wd, wn, wp, wb, wq = (slice(ow[i], ow[i + 1]) for i in range(5))
-    Ms[ym, ua] = S @ Dpu
-    Nx[ym, xp] = S @ Cp[sim.y_idx]
-    if nd:
-        Nw[ym, wd] = S @ Dp[sim.y_idx][:, sim.d_idx]
-    Nw[ym, wn] = S @ (Dp[sim.y_idx][:, sim.n_idx] if sim.n_idx else np.eye(my))
-    Nw[ym, wb] = S
-    Ms[uc, ym] = Dk
-    Nx[uc, xk] = Ck
-    Nw[uc, wq] = np.diag(dmask)
-    if nwf > ow[N_BASE_GROUPS]:  # guard overrides in use
-        Nw[ym, ow[5]:ow[6]] = np.eye(my)
-        if np.any(cmask):
-            keep = np.diag(1.0 - cmask)
-            Ms[uc] = keep @ Ms[uc]
-            Nx[uc] = keep @ Nx[uc]
-            Nw[uc] = keep @ Nw[uc]
-            Nw[uc, ow[6]:ow[7]] = np.diag(cmask)
-    G = np.diag(g)
+def _ss(A, B, C, D, dt, inputs, outputs) -> control.StateSpace:
+    kw = {"inputs": list(inputs), "outputs": list(outputs)}
+    args = (A, B.reshape(A.shape[0], len(inputs)), C.reshape(len(outputs), A.shape[0]), D)
+    return control.ss(*args, dt, **kw) if dt is not None else control.ss(*args, **kw)
+
+
+def interface_plant(sim, plant: tuple, g: np.ndarray, smask: np.ndarray, dmask: np.ndarray,
+                    cmask: np.ndarray, overrides: bool) -> control.StateSpace:
+    """The plant as the controller sees it: plant + ADC + DAC (module docstring).
+
+    Inputs: the exogenous ``w`` (the plant's disturbance labels, then ``n1..``, ``p1..``,
+    ``b1..``, ``q1..``, and with ``overrides`` ``h1..``, ``c1..``), then the controller
+    output ``u1..um``. Outputs: ``y1..`` (``y_meas``) and ``ucmd1..`` (``u_cmd``). States:
+    the plant's, then the DAC delay's. Same time base as the loop.
+    """
+    Ap, Bp, Cp, Dp = plant
+    mu, my, nd, npl = sim.mu, sim.my, len(sim.d_idx), Ap.shape[0]
+    ow = input_offsets(nd, my, mu)
+    nw = int(ow[-1] if overrides else ow[N_BASE_GROUPS])
+    wd, wn, wp, wb, wq, wh, wc = (slice(ow[i], ow[i + 1]) for i in range(7))
+    Bu, Du = Bp[:, sim.u_idx], Dp[sim.y_idx][:, sim.u_idx]
+    Cy = Cp[sim.y_idx]
+    # sent command u_cmd = Kv v + Kw w
+    keep = 1.0 - cmask if overrides else np.ones(mu)
+    Kv, Kw = np.diag(keep), np.zeros((mu, nw))
+    Kw[:, wq] = np.diag(keep * dmask)
+    if overrides:
+        Kw[:, wc] = np.diag(cmask)
+    # applied actuation u_app = G u_cmd + p, or G x_delay + p
+    G, ndl = np.diag(g), (mu if sim.delay else 0)
+    Pw = np.zeros((mu, nw))
+    Pw[:, wp] = np.eye(mu)
+    n = npl + ndl
+    A, B, C, D = np.zeros((n, n)), np.zeros((n, nw + mu)), np.zeros((my + mu, n)), None
+    Ua_x, Ua_w, Ua_v = np.zeros((mu, n)), Pw.copy(), np.zeros((mu, mu))  # u_app
     if sim.delay:
-        Nx[ua, xd] = G
+        Ua_x[:, npl:] = G
+        A[npl:, npl:] = 0.0
+        B[npl:, :nw], B[npl:, nw:] = Kw, Kv
+        C[my:, npl:] = np.eye(mu)
+        Dc = np.zeros((mu, nw + mu))
     else:
-        Ms[ua, uc] = G
-    Nw[ua, wp] = np.eye(mu)
-    IM = np.eye(ns) - Ms
-    if np.linalg.cond(IM) > 1e12:
-        raise ModelError("the loop has an ill-posed algebraic loop (I - D_plant D_ctrl singular)")
-    return np.linalg.solve(IM, Nx), np.linalg.solve(IM, Nw), os_
+        Ua_w += G @ Kw
+        Ua_v = G @ Kv
+        Dc = np.hstack([Kw, Kv])
+    A[:npl, :npl] = Ap
+    A[:npl] += Bu @ Ua_x
+    B[:npl, :nw] += Bu @ Ua_w
+    B[:npl, nw:] += Bu @ Ua_v
+    if nd:
+        B[:npl, wd] += Bp[:, sim.d_idx]
+    # raw sensor y = Cy x + Du u_app + Dd d + noise (+ bias)
+    Yx, Yw, Yv = Du @ Ua_x, Du @ Ua_w, Du @ Ua_v
+    Yx[:, :npl] += Cy
+    if nd:
+        Yw[:, wd] += Dp[sim.y_idx][:, sim.d_idx]
+    if sim.n_idx:
+        B[:npl, wn] += Bp[:, sim.n_idx]
+        Yw[:, wn] += Dp[sim.y_idx][:, sim.n_idx]
+    else:
+        Yw[:, wn] += np.eye(my)
+    Yw[:, wb] += np.eye(my)
+    S = np.diag(smask)
+    C[:my] = S @ Yx
+    D = np.vstack([np.hstack([S @ Yw, S @ Yv]), Dc])
+    if overrides:
+        D[:my, wh] += np.eye(my)
+    dlabels = [sim.plant.input_labels[i] for i in sim.d_idx]
+    sizes = np.diff(ow)[1:]
+    inputs = dlabels + [f"{p}{k + 1}" for p, m in zip(_GROUPS, sizes, strict=True)
+                        for k in range(m)][: nw - nd] + [f"u{k + 1}" for k in range(mu)]
+    outputs = [f"y{k + 1}" for k in range(my)] + [f"ucmd{k + 1}" for k in range(mu)]
+    return _ss(A, B, C, D, sim.dt if sim.sampled else None, inputs, outputs)
 
 
-def _wire_monitor(sim, F, Ax, As, Aw, Zx, Zs, Zw, ox, ow, os_) -> None:
-    """Monitor dynamics and raw residual, its inputs wired by label."""
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (F.A, F.B, F.C, F.D))
-    nf, kz = F.nstates, F.noutputs
-    A, B = A.reshape(nf, nf), B.reshape(nf, F.ninputs)
-    C, D = C.reshape(kz, nf), D.reshape(kz, F.ninputs)
-    xf = slice(ox[2], ox[3])
-    Ax[xf, xf] = A
-    for j, lab in enumerate(F.input_labels):
-        tgt = monitor_input(sim, lab)
-        if tgt[0] == "w":
-            Aw[xf, ow[0] + tgt[1]] += B[:, j]
-            Zw[:kz, ow[0] + tgt[1]] += D[:, j]
-        elif tgt[0] == "u" and sim.delay:  # the command at the DAC
-            Ax[xf, ox[3] + tgt[1]] += B[:, j]
-            Zx[:kz, ox[3] + tgt[1]] += D[:, j]
-        else:
-            col = (os_[0] if tgt[0] == "y" else os_[1]) + tgt[1]
-            As[xf, col] += B[:, j]
-            Zs[:kz, col] += D[:, j]
-    Zx[:kz, xf] = C
+def _monitor_system(sim, F: control.StateSpace, dt) -> control.StateSpace:
+    """The monitor reading the interface plant's signals (``u_i`` -> ``ucmd_i``)."""
+    A, B, C, D = (np.asarray(m, float) for m in (F.A, F.B, F.C, F.D))
+    names = []
+    for lab in F.input_labels:
+        kind, k = monitor_input(sim, lab)
+        names.append(f"ucmd{k + 1}" if kind == "u" else lab)
+    nf = F.nstates
+    return _ss(A.reshape(nf, nf), B, C, D.reshape(F.noutputs, F.ninputs), dt, names,
+               [f"r{i + 1}" for i in range(F.noutputs)])
 
 
 def assemble(sim, mode, plant_id: int, g: np.ndarray, smask: np.ndarray, dmask: np.ndarray,
              cmask: np.ndarray, cols: np.ndarray) -> Config:
     """Discrete loop of one configuration, restricted to the input columns ``cols``."""
     plant = sim._plants[plant_id]
-    Ap, Bp = plant[0], plant[1]
-    ctrl = sim._controller(mode)
-    Ak, Bk = ctrl[0], ctrl[1]
-    F = sim._monitor(mode)
     mu, my, nd = sim.mu, sim.my, len(sim.d_idx)
-    npl, nk = Ap.shape[0], Ak.shape[0]
+    ow = input_offsets(nd, my, mu)
+    overrides = bool(np.max(cols) >= ow[N_BASE_GROUPS])
+    dt = sim.dt if sim.sampled else None
+    Ak, Bk, Ck, Dk = sim._controller(mode)
+    K = _ss(Ak, Bk, Ck, Dk, dt, [f"y{k + 1}" for k in range(my)],
+            [f"u{k + 1}" for k in range(mu)])
+    F = sim._monitor(mode)
+    P = interface_plant(sim, plant, g, smask, dmask, cmask, overrides)
+    cl = closed_loop(P, K, None if F is None else _monitor_system(sim, F, dt),
+                     command_outputs=False)
+    npl, nk = plant[0].shape[0], Ak.shape[0]
     nf = 0 if F is None else F.nstates
     ndl = mu if sim.delay else 0
-    ox = np.cumsum([0, npl, nk, nf, ndl])
-    nx = int(ox[-1])
+    # closed_loop orders states [plant, delay, controller, monitor]; the engine's layout
+    # is [plant, controller, monitor, delay]; outputs [y, u_cmd, r] -> [r, y, u_cmd]
+    perm = np.r_[np.arange(npl), npl + ndl + np.arange(nk + nf), npl + np.arange(ndl)]
     kz = sim.n_faults
-    ow = input_offsets(nd, my, mu)
-    nwf = int(ow[-1] if np.max(cols) >= ow[N_BASE_GROUPS] else ow[N_BASE_GROUPS])
-    Sx, Sw, os_ = _algebraic(sim, plant, ctrl, g, smask, dmask, cmask, ox, ow, nwf)
-    ns = int(os_[-1])
-    ym, uc, ua = (slice(os_[i], os_[i + 1]) for i in range(3))
-    xp, xk, xd = slice(ox[0], ox[1]), slice(ox[1], ox[2]), slice(ox[3], ox[4])
-    # dynamics x' = Ax x + As s + Aw w
-    Ax = np.zeros((nx, nx))
-    As = np.zeros((nx, ns))
-    Aw = np.zeros((nx, nwf))
-    Ax[xp, xp] = Ap
-    As[xp, ua] = Bp[:, sim.u_idx]
-    if nd:
-        Aw[xp, ow[0]:ow[1]] = Bp[:, sim.d_idx]
-    if sim.n_idx:
-        Aw[xp, ow[1]:ow[2]] = Bp[:, sim.n_idx]
-    Ax[xk, xk] = Ak
-    As[xk, ym] = Bk
-    # outputs z = [r, ym, uc, ua]
-    nz = kz + ns
-    Zx = np.zeros((nz, nx))
-    Zs = np.zeros((nz, ns))
-    Zw = np.zeros((nz, nwf))
-    Zs[kz:, :] = np.eye(ns)
-    if F is not None:
-        _wire_monitor(sim, F, Ax, As, Aw, Zx, Zs, Zw, ox, ow, os_)
-    if sim.delay:
-        As[xd, uc] = np.eye(mu)
-        Zs[kz + my:kz + my + mu, :] = 0.0  # record the command at the DAC
-        Zx[kz + my:kz + my + mu, xd] = np.eye(mu)
-    A = Ax + As @ Sx
-    B = Aw + As @ Sw
-    H = Zx + Zs @ Sx
-    J = Zw + Zs @ Sw
-    B, J = B[:, cols], J[:, cols]
-    # u_app is not an engine output: it is g * u_cmd + p, filled in after the run
-    H, J = H[:kz + my + mu], J[:kz + my + mu]
+    rows = np.r_[my + mu + np.arange(kz), np.arange(my + mu)]
+    A = np.asarray(cl.A, float)[np.ix_(perm, perm)]
+    B = np.asarray(cl.B, float).reshape(A.shape[0], -1)[perm][:, cols]
+    H = np.asarray(cl.C, float).reshape(-1, A.shape[0])[np.ix_(rows, perm)]
+    J = np.asarray(cl.D, float).reshape(H.shape[0], -1)[rows][:, cols]
     Phi, Gam = (A, B) if sim.sampled else zoh(A, B, sim.dt)
+    ox = np.cumsum([0, npl, nk, nf, ndl])
     phys = np.r_[np.arange(ox[0], ox[2]), np.arange(ox[3], ox[4])]
     rho = (float(np.max(np.abs(np.linalg.eigvals(Phi[np.ix_(phys, phys)]))))
            if phys.size else 0.0)
