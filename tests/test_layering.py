@@ -35,7 +35,7 @@ LAYERS: list[set[str]] = [
     {"controllers", "fdi", "sysid"},
     {"supervisor"},
     {"simulation", "runtime"},
-    {"evaluation", "analysis"},
+    {"evaluation", "analysis", "export", "hil"},
     {"studies"},
     {"cli", "__main__"},
 ]

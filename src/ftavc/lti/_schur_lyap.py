@@ -4,9 +4,10 @@ One real Schur factorisation serves both equations of the Levine-Athans conditio
 (the cost matrix ``P`` and the state covariance ``L``), and its diagonal blocks give
 the eigenvalues (stability test) for free:
 
-* continuous: ``A_c = Z T Z^T``, LAPACK ``dtrsyl`` on the quasi-triangular factor
-  (Bartels-Stewart, as ``scipy.linalg.solve_continuous_lyapunov`` but with one Schur
-  factorisation for the two equations);
+* continuous: ``A_c = Z T Z^T``, Bartels-Stewart on the quasi-triangular factor (as
+  ``scipy.linalg.solve_continuous_lyapunov`` but with one Schur factorisation for the two
+  equations, and the triangular stage by the recursive blocked solver
+  :func:`ftavc.lti._sylvester.trlyap`, ~3.5x faster than LAPACK ``dtrsyl`` at 400 states);
 * discrete (Stein): complex Schur form ``A_c = Z T Z^H`` and a column recursion on
   the triangular ``T`` (one triangular solve per column). This is about two orders
   more accurate on the sampled 20-mode beam than the Cayley (bilinear) route used by
@@ -21,7 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.linalg.lapack import dtrsyl, ztrtrs
+from scipy.linalg.lapack import ztrtrs
+
+from ._sylvester import trlyap
 
 __all__ = ["LyapunovPair", "is_stable", "lyap_residual", "lyapunov", "schur_eigenvalues"]
 
@@ -97,14 +100,10 @@ class LyapunovPair:
             Wi = Zr @ Yi + Zi @ Yr
             X = Wr @ Zr.T + Wi @ Zi.T
         else:
-            C = Z.T @ C @ Z
-            if dual:  # T^T Y + Y T = -C
-                Y, scale, info = dtrsyl(T, T, -C, trana="T", tranb="N")
-            else:  # T Y + Y T^T = -C
-                Y, scale, info = dtrsyl(T, T, -C, trana="N", tranb="T")
-            if info < 0:  # pragma: no cover
-                raise np.linalg.LinAlgError(f"dtrsyl failed (info={info})")
-            X = Z @ (Y / scale) @ Z.T
+            # T^T Y + Y T = -C (dual) or T Y + Y T^T = -C: recursive blocked solver
+            # (ftavc.lti._sylvester, dgemm speed; dtrsyl at the leaves)
+            Y = trlyap(T, -(Z.T @ C @ Z), dual=dual)
+            X = Z @ Y @ Z.T
         X = (X + X.T) / 2
         if not np.all(np.isfinite(X)):
             raise np.linalg.LinAlgError("Lyapunov equation is (nearly) singular")

@@ -34,6 +34,7 @@ from ..plotting import (
 
 __all__ = ["run_figure", "timeseries_fig", "frf_modes_figure", "frf_modes_fig",
            "parametric_frf_figure", "parametric_frf_fig", "beam_frf_figure", "beam_frf_fig",
+           "labelled_frf_fig", "labelled_frf_figure", "alpha_sweep_fig", "alpha_sweep_figure",
            "clean_title"]
 
 COLORS = ("C0", "C1", "C2", "C3", "C4", "C5")
@@ -234,3 +235,66 @@ def beam_frf_fig(beam, fmax: float = 2000.0, fmin: float = 1.0):
                  f"({beam.sensing.replace('_', '-')} sensing)", pad=18)
     legend(ax, outside=True)
     return fig
+
+
+@styled
+def labelled_frf_fig(f: np.ndarray, curves: Mapping[str, np.ndarray], title: str,
+                     natural_hz: Sequence[float] = (),
+                     ylabel: str = "|d -> y1| (dB re 1 V/V)"):
+    """Frequency responses labelled as given (``"open loop"`` dashed grey): e.g. the
+    nominal controller with and without the modal weight ``W_m`` of eq. 2-5."""
+    f = np.asarray(f, float)
+    fig, ax = figure(figsize=(8.0, 4.2))
+    for k, v in curves.items():
+        ol = k == "open loop"
+        ax.plot(f, frf_db(v), lw=1.4 if ol else 1.1, color="0.4" if ol else None,
+                ls="--" if ol else "-", label=k)
+    _decorate_frf(ax, f, ylabel, title, None, natural_hz)
+    return fig
+
+
+def labelled_frf_figure(f, curves, title: str, path: str | Path,
+                        natural_hz: Sequence[float] = ()) -> list[Path]:
+    """Write :func:`labelled_frf_fig` to ``path`` (PNG); returns the files."""
+    return save(labelled_frf_fig(f, curves, title, natural_hz), path, ("png",))
+
+
+@styled
+def alpha_sweep_fig(sweep: Mapping[str, Any], onset: float, target_hz: Sequence[float]):
+    """The forgetting rate ``alpha`` of eq. 6-8: convergence time and estimate noise per
+    ``alpha`` (log axes, left) and the mode-1 frequency estimate over time (right)."""
+    a = np.asarray(sweep["alphas"], float)
+    conv = np.asarray(sweep["convergence_s"], float)
+    noise = np.asarray(sweep["noise_pct"], float)
+    fig, (ax, ax2) = figure(1, 2, figsize=(11.0, 4.0))
+    ax.plot(a, np.where(np.isfinite(conv), conv, np.nan), "o-", color="C0",
+            label="convergence time (1 % band)")
+    ax.set_xscale("log")
+    ax.set_xlabel("forgetting rate alpha (1/s)")
+    ax.set_ylabel("convergence time after the fault (s)", color="C0")
+    axn = ax.twinx()
+    axn.plot(a, noise, "s--", color="C3", label="estimate noise (std, fault-free)")
+    axn.set_ylabel("std of f_hat / f - 1, fault-free (%)", color="C3")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = axn.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper center", fontsize="small", framealpha=0.9)
+    ax.set_title("RLS forgetting rate: speed vs noise")
+    t = np.asarray(sweep["t"], float)
+    sl = _decimate(t.size)
+    for i, (al, fh) in enumerate(zip(a, sweep["frequencies_hz"])):
+        ax2.plot(t[sl], np.asarray(fh)[sl, 0], lw=0.9, color=f"C{i % 10}",
+                 label=f"alpha = {al:g} 1/s")
+    ax2.axhline(float(target_hz[0]), color="k", ls=":", lw=1, label="faulty model, mode 1")
+    ax2.axvline(onset, color="0.5", ls="--", lw=1, label="fault onset")
+    ax2.set_xlabel("time (s)")
+    ax2.set_ylabel("mode-1 frequency estimate (Hz)")
+    lo, hi = float(target_hz[0]) * 0.85, float(target_hz[0]) * 1.25
+    ax2.set_ylim(lo, hi)
+    legend(ax2, outside=True)
+    ax2.set_title("mode-1 estimate over time")
+    return fig
+
+
+def alpha_sweep_figure(sweep, onset: float, target_hz, path: str | Path) -> list[Path]:
+    """Write :func:`alpha_sweep_fig` to ``path`` (PNG); returns the files."""
+    return save(alpha_sweep_fig(sweep, onset, target_hz), path, ("png",))

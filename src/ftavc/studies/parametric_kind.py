@@ -1,7 +1,8 @@
 """Study kind ``parametric``: a mass added to the beam, RLS vs Beard-Jones (Chapter VI).
 
-Runs :func:`ftavc.studies.parametric_runner.run_added_mass_scenario` (issue 8): the plant switches
-to the added-mass model at ``[parametric] onset``; continuous RLS on the modal
+Runs :func:`ftavc.studies.parametric_runner.run_parametric_scenario` (issue 8): the plant
+switches to the added-mass model (or, ``[parametric] fault = "stiffness"``, to a beam with
+a stiffer/softer section; the library then holds both) at ``[parametric] onset``; continuous RLS on the modal
 parameters (eq. 6-7, 6-8) drives the system-library automaton (Figure 6-3, 6-4) and a
 Beard-Jones filter on the dominant direction of Delta A (eq. 6-9..6-11) switches the
 controller (Figure 6-5, 6-6). Each method's re-simulated run (switch scheduled at its
@@ -9,7 +10,9 @@ detection) is written as a time series: ``mode`` 0 = nominal, 1 = added mass;
 ``residual`` is, for RLS, the largest relative frequency deviation ``max_n |f_n_hat /
 f_n - 1|`` (threshold = the RLS threshold), for Beard-Jones the continuous residual
 (threshold = the calibrated one). Figure 6-2: closed-loop disturbance -> sensor 1 with
-and without the mass, each with its own controller.
+and without the mass, each with its own controller. The controllers use the
+``[controller]`` weights ``W_s``, ``W_m``, ``R`` of eq. 6-13; the effect of ``W_m``,
+the ``alpha`` sweep and mass vs stiffness are measured by :mod:`.parametric_extras`.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers.parametric_library import design_controller_library
 from ..models import input_indices
 from ..plotting import freq_grid, natural_frequencies_of
 from . import build
@@ -51,7 +55,6 @@ def execute(sc, ctx: Context) -> StudyOutput:
         raise ScenarioError("[noise] in a 'parametric' study: give sensor_rms as a fraction "
                             "of each sensor's RMS with relative = true")
     kw: dict[str, Any] = {
-        "fraction": p["mass_fraction"], "position": p["position"],
         "fault_time": p["onset"], "duration": s["run"]["duration"], "dt": s["run"]["dt"],
         "disturbance_rms": s["disturbance"]["rms"],
         "disturbance_band": tuple(max(b, 1.0) if i == 0 else b
@@ -75,8 +78,13 @@ def execute(sc, ctx: Context) -> StudyOutput:
     bar = ctx.bar(total=3, desc=sc.name)
     try:
         ctx.stage("simulate + detect")
-        key = build.design_key("parametric", s["plant"], kw)
-        out = ctx.memo(key, lambda: parametric_runner.run_added_mass_scenario(beam, **kw))
+        lib = _library(beam, p)
+        c = s["controller"]
+        weights = (c["sensor_weight"], c["modal_weight"], c["control_weight"])
+        key = build.design_key("parametric", s["plant"], kw, p, weights)
+        out = ctx.memo(key, lambda: parametric_runner.run_parametric_scenario(
+            lib, fault=p["fault"], controllers=design_controller_library(
+                lib, Ws=weights[0], Wm=weights[1] or None, R=weights[2])[0], **kw))
         bar.update()
         ctx.stage("isolation analysis")
         L = beam.beam.length
@@ -86,12 +94,13 @@ def execute(sc, ctx: Context) -> StudyOutput:
         iso = ctx.memo(build.design_key("iso", s["plant"], p["mass_fraction"]),
                        lambda: par.isolation_analysis(beam, positions, p["mass_fraction"]))
         bar.update()
-        runs, metrics = _runs(out, kw, s)
-        lib = out["library"]
-        f_nom = lib.frequencies_hz()[0]
-        f_add = lib.frequencies_hz()[1]
+        runs, metrics = _runs(out, kw, lib, p["fault"])
+        f_nom = lib["nominal"].natural_frequencies_hz
+        f_add = lib["added_mass"].natural_frequencies_hz
+        f_fault = lib[p["fault"]].natural_frequencies_hz
         metrics["true_frequencies_nominal_hz"] = [float(x) for x in f_nom]
         metrics["true_frequencies_added_mass_hz"] = [float(x) for x in f_add]
+        metrics["true_frequencies_fault_hz"] = [float(x) for x in f_fault]
         est = out["rls"].get("estimates")
         if est is not None:
             fhat = np.asarray(est.frequencies_hz)
@@ -109,13 +118,20 @@ def execute(sc, ctx: Context) -> StudyOutput:
                     float(100 * abs(final[i] / f_add[i] - 1)) for i in (0, 2)]
                 metrics["rls_modes_1_3_error_max_pct"] = max(metrics["rls_modes_1_3_error_pct"])
             metrics["rls_signature_error_deg"] = _angle_deg(rel_est, rel_true)
+            metrics["rls_fault_error_max_pct"] = float(100 * np.max(np.abs(final / f_fault
+                                                                           - 1)))
         metrics.update(_isolation(iso, metrics.get("rls_signature_error_deg")))
         ctx.stage("figures")
         figures = _frf_figure(lib, out["controllers"], ctx.out)
+        figures += _extras(ctx, s, lib, out, metrics)
         bar.update()
     finally:
         bar.close()
-    notes = [f"mass {p['mass_fraction'] * 100:g}% of the beam at {p['position']:g} m, added at "
+    what = (f"mass {p['mass_fraction'] * 100:g}% of the beam at {p['position']:g} m"
+            if p["fault"] == "added_mass" else
+            f"EI x {p['stiffness_factor']:g} over {p['stiffness_span']} m (library: nominal, "
+            f"mass {p['mass_fraction'] * 100:g}% at {p['position']:g} m, stiffness)")
+    notes = [f"{what}, added at "
              f"{p['onset']:g} s; RLS alpha = {kw.get('alpha', 2.0)}, RLS threshold "
              f"{kw.get('rls_threshold', 0.02)} (relative frequency change: the size of the "
              "parameter change to detect); BJ threshold for "
@@ -126,7 +142,66 @@ def execute(sc, ctx: Context) -> StudyOutput:
     return StudyOutput(runs=runs, metrics=metrics, figures=figures, notes=notes)
 
 
-def _runs(out: dict, kw: dict, s: dict) -> tuple[list[RunData], dict]:
+def _library(beam, p: dict):
+    """The system library of Figure 6-3: nominal and added mass, plus the stiffness
+    change when it is the fault (so that RLS has to tell the two apart)."""
+    from ..fdi import parametric as par
+
+    cases = [par.ParametricCase("nominal", beam, "nominal beam"),
+             par.added_mass_case(beam, p["mass_fraction"], p["position"])]
+    if p["fault"] == "stiffness":
+        span = p["stiffness_span"]
+        if len(span) != 2 or not 0 <= span[0] < span[1] <= beam.beam.length:
+            from ..exceptions import ScenarioError
+
+            raise ScenarioError(f"[parametric] stiffness_span = {span}: must be [x1, x2] "
+                                f"with 0 <= x1 < x2 <= {beam.beam.length} m")
+        cases.append(par.stiffness_case(beam, p["stiffness_factor"], span[0], span[1],
+                                        name="stiffness"))
+    return par.SystemLibrary(cases)
+
+
+def _extras(ctx: Context, s: dict, lib, out: dict, metrics: dict) -> list:
+    """W_m effect, the alpha sweep and mass vs stiffness (:mod:`.parametric_extras`)."""
+    from . import parametric_extras as ex
+    from .figures import alpha_sweep_figure, labelled_frf_figure
+
+    p, c = s["parametric"], s["controller"]
+    figures = []
+    f = freq_grid(1.0, 200.0, 2000)
+    nat = lib["nominal"].natural_frequencies_hz
+    wm, curves = ex.modal_weight_effect(lib, c["sensor_weight"], c["modal_weight"],
+                                        c["control_weight"], f, nat)
+    metrics.update(wm)
+    if c["modal_weight"] > 0:
+        paths = labelled_frf_figure(
+            f, curves, "Modal weight W_m (eq. 2-5): nominal controller with and without",
+            ctx.out / "frf_modal_weight", natural_hz=nat)
+        figures += [(q, "disturbance -> sensor 1, nominal beam: open loop, controller "
+                        "designed with W_m = 0 (eq. 3-6) and with the scenario's W_m "
+                        "(eq. 2-5 / 6-13)") for q in paths]
+    if p["fault"] == "stiffness":
+        metrics.update(ex.mass_vs_stiffness(lib, "added_mass", "stiffness"))
+    if p["rls_alpha_sweep"]:
+        base = out["base_run"]
+        sys0 = lib.statespace("nominal")
+        known = [sys0.input_labels[i] for i in input_indices(sys0, "d")]
+        sw = ex.alpha_sweep(lib.regression_model(), base, known, s["run"]["dt"], p["onset"],
+                            lib[p["fault"]].natural_frequencies_hz, nat, p["rls_alpha_sweep"])
+        metrics["alpha_sweep_alphas"] = sw["alphas"]
+        metrics["alpha_sweep_convergence_s"] = sw["convergence_s"]
+        metrics["alpha_sweep_noise_pct"] = sw["noise_pct"]
+        conv, noise = np.asarray(sw["convergence_s"]), np.asarray(sw["noise_pct"])
+        metrics["alpha_sweep_faster_with_alpha"] = bool(conv[-1] < conv[0])
+        metrics["alpha_sweep_noisier_with_alpha"] = bool(noise[-1] > noise[0])
+        paths = alpha_sweep_figure(sw, p["onset"], lib[p["fault"]].natural_frequencies_hz,
+                                   ctx.out / "rls_alpha_sweep")
+        figures += [(q, "forgetting rate alpha of eq. 6-8: convergence time and estimate "
+                        "noise (left), mode-1 frequency estimates (right)") for q in paths]
+    return figures
+
+
+def _runs(out: dict, kw: dict, lib, fault: str) -> tuple[list[RunData], dict]:
     runs = []
     metrics: dict[str, Any] = {}
     onset = kw["fault_time"]
@@ -135,7 +210,7 @@ def _runs(out: dict, kw: dict, s: dict) -> tuple[list[RunData], dict]:
         run = rec["run"]
         t = np.asarray(run.t)
         names = list(run.mode_names)
-        mode = np.array([0 if names[int(c)] == "nominal" else 1 for c in run.mode], np.int64)
+        mode = np.array([lib.code(names[int(c)]) for c in run.mode], np.int64)
         if method == "rls" and rec.get("detection") is not None:
             dev = np.asarray(rec["detection"].deviation, float)
             r = np.nanmax(np.abs(dev), axis=1)[:, None]
@@ -150,10 +225,10 @@ def _runs(out: dict, kw: dict, s: dict) -> tuple[list[RunData], dict]:
             thr = np.atleast_1d(np.asarray(out["bj_threshold"], float))[:1]
             extra = {}
         arrays = {
-            "t": t, "mode": mode, "mode_codes": np.array([0, 1]),
-            "mode_names": ["nominal", "added_mass"], "residual": r, "threshold": thr,
+            "t": t, "mode": mode, "mode_codes": np.arange(len(lib.names)),
+            "mode_names": list(lib.names), "residual": r, "threshold": thr,
             "discrete": (r >= thr[None, :]), "fault_active": (t >= onset)[:, None],
-            "fault_names": ["added_mass"], "fault_bits": [0], "y": np.asarray(run.y),
+            "fault_names": [fault], "fault_bits": [0], "y": np.asarray(run.y),
             "u_cmd": np.asarray(run.u), **extra,
         }
         delay = rec.get("delay")
@@ -171,7 +246,8 @@ def _runs(out: dict, kw: dict, s: dict) -> tuple[list[RunData], dict]:
                                          "system library (Figures 6-3, 6-4)",
                                          "bj": "Beard-Jones filter on the dominant Delta A "
                                          "direction (Figures 6-5, 6-6)"}[method],
-                            title=f"added mass: {method.upper()} detection"))
+                            title=f"{fault.replace('_', ' ')}: {method.upper()} "
+                                  "detection"))
     return runs, metrics
 
 

@@ -247,6 +247,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "onset": Key("float", 2.0, "time the mass is added (s)", min=0.0),
         "rls_alpha": Key("float", 0.0, "RLS alpha of eq. 6-8 (0 = default)", min=0.0),
         "threshold": Key("float", 0.0, "parameter-change threshold (0 = default)", min=0.0),
+        "fault": Key("str", "added_mass", "which case the plant becomes at onset: the added "
+                     "mass, or a stiffness change (EI x stiffness_factor over stiffness_span; "
+                     "the library then holds nominal, added_mass and stiffness)",
+                     choices=("added_mass", "stiffness")),
+        "stiffness_factor": Key("float", 0.5, "fault = 'stiffness': EI factor", min=0.0,
+                                min_exclusive=True),
+        "stiffness_span": Key("floats", [0.2, 0.35], "fault = 'stiffness': [x1, x2] (m) of "
+                              "the changed section"),
+        "rls_alpha_sweep": Key("floats", [], "forgetting rates alpha (1/s) of eq. 6-8 to "
+                               "re-run RLS with on the record (convergence time, estimate "
+                               "noise); empty = none"),
     },
     "disturbance": {
         "kind": Key("str", "band_limited", "disturbance signal",

@@ -1,0 +1,228 @@
+"""The Levine-Athans cost of static output feedback and its derivatives (eq. 2-4/2-5, 3-5/3-6).
+
+:class:`_Problem` holds the plant in diagonally balanced coordinates and evaluates, for a
+gain ``K``, the cost ``J = tr(P X0)``, the gradient ``dJ/dK``, the Anderson-Moore
+direction and the exact Hessian (see :mod:`ftavc.controllers.output_feedback` for the
+equations). Every evaluation uses one real Schur form of ``A_c = A - B K C``
+(:class:`ftavc.lti._schur_lyap.LyapunovPair`): its eigenvalues decide stability, and the
+same factor serves the cost, the covariance and the Hessian's Lyapunov equations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..lti import balance
+from ..lti._sylvester import trlyap
+from ._lyap import LyapunovPair, lyap_residual
+
+# --------------------------------------------------------------------------- problem
+@dataclass
+class _Eval:
+    K: np.ndarray
+    J: float
+    eigs: np.ndarray
+    pair: LyapunovPair | None = None
+    P: np.ndarray | None = None
+    L: np.ndarray | None = None
+    G: np.ndarray | None = None
+    M: np.ndarray | None = None
+    Re: np.ndarray | None = None
+    rel: float = np.inf
+    err: float = 0.0  # |tr(P X0) - tr(Qk L)|: numerical accuracy of J
+
+
+class _Problem:
+    """The SOF cost in balanced coordinates: ``x = T xb`` with ``T = diag(s)``."""
+
+    def __init__(self, A, B, C, Q, R, X0, discrete: bool, free: np.ndarray | None = None):
+        s = balance(A)
+        # structural constraint: only the entries ``free`` of K are optimised (None: all)
+        self.free = None if free is None or bool(np.all(free)) else np.asarray(free, bool)
+        self.idx = (None if self.free is None else np.flatnonzero(self.free.ravel()))
+        self.s = s
+        ti = 1.0 / s
+        self.A = ti[:, None] * A * s[None, :]
+        self.B = ti[:, None] * B
+        self.C = C * s[None, :]
+        self.Q = s[:, None] * Q * s[None, :]
+        self.X0 = ti[:, None] * X0 * ti[None, :]
+        self.R = R
+        self.discrete = discrete
+        self.nev = 0
+
+    def closed(self, K: np.ndarray) -> np.ndarray:
+        return self.A - self.B @ K @ self.C
+
+    def evaluate(self, K: np.ndarray, grad: bool = True, ref: _Eval | None = None) -> _Eval | None:
+        """Cost (and gradient) at ``K``; ``None`` if ``K`` does not stabilise.
+
+        With ``ref`` (an evaluated iterate) the cost is computed as ``J_ref + dJ`` where
+        ``dJ = tr(dP X0)`` and ``dP = P - P_ref`` solves a Lyapunov equation whose
+        right-hand side is formed from the *change* of gain: the cost difference is
+        then accurate relative to itself, not only to ``J`` (this is what lets the
+        line search resolve decreases far below ``eps * J`` near the optimum).
+        """
+        self.nev += 1
+        Ac = self.closed(K)
+        if not np.all(np.isfinite(Ac)):
+            return None
+        pair = LyapunovPair(Ac, self.discrete)
+        if not pair.stable():
+            return None
+        CK = K @ self.C
+        Qk = self.Q + CK.T @ self.R @ CK
+        try:
+            if ref is not None and ref.P is not None:
+                E = self.B @ (K - ref.K) @ self.C  # Ac = Ac_ref - E
+                P0 = ref.P
+                CK0 = ref.K @ self.C
+                dQ = CK.T @ self.R @ CK - CK0.T @ self.R @ CK0
+                if self.discrete:
+                    Ac0 = Ac + E
+                    X = E.T @ P0 @ Ac0
+                    rhs = -X - X.T + E.T @ P0 @ E + dQ
+                else:
+                    X = E.T @ P0
+                    rhs = -X - X.T + dQ
+                dP = pair.cost_matrix((rhs + rhs.T) / 2)
+                P = P0 + dP
+                J = ref.J + float(np.sum(dP * self.X0))
+            else:
+                P = pair.cost_matrix(Qk)
+                J = float(np.sum(P * self.X0))
+        except np.linalg.LinAlgError:
+            return None
+        if not np.isfinite(J):
+            return None
+        ev = _Eval(K=K, J=J, eigs=pair.eigs, pair=pair, P=P)
+        if grad:
+            self.gradient(ev)
+        return ev
+
+    def gradient(self, ev: _Eval) -> None:
+        assert ev.pair is not None and ev.P is not None
+        L = ev.pair.covariance(self.X0)
+        C, B, P = self.C, self.B, ev.P
+        M = C @ L @ C.T
+        M = (M + M.T) / 2
+        if self.discrete:
+            Re = self.R + B.T @ P @ B
+            BPL = B.T @ P @ self.A @ L @ C.T
+        else:
+            Re = self.R
+            BPL = B.T @ P @ L @ C.T
+        RKM = Re @ ev.K @ M
+        CK = ev.K @ C
+        ev.err = abs(ev.J - float(np.sum((self.Q + CK.T @ self.R @ CK) * L)))
+        ev.L, ev.M, ev.Re = L, M, (Re + Re.T) / 2
+        if self.free is not None:  # gradient projected onto the free entries
+            RKM, BPL = RKM * self.free, BPL * self.free
+        ev.G = 2.0 * (RKM - BPL)
+        den = max(np.linalg.norm(RKM), np.linalg.norm(BPL), np.finfo(float).tiny)
+        ev.rel = float(np.linalg.norm(RKM - BPL) / den)
+
+    def direction(self, ev: _Eval) -> np.ndarray:
+        """Anderson-Moore / Moerder-Calise direction ``Kbar - K = -R_e^{-1} G M^{-1} / 2``.
+
+        With a structure, ``Kbar`` solves the stationarity condition restricted to the
+        free entries, ``P(R_e Kbar M) = P(B^T P (A) L C^T)``: the free-entry block of
+        ``kron(R_e, M^T)`` (positive definite) is solved for ``D = Kbar - K``, which is
+        a descent direction (``<G, D> = -1/2 g_f^T W_ff^{-1} g_f < 0``).
+        """
+        assert ev.G is not None and ev.M is not None and ev.Re is not None
+        if self.idx is not None:
+            f = self.idx
+            W = np.kron(ev.Re, ev.M.T)[np.ix_(f, f)]
+            D = np.zeros(ev.G.size)
+            D[f] = -0.5 * np.linalg.solve(W, ev.G.ravel()[f])
+            return D.reshape(ev.G.shape)
+        X = np.linalg.solve(ev.Re, ev.G)
+        return -0.5 * np.linalg.solve(ev.M, X.T).T
+
+    def hessian(self, ev: _Eval) -> np.ndarray:
+        """Exact Hessian of ``J`` in ``vec(K)`` (row-major), from the differentiated
+        Lyapunov equations on the Schur factor of the current ``A_c``.
+
+        With a structure: the block of the free entries only (rows and columns ``idx``).
+        """
+        if self.discrete:
+            return self._hessian_discrete(ev)
+        return self._hessian_continuous(ev)
+
+    def _hessian_continuous(self, ev: _Eval) -> np.ndarray:
+        """Continuous time, one Lyapunov solve per free entry of ``K``.
+
+        For ``Delta = e_i e_j^T`` the covariance derivative solves
+        ``A_c dL_ij + dL_ij A_c^T = b_i w_j^T + w_j b_i^T`` (``w = L C^T``), and the cost
+        derivative ``dP_ij`` enters ``dG`` only through ``b_k^T dP_ij w_l``, which the
+        adjoint identity ``<X, W> = <S, Y>`` of the two Lyapunov operators turns into
+        ``-c_j dL_kl v_i^T`` with ``V = R K C - B^T P``. Hence (rows ``kl``, columns
+        ``ij``)::
+
+            H = 2 (R (x) M + N + N^T),    N[kl, ij] = v_k dL_ij c_l^T,
+
+        with every ``dL_ij`` kept in Schur coordinates (``T Y + Y T^T = Z^T(..)Z``,
+        :func:`ftavc.lti._sylvester.trlyap`) and only ``V dL C^T`` formed: ``m p``
+        triangular solves and ``O(n^2 (m + p))`` work each, no ``dP`` solves.
+        """
+        assert ev.pair is not None and ev.P is not None and ev.L is not None
+        B, C, R = self.B, self.C, self.R
+        K, P, L, M = ev.K, ev.P, ev.L, ev.M
+        m, p = K.shape
+        T, Z = ev.pair.T, ev.pair.Z
+        Bh = Z.T @ B
+        Wh = Z.T @ (L @ C.T)
+        Ch = C @ Z
+        Vh = (R @ K @ C - B.T @ P) @ Z
+        entries = range(m * p) if self.idx is None else self.idx
+        N = np.zeros((m * p, m * p))
+        for idx in entries:
+            i, j = divmod(int(idx), p)
+            X = np.outer(Bh[:, i], Wh[:, j])
+            Y = trlyap(T, X + X.T)
+            N[:, int(idx)] = (Vh @ Y @ Ch.T).ravel()
+        H = 2.0 * (np.kron(R, M) + N + N.T)
+        if self.idx is not None:
+            H = H[np.ix_(self.idx, self.idx)]
+        return (H + H.T) / 2
+
+    def _hessian_discrete(self, ev: _Eval) -> np.ndarray:
+        """Discrete time: two Lyapunov (Stein) solves per free entry of ``K``."""
+        assert ev.pair is not None and ev.P is not None and ev.L is not None
+        A, B, C = self.A, self.B, self.C
+        K, P, L, M, Re = ev.K, ev.P, ev.L, ev.M, ev.Re
+        m, p = K.shape
+        Ac = self.closed(K)
+        RKC = self.R @ K @ C
+        cols = []
+        entries = range(m * p) if self.idx is None else self.idx
+        for idx in entries:
+            i, j = divmod(int(idx), p)
+            dAc = -np.outer(B[:, i], C[j, :])
+            dQ = np.outer(C[j, :], RKC[i, :])
+            dQ = dQ + dQ.T
+            Delta = np.zeros((m, p))
+            Delta[i, j] = 1.0
+            X = dAc @ L @ Ac.T
+            dL = ev.pair.covariance(X + X.T)
+            Y = dAc.T @ P @ Ac
+            dP = ev.pair.cost_matrix(Y + Y.T + dQ)
+            dG = (B.T @ dP @ B @ K @ M + Re @ (Delta @ M + K @ C @ dL @ C.T)
+                  - B.T @ dP @ A @ L @ C.T - B.T @ P @ A @ dL @ C.T)
+            dG = dG.ravel()
+            cols.append(2.0 * (dG if self.idx is None else dG[self.idx]))
+        H = np.column_stack(cols)
+        return (H + H.T) / 2
+
+    def residuals(self, ev: _Eval) -> dict[str, float]:
+        Ac = self.closed(ev.K)
+        CK = ev.K @ self.C
+        Qk = self.Q + CK.T @ self.R @ CK
+        out = {"P": lyap_residual(Ac, ev.P, Qk, self.discrete, transpose=True)}
+        if ev.L is not None:
+            out["L"] = lyap_residual(Ac, ev.L, self.X0, self.discrete)
+        return out
+
