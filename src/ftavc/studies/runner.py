@@ -207,49 +207,74 @@ def _run_staged(scenario: Scenario, out: Path, seed: int | None, quick: bool,
     t0 = time.perf_counter()
     result: StudyOutput = _kind_module(sc.kind).execute(sc, ctx)
     files: list[Path] = []
-    runs: dict[str, dict] = {}
     figures = list(result.figures)
     primary = sc.primary["name"]
     names = [r.name for r in result.runs]
     if result.runs and primary not in names:
         primary = names[0]
+    runs: dict[str, dict] = {}
     for r in result.runs:
-        a = r.arrays
-        stem = "timeseries" if r.name == primary else f"timeseries_{r.name}"
-        files.append(save_timeseries(out / f"{stem}.npz", a))
-        files.append(save_timeseries_mat(out / f"{stem}.mat", a))
-        ev = evaluate_run(a["t"], a["mode"], a["fault_active"], a["fault_bits"],
-                          a["fault_names"], a["mode_codes"], a["mode_names"],
-                          residual=a["residual"], threshold=a["threshold"], y=a.get("y"),
-                          settle=r.settle, bound=r.bound)
-        metrics = dict(ev["metrics"])
-        if metrics.get("missed"):
-            # a missed fault has an infinite delay: no delay bound can hold
-            metrics["max_detection_delay"] = math.inf
-            metrics["mean_detection_delay"] = math.inf
-        first = min((e["onset"] for e in ev["events"]), default=math.inf)
-        metrics["false_alarms_before_first_fault"] = sum(
-            fa["time"] < first for fa in ev["false_alarm_list"])
-        metrics.update(r.metrics)
-        if "simulator_bounded" in r.metrics and "bounded" in ev["metrics"]:
-            metrics["bounded"] = bool(ev["metrics"]["bounded"] and r.metrics["simulator_bounded"])
-        runs[r.name] = {"description": r.description, "timeseries": f"{stem}.npz",
-                        "events": [{k: v for k, v in e.items() if k != "column"}
-                                   for e in ev["events"]],
-                        "false_alarm_list": ev["false_alarm_list"],
-                        "metrics": metrics, "design": r.design}
-        title = r.title or f"{sc.name}: {r.name}"
-        for p in (run_figure(a, title, out / f"{stem}.png") if r.plot else []):
-            files.append(p)
-            figures.append((p, f"time history, run '{r.name}' (faults, sensor 1, continuous "
-                               "residual with thresholds, fault mode)"))
+        runs[r.name] = _record_run(r, sc.name, out, primary, files, figures)
+    summary = _summary(sc, result, runs, primary, changes, quick)
+    timing = split_wall_times(summary)
+    files.append(write_json(out / "summary.json", summary))
+    # wall-clock times only here: summary.json and the data files are reproducible
+    files.append(write_json(out / "timing.json", {"runtime_s": round(
+        time.perf_counter() - t0, 3), "ftavc_version": __version__, "measured": timing}))
+    (out / "scenario.toml").write_text(sc.text, encoding="utf-8")
+    files.append(out / "scenario.toml")
+    files.append(write_report(out / "report.html", summary, sc.text, figures))
+    files += [p for p, _ in result.figures if p not in files]
+    claim = summary["claim"]
+    return StudyResult(out=out, summary=summary, passed=claim["passed"], files=files,
+                       verdict=claim["verdict"], runtime_s=round(time.perf_counter() - t0, 3))
+
+
+def _record_run(r, study: str, out: Path, primary: str, files: list[Path],
+                figures: list) -> dict:
+    """Save one run's time series (NPZ, MAT), evaluate its events (the one definition of
+    detection and false alarm, :func:`ftavc.evaluation.evaluate_run`), draw its figure;
+    returns the run's entry of ``summary["runs"]`` (``files`` / ``figures`` extended)."""
+    a = r.arrays
+    stem = "timeseries" if r.name == primary else f"timeseries_{r.name}"
+    files.append(save_timeseries(out / f"{stem}.npz", a))
+    files.append(save_timeseries_mat(out / f"{stem}.mat", a))
+    ev = evaluate_run(a["t"], a["mode"], a["fault_active"], a["fault_bits"],
+                      a["fault_names"], a["mode_codes"], a["mode_names"],
+                      residual=a["residual"], threshold=a["threshold"], y=a.get("y"),
+                      settle=r.settle, bound=r.bound)
+    metrics = dict(ev["metrics"])
+    if metrics.get("missed"):
+        # a missed fault has an infinite delay: no delay bound can hold
+        metrics["max_detection_delay"] = math.inf
+        metrics["mean_detection_delay"] = math.inf
+    first = min((e["onset"] for e in ev["events"]), default=math.inf)
+    metrics["false_alarms_before_first_fault"] = sum(
+        fa["time"] < first for fa in ev["false_alarm_list"])
+    metrics.update(r.metrics)
+    if "simulator_bounded" in r.metrics and "bounded" in ev["metrics"]:
+        metrics["bounded"] = bool(ev["metrics"]["bounded"] and r.metrics["simulator_bounded"])
+    title = r.title or f"{study}: {r.name}"
+    for p in (run_figure(a, title, out / f"{stem}.png") if r.plot else []):
+        files.append(p)
+        figures.append((p, f"time history, run '{r.name}' (faults, sensor 1, continuous "
+                           "residual with thresholds, fault mode)"))
+    return {"description": r.description, "timeseries": f"{stem}.npz",
+            "events": [{k: v for k, v in e.items() if k != "column"} for e in ev["events"]],
+            "false_alarm_list": ev["false_alarm_list"], "metrics": metrics,
+            "design": r.design}
+
+
+def _summary(sc: Scenario, result: StudyOutput, runs: dict[str, dict], primary: str,
+             changes: list[str], quick: bool) -> dict:
+    """``summary.json``: the study's identity, the primary run's events, every run's
+    metrics and the claim's verdict (no wall-clock times: those go to ``timing.json``)."""
     claim = sc.settings["claim"]
     checks = check_claims(claim["checks"], runs, result.metrics, primary)
     verdict, deviations, unexpected = claim_verdict(checks)
-    passed = verdict == "PASS"
     prim = runs.get(primary, {})
     study = sc.settings["study"]
-    summary = {
+    return {
         "study": sc.name,
         "title": study["title"],
         "description": study["description"],
@@ -269,22 +294,11 @@ def _run_staged(scenario: Scenario, out: Path, seed: int | None, quick: bool,
         "bounded": prim.get("metrics", {}).get("bounded"),
         "metrics": result.metrics,
         "runs": runs,
-        "claim": {"text": claim["text"], "verdict": verdict, "passed": passed,
+        "claim": {"text": claim["text"], "verdict": verdict, "passed": verdict == "PASS",
                   "checks": checks, "failed_known_deviations": deviations,
                   "failed_unexpected": unexpected},
         "notes": result.notes,
     }
-    timing = split_wall_times(summary)
-    files.append(write_json(out / "summary.json", summary))
-    # wall-clock times only here: summary.json and the data files are reproducible
-    files.append(write_json(out / "timing.json", {"runtime_s": round(
-        time.perf_counter() - t0, 3), "ftavc_version": __version__, "measured": timing}))
-    (out / "scenario.toml").write_text(sc.text, encoding="utf-8")
-    files.append(out / "scenario.toml")
-    files.append(write_report(out / "report.html", summary, sc.text, figures))
-    files += [p for p, _ in result.figures if p not in files]
-    return StudyResult(out=out, summary=summary, passed=passed, files=files, verdict=verdict,
-                       runtime_s=round(time.perf_counter() - t0, 3))
 
 
 WALL_TIME_KEYS = frozenset({"time_s", "time_total_s", "identification_time_s", "runtime_s",
