@@ -1,10 +1,22 @@
-"""Beard-Jones design time for 6, 40 and 200 states (m1 beam, 3 / 20 / 100 modes).
+"""Beard-Jones design time at plate sizes (issue 18 item 4: <= 60 s at 1000 states).
 
-Run: ``python benchmarks/bj_design.py``. Prints the design time of
-:func:`ftavc.fdi.design_beard_jones` (continuous and direct discrete-time at 5 kHz),
-the invariance residual ``|(A - L'C) F - F Delta| / |F|``, the slowest movable
-eigenvalue, and, as the obvious alternative, the time of a plain Kalman-type observer
-gain of the same size (scipy CARE on the full pair), with the ratio.
+Plant: the ``plate4`` preset (0.5 x 0.4 x 2 mm aluminium plate, four collocated PZT pairs,
+disturbance patch, strain-rate sensing), ``n`` modes -> ``2n`` states; actuators u1, u2
+monitored, default Delta at 100 Hz. For 100 / 200 / 400 / 1000 states it prints, with one
+BLAS thread:
+
+* the design time of :func:`ftavc.fdi.design_beard_jones` (CPU and wall seconds), and the
+  ratio to the obvious O(n^3) unit measured in the same run: one dense
+  ``scipy.linalg.eig`` of the plant's ``A``;
+* the defining properties: invariance residual ``|(A - L'C) W - W Delta| / |W|``, Riccati
+  residual of the eq. 3-20 completion and its method, slowest movable eigenvalue;
+* with ``--baseline``: the same design with the completion solved by the portable
+  ``ftavc.lti.solve_care`` path (SLICOT SB02OD on the ``2n + m`` extended pencil, the
+  path used before), and the relative difference of the two gains ``L'``.
+
+Run: ``python benchmarks/bj_design.py`` (``--sizes 100 200``, ``--baseline``,
+``--profile``: the top of a cProfile of the largest design). Times on a shared machine vary
+by 2x; the CPU time of this process is the steadier number.
 """
 
 from __future__ import annotations
@@ -16,56 +28,70 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+import argparse  # noqa: E402
+import cProfile  # noqa: E402
+import pstats  # noqa: E402
 import time  # noqa: E402
-from functools import partial  # noqa: E402
+from unittest import mock  # noqa: E402
 
 import numpy as np  # noqa: E402
 import scipy.linalg as sla  # noqa: E402
 
 from ftavc.fdi import design_beard_jones  # noqa: E402
-from ftavc.models import discretize, preset  # noqa: E402
+from ftavc.models import plate_preset  # noqa: E402
 
 
-def _best(fn, repeat: int) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+def _timed(fn):
+    c0, w0 = time.process_time(), time.perf_counter()
+    out = fn()
+    return time.process_time() - c0, time.perf_counter() - w0, out
 
 
-def _plain_observer(As: np.ndarray, Cs: np.ndarray, discrete: bool) -> None:
-    """The obvious alternative: one Riccati equation for a full-order observer gain."""
-    solve = sla.solve_discrete_are if discrete else sla.solve_continuous_are
-    try:
-        solve(As.T, Cs.T, np.eye(As.shape[0]), np.eye(Cs.shape[0]))
-    except (np.linalg.LinAlgError, ValueError):
-        pass
+def _design(P):
+    return design_beard_jones(P, ["u1", "u2"], detection_hz=100.0)
 
 
 def main() -> None:
-    print(f"{'states':>6} {'domain':>6} {'design [s]':>11} {'CARE/DARE obs [s]':>18} "
-          f"{'ratio':>6} {'invariance':>10} {'max movable':>12} {'fixed':>24}")
-    for modes in (3, 20, 100):
-        ct = preset("m1", n_modes=modes).statespace()
-        for sys in (ct, discretize(ct, 2e-4)):
-            dom = "dt" if sys.isdtime() else "ct"
-            repeat = 5 if modes < 100 else 2
-            bj = design_beard_jones(sys, [0, 1])
-            t_bj = _best(lambda s=sys: design_beard_jones(s, [0, 1]), repeat)
-            A, C = np.asarray(sys.A), np.asarray(sys.C)
-            n = A.shape[0]
-            s = sla.matrix_balance(A, permute=False, separate=True)[1][0]
-            As, Cs = (A * s[None, :]) / s[:, None], C * s[None, :]
-
-            plain = partial(_plain_observer, As, Cs, sys.isdtime())
-            t_obs = _best(plain, repeat)
-            fixed = ", ".join(f"{z.real:.3g}" for z in bj.fixed_eigenvalues)
-            print(f"{n:>6} {dom:>6} {t_bj:>11.4f} {t_obs:>18.4f} {t_bj / t_obs:>6.1f} "
-                  f"{bj.info['invariance_residual']:>10.1e} {bj.info['max_movable']:>12.5g} "
-                  f"{fixed:>24}")
-    print("target: <= 1 s at 40 states")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 200, 400, 1000])
+    ap.add_argument("--baseline", action="store_true",
+                    help="also time the SB02OD completion path (slow: ~2 min at 1000 states)")
+    ap.add_argument("--profile", action="store_true", help="cProfile the largest design")
+    args = ap.parse_args()
+    print(f"plate4, strain-rate sensing, faults u1 u2; OPENBLAS_NUM_THREADS="
+          f"{os.environ['OPENBLAS_NUM_THREADS']}; load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores")
+    print(f"{'states':>6} {'cpu [s]':>8} {'wall [s]':>8} {'eig cpu':>8} {'ratio':>6} "
+          f"{'invariance':>10} {'riccati':>8} {'max movable':>11}  method")
+    rows = []
+    for n in args.sizes:
+        P = plate_preset("plate4", n_modes=n // 2).statespace()
+        A = np.asarray(P.A)
+        t_eig = min(_timed(lambda A=A: sla.eig(A))[0] for _ in range(2))
+        cpu, wall, bj = _timed(lambda P=P: _design(P))
+        info = bj.info
+        rows.append((n, cpu))
+        print(f"{P.nstates:>6} {cpu:>8.2f} {wall:>8.2f} {t_eig:>8.3f} {cpu / t_eig:>6.1f} "
+              f"{info['invariance_residual']:>10.1e} {info['riccati_residual']:>8.1e} "
+              f"{info['max_movable']:>11.4g}  {info['riccati']['method']}", flush=True)
+        if args.baseline:
+            with mock.patch("ftavc.fdi.bj_design.riccati_newton", return_value=None):
+                cpu0, wall0, bj0 = _timed(lambda P=P: _design(P))
+            rel = np.linalg.norm(bj.gain - bj0.gain) / np.linalg.norm(bj0.gain)
+            print(f"{'':>6} {cpu0:>8.2f} {wall0:>8.2f} {'':>8} {cpu0 / t_eig:>6.1f} "
+                  f"{bj0.info['invariance_residual']:>10.1e} "
+                  f"{bj0.info['riccati_residual']:>8.1e} {'':>11}  "
+                  f"{bj0.info['riccati']['method']} (baseline; |dL'|/|L'| = {rel:.1e})",
+                  flush=True)
+    if len(rows) > 1:
+        (n0, t0), (n1, t1) = rows[-2], rows[-1]
+        print(f"exponent between {n0} and {n1} states: {np.log(t1 / t0) / np.log(n1 / n0):.2f}")
+    print("target: <= 60 s at 1000 states")
+    if args.profile:
+        P = plate_preset("plate4", n_modes=max(args.sizes) // 2).statespace()
+        pr = cProfile.Profile(time.process_time)
+        pr.runcall(_design, P)
+        pstats.Stats(pr).sort_stats("tottime").print_stats(12)
 
 
 if __name__ == "__main__":

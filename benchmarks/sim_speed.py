@@ -12,26 +12,43 @@ Prints, in the same run:
   * the per-sample runtime ``FaultTolerantRuntime.step`` (discrete filter + supervisor +
     controller, one call per sample).
 
-Run: ``python benchmarks/sim_speed.py``
+Scaling (issue 18 item 4): the same loop on the ``plate4`` plate preset (four collocated
+pairs, Beard-Jones filter of the plant's size, static library, supervisor) at 80 / 200 /
+400 / 640 closed-loop states, 10 s at 5 kHz: the engine in us/step (warm: configurations
+cached; and a one-shot ``simulate`` call that builds them), minor page faults per run, and
+the ratio to a plain numpy per-step loop ``x <- Phi x + Gamma w`` of the same size measured
+in the same run (targets: <= 0.4 us/step at 80 states, <= 2 us/step at 640). Times are CPU
+seconds of this process (``time.process_time``) and wall seconds: on a shared machine the
+CPU time is the steadier one.
+
+Run: ``python benchmarks/sim_speed.py`` (``--scale-only``: only the plate rows;
+``--sizes 80 640``: chosen closed-loop sizes).
 """
 
 from __future__ import annotations
 
-import math
 import os
-import time
 
-import numpy as np
-import scipy.signal as sig
+# one BLAS thread (the engine itself also switches OpenBLAS to one thread for a run)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from ftavc.controllers import static_library
-from ftavc.fdi import design_beard_jones
-from ftavc.models import discretize, preset
-from ftavc.modes import FaultMode
-from ftavc.runtime import FaultTolerantRuntime
-from ftavc.simulation import AdditiveFault, Disturbance, SensorNoise, Simulator
-from ftavc.simulation._blas import single_thread_blas
-from ftavc.supervisor import Supervisor
+import argparse  # noqa: E402
+import math  # noqa: E402
+import resource  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+import scipy.signal as sig  # noqa: E402
+
+from ftavc.controllers import static_library  # noqa: E402
+from ftavc.fdi import design_beard_jones  # noqa: E402
+from ftavc.models import discretize, preset  # noqa: E402
+from ftavc.modes import FaultMode  # noqa: E402
+from ftavc.runtime import FaultTolerantRuntime  # noqa: E402
+from ftavc.simulation import AdditiveFault, Disturbance, SensorNoise, Simulator  # noqa: E402
+from ftavc.simulation._blas import single_thread_blas  # noqa: E402
+from ftavc.supervisor import Supervisor  # noqa: E402
 
 DT = 2e-4
 T_END = 20.0
@@ -105,7 +122,77 @@ def numpy_loop(sim: Simulator, W: np.ndarray, cols, sup: Supervisor, n: int):
     return modes
 
 
+def _plain_loop(ncl: int, steps: int, nw: int) -> float:
+    """CPU seconds of the obvious alternative: ``x <- Phi x + Gamma w`` per step."""
+    rng = np.random.default_rng(0)
+    Phi = rng.standard_normal((ncl, ncl)) / ncl
+    Gam = rng.standard_normal((ncl, nw))
+    W = rng.standard_normal((steps, nw))
+    with single_thread_blas():
+        t0 = time.process_time()
+        x = np.zeros(ncl)
+        for w in W:
+            x = Phi @ x + Gam @ w
+        return time.process_time() - t0
+
+
+def _faults() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+def scale_rows(sizes, T: float = 10.0) -> None:
+    """Engine at plate sizes (issue 18 item 4), ratio to the plain per-step loop."""
+    from ftavc.models import plate_preset
+    from ftavc.simulation import simulate
+
+    steps = int(round(T / DT))
+    print(f"plate4 loop, {T:g} s at {1 / DT:.0f} Hz ({steps} steps), actuator 1 fault at 0.5 s; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"{'states':>6} {'block':>5} {'us/step cpu':>11} {'wall':>7} {'one-shot':>9} "
+          f"{'faults/run':>10} {'numpy loop':>10} {'ratio':>6}")
+    for ncl in sizes:
+        P = plate_preset("plate4", n_modes=max(ncl // 4, 1)).statespace()
+        F = design_beard_jones(P, ["u1", "u2"], detection_hz=100.0)
+        lib = static_library(0.01 * np.eye(4), (0, 1), None)
+        sup = Supervisor(threshold=[1e3, 1e3])
+        sim = Simulator(P, lib, F, sup, dt=DT)
+        faults = [AdditiveFault(actuator=0, start=0.5)]
+        kw = dict(disturbance=Disturbance(rms=1.0), seed=1)
+        sim.run(T, faults, **kw)  # configurations and compile cache
+        cpu = wall = math.inf
+        flt = 0
+        for _ in range(3):
+            f0, c0, w0 = _faults(), time.process_time(), time.perf_counter()
+            sim.run(T, faults, **kw)
+            cpu = min(cpu, time.process_time() - c0)
+            wall = min(wall, time.perf_counter() - w0)
+            flt = _faults() - f0
+        c0 = time.process_time()
+        simulate(P, lib, F, sup, duration=T, dt=DT, faults=faults, **kw)
+        one = time.process_time() - c0
+        t_np = _plain_loop(P.nstates + F.monitor.nstates, min(steps, 10_000), 2)
+        us = cpu / steps * 1e6
+        us_np = t_np / min(steps, 10_000) * 1e6
+        blocks = sorted({c.block or sim.block for c in sim._cache.values()})
+        print(f"{P.nstates + F.monitor.nstates:>6} {'/'.join(map(str, blocks)):>5} {us:>11.3f} "
+              f"{wall / steps * 1e6:>7.3f} {one / steps * 1e6:>9.3f} {flt:>10d} "
+              f"{us_np:>10.3f} {us_np / us:>6.1f}", flush=True)
+    print("targets: <= 0.4 us/step at 80 states, <= 2 us/step at 640 (us/step cpu); "
+          "one-shot = simulate() building its configurations, per step")
+
+
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scale-only", action="store_true", help="only the plate scaling rows")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[80, 200, 400, 640])
+    args = ap.parse_args()
+    scale_rows(args.sizes)
+    if args.scale_only:
+        return
+    beam_rows()
+
+
+def beam_rows() -> None:
     P = preset("m1", n_modes=20).statespace()
     F = design_beard_jones(P, ["u1", "u2"], detection_hz=100.0)
     lib = library(3, 3.0)

@@ -130,8 +130,10 @@ def test_added_mass_at_2s_both_methods_switch_exactly_once():
         assert r["prefix_consistent"] and r["prefix_rel_diff"] <= PREFIX_RTOL
         assert r["redetect_time"] == pytest.approx(r["detection_time"], abs=2.5e-3)
         assert r["automaton_switches"] == 1
-    # the BJ residual answers at once, RLS waits for the estimates to move
-    assert out["bj"]["delay"] < 0.2
+    # the BJ residual answers at once, RLS waits for the estimates to move (BJ measured
+    # 0.07 s with the L-moment GEV thresholds, 0.25 s with the Gumbel/profile rule of
+    # evaluation.calibration, whose thresholds are higher; the study's bound is 0.5 s)
+    assert out["bj"]["delay"] < 0.5
     assert out["bj"]["delay"] < out["rls"]["delay"]
     # with thresholds for 1 false alarm per hour the BJ envelope after the switch dips
     # below the release level (measured 0.85 x): a "follow" rule would release the fault;

@@ -200,8 +200,12 @@ def test_peaks_over_threshold_calibration(nominal):
     assert 36.0 / 1.6 < ana < 36.0 * 1.6
     for par in cal.info["pot"]:
         assert par["episodes"] > 100 and abs(par["shape_c"]) < 0.2  # Gaussian: ~Gumbel
-    # the GEV block-maxima threshold is the cross-check
-    np.testing.assert_allclose(cal.thresholds, cal.info["gev_thresholds"], atol=0.3)
+    # the block-maxima cross-check (Gumbel on the plain maxima: conservative for a Gaussian
+    # residual, tests/test_calibration_shape.py) lies above, within ~12 %; the Rice form agrees
+    gev = np.asarray(cal.info["gev_thresholds"])
+    assert np.all(gev >= cal.thresholds) and np.all(gev <= 1.12 * cal.thresholds)
+    rice = calibrate_thresholds(nominal, DT, false_alarm_rate_per_hour=36.0, n_bootstrap=0)
+    np.testing.assert_allclose(cal.thresholds, rice.thresholds, atol=0.3)
     assert np.all(cal.threshold_ci[:, 0] <= cal.thresholds)
     assert np.all(cal.thresholds <= cal.threshold_ci[:, 1])
     with pytest.raises(ModelError, match="excursions"):

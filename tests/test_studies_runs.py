@@ -249,8 +249,13 @@ def test_m4_h2_ftc(tmp_path_factory):
     out, s = _run("m4-h2-ftc", tmp_path_factory)
     assert (out / "frf_modes.png").exists()
     assert s["metrics"]["frf_order_ok"] is True  # Figure 5-11 ordering
-    ts = _load(out, "main", s)
-    assert _sequence(ts) == ["none", "u2", "u1+u2"]
+    for run in ("main", "decentralised"):  # centralised and block-diagonal H2 libraries
+        ts = _load(out, run, s)
+        assert _sequence(ts) == ["none", "u2", "u1+u2"], run
+        assert np.all(np.isfinite(ts["u_cmd"])) and np.abs(ts["y"]).max() < 1e3, run
+    dec = s["runs"]["decentralised"]["design"]["controllers"]
+    assert all(r["method"].startswith("decentralised") for k, r in dec.items()
+               if isinstance(r, dict) and "method" in r)
     ts = _load(out, "single", s)
     check = next(c for c in s["claim"]["checks"] if c["metric"] == "single.mode_sequence")
     assert check["passed"] == (_sequence(ts) == ["none", "u2", "u1+u2"])

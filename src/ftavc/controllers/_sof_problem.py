@@ -18,6 +18,7 @@ from ..lti import balance
 from ..lti._sylvester import trlyap
 from ._lyap import LyapunovPair, lyap_residual
 
+
 # --------------------------------------------------------------------------- problem
 @dataclass
 class _Eval:

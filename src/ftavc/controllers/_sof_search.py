@@ -20,6 +20,7 @@ from .._validation import as_matrix
 from ..exceptions import DesignError, ModelError
 from ._sof_problem import _Eval, _Problem
 
+
 # --------------------------------------------------------------------------- start
 def _stabilising_start(prob: _Problem, K0, E, record: dict) -> _Eval:
     m, p = prob.B.shape[1], prob.C.shape[0]
@@ -117,28 +118,45 @@ def _stabilise(prob: _Problem, E: np.ndarray | None) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- steps
-def _newton_direction(prob: _Problem, ev: _Eval) -> np.ndarray | None:
-    """Newton direction from the exact Hessian, if it is positive definite."""
+def _newton_direction(prob: _Problem, ev: _Eval,
+                      modified: bool = True) -> tuple[np.ndarray | None, bool]:
+    """Newton direction from the exact Hessian; ``(d, positive_definite)``.
+
+    A positive definite Hessian gives the Newton step (Cholesky). An indefinite one
+    gives, with ``modified``, the eigenvalue-modified Newton step ``-V |Lambda|^{-1}
+    V^T g`` (eigenvalues floored at ``1e-10 max |lambda|``), a descent direction that
+    keeps the curvature information the Anderson-Moore step lacks; else ``None``.
+    """
     H = prob.hessian(ev)
     g = ev.G.ravel() if prob.idx is None else ev.G.ravel()[prob.idx]
+    pd = True
     try:
         c = sla.cho_factor(H, check_finite=False)
+        d = -sla.cho_solve(c, g, check_finite=False)
     except (np.linalg.LinAlgError, ValueError):
-        return None
-    d = -sla.cho_solve(c, g, check_finite=False)
+        pd = False
+        if not modified or not np.all(np.isfinite(H)):
+            return None, False
+        lam, V = np.linalg.eigh(H)
+        lam = np.maximum(np.abs(lam), 1e-10 * np.max(np.abs(lam)))
+        d = -V @ ((V.T @ g) / lam)
     if not np.all(np.isfinite(d)) or float(g @ d) >= 0:
-        return None
+        return None, pd
     if prob.idx is not None:
         full = np.zeros(ev.K.size)
         full[prob.idx] = d
         d = full
-    return d.reshape(ev.K.shape)
+    return d.reshape(ev.K.shape), pd
 
 
 def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand: bool,
-                 newton: bool) -> tuple[_Eval | None, float]:
+                 newton: bool, alpha0: float = 1.0) -> tuple[_Eval | None, float]:
     """Backtracking Armijo search on the cost, unstable trials rejected.
 
+    Starts at ``alpha0`` (a power of two <= 1: the caller's memory of the last
+    accepted step of this kind, so a direction that is consistently too long near
+    the stability boundary costs one or two trials, not ten); a first trial accepted
+    below the full step is followed by doubling while the cost keeps falling.
     Returns the accepted iterate (cost never above the current one) and the step.
     For a Newton step whose decrease is below the cost's rounding level, the full
     step is accepted when the cost does not rise and the gradient falls.
@@ -146,7 +164,7 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
     slope = float(np.sum(ev.G * d))
     if slope >= 0:
         return None, 0.0
-    alpha = 1.0
+    alpha = float(alpha0)
     first: _Eval | None = None
     while alpha >= 1e-12:
         trial = prob.evaluate(ev.K + alpha * d, grad=False, ref=ev)
@@ -155,7 +173,7 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
         if trial is not None and trial.J <= ev.J + c1 * alpha * slope:
             break
         alpha *= 0.5 if trial is not None else 0.25
-        if newton and alpha < 1e-3:
+        if newton and alpha < 1e-3 * alpha0:
             trial = None
             break
     else:
@@ -168,9 +186,10 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
             if first.J <= ev.J and first.rel < 0.5 * ev.rel:
                 return first, 1.0
         return None, 0.0
-    if expand and alpha == 1.0:  # longer steps while the cost keeps falling
-        a2 = 2.0
-        while a2 <= 16.0:
+    top = 16.0 if expand else 1.0
+    if alpha == alpha0 and alpha < top:  # longer steps while the cost keeps falling
+        a2 = 2.0 * alpha
+        while a2 <= top:
             nxt = prob.evaluate(ev.K + a2 * d, grad=False, ref=ev)
             if nxt is None or nxt.J >= trial.J:
                 break
@@ -189,6 +208,7 @@ def _iterate(prob: _Problem, ev: _Eval, opts: dict[str, Any], t0: float):
     it = 0
     c1 = float(opts["c1"])
     stalled = 0
+    memory: dict[str, float] = {}  # last accepted step per direction kind (x4, <= 1)
     for it in range(1, int(opts["max_iter"]) + 1):  # noqa: B007
         if ev.rel <= opts["tol"]:
             stop = "relative gradient below tol"
@@ -211,13 +231,17 @@ def _iterate(prob: _Problem, ev: _Eval, opts: dict[str, Any], t0: float):
         else:
             acc, alpha, kind = None, 0.0, "anderson-moore"
             if opts["newton"] and ev.rel <= opts["newton_switch"]:
-                dn = _newton_direction(prob, ev)
+                dn, pd = _newton_direction(prob, ev, bool(opts["modified_newton"]))
                 if dn is not None:
-                    acc, alpha = _line_search(prob, ev, dn, c1, expand=False, newton=True)
-                    kind = "newton"
+                    kind = "newton" if pd else "modified-newton"
+                    acc, alpha = _line_search(prob, ev, dn, c1, expand=not pd, newton=pd,
+                                              alpha0=memory.get(kind, 1.0))
             if acc is None:
                 kind = "anderson-moore"
-                acc, alpha = _line_search(prob, ev, d, c1, expand=True, newton=False)
+                acc, alpha = _line_search(prob, ev, d, c1, expand=True, newton=False,
+                                          alpha0=memory.get(kind, 1.0))
+            if acc is not None and opts["step_memory"]:
+                memory[kind] = min(1.0, 4.0 * alpha)
             if acc is None:
                 stop = "line search found no decrease (cost at rounding level)"
                 it -= 1

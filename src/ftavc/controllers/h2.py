@@ -11,10 +11,13 @@ with ``w`` = disturbance + sensor noise and ``z`` = weighted sensors, modes and
 control (:func:`generalized_plant`). The controller ``u = K y`` minimises
 ``||T_zw||_2``.
 
-* Continuous: python-control's ``h2syn`` (SLICOT SB10HD), guarded: it silently
-  ignores ``dt``, so a discrete ``P`` never reaches it; ``D11 != 0`` (infinite H2 norm
-  for every strictly proper controller) is refused; ``D22 != 0`` by loop shifting.
-  ``method="riccati"`` uses the two CAREs directly (same optimum; used as a check).
+* Continuous: the central controller from the two CAREs (:func:`ftavc.lti.solve_care`,
+  SLICOT SB02OD, residual-checked); ``method="h2syn"`` calls python-control's ``h2syn``
+  (SLICOT SB10HD) instead, guarded: it silently ignores ``dt``, so a discrete ``P`` never
+  reaches it. (Until Dec 2026 ``h2syn`` was the default; it solves the same two Riccati
+  equations again, which doubled the cost at 400 states; the tests compare both.)
+  ``D11 != 0`` (infinite H2 norm for every strictly proper controller) is refused;
+  ``D22 != 0`` by loop shifting.
 * Discrete: our own from the two discrete Riccati equations with cross terms
   (:func:`ftavc.lti.solve_dare` with ``S``: SLICOT SB02OD, scipy fallback). The optimal
   controller has a feed-through term (it may use ``y[k]`` for ``u[k]``); ``D11 != 0`` is
@@ -48,7 +51,7 @@ from ..lti import (
     stability,
 )
 from ..models.signals import input_indices
-from ._lyap import lyapunov
+from ._lyap import LyapunovPair
 from .output_feedback import check_stabilisable
 from .weights import _n_coordinates, check_weight, modal_selector
 
@@ -65,30 +68,36 @@ def h2_norm(sys: control.StateSpace) -> float:
     """
     if not isinstance(sys, control.StateSpace):
         raise ModelError(f"h2_norm needs a StateSpace, got {type(sys).__name__}")
+    return _h2_norm_poles(sys)[0]
+
+
+def _h2_norm_poles(sys: control.StateSpace) -> tuple[float, np.ndarray]:
+    """:func:`h2_norm` and the poles, from one Schur factorisation of the balanced ``A``."""
     A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     disc = is_discrete(sys)
     if A.shape[0] == 0:
         if disc:
-            return float(np.linalg.norm(D))
-        return 0.0 if not np.any(D) else float("inf")
-    eig = np.linalg.eigvals(A)
-    if (np.max(np.abs(eig)) >= 1.0) if disc else (np.max(eig.real) >= 0.0):
-        raise DesignError(
-            "h2_norm: system is unstable ("
-            + (f"max |z| = {np.max(np.abs(eig)):.6g})" if disc
-               else f"max Re(s) = {np.max(eig.real):.6g})")
-        )
-    if not disc and np.any(D):
-        return float("inf")
+            return float(np.linalg.norm(D)), np.zeros(0, complex)
+        return (0.0 if not np.any(D) else float("inf")), np.zeros(0, complex)
     # diagonal balancing first: on beam models with anti-aliasing filters the
     # unbalanced Lyapunov solution loses every digit of the trace
     sc = balance(A)
     A = A * sc[None, :] / sc[:, None]
     B = B / sc[:, None]
     C = C * sc[None, :]
-    W = lyapunov(A, B @ B.T, disc)
+    pair = LyapunovPair(A, disc)
+    eig = pair.eigs
+    if not pair.stable():
+        raise DesignError(
+            "h2_norm: system is unstable ("
+            + (f"max |z| = {np.max(np.abs(eig)):.6g})" if disc
+               else f"max Re(s) = {np.max(eig.real):.6g})")
+        )
+    if not disc and np.any(D):
+        return float("inf"), eig
+    W = pair.covariance(B @ B.T)
     val = float(np.trace(C @ W @ C.T)) + (float(np.sum(D * D)) if disc else 0.0)
-    return float(np.sqrt(max(val, 0.0)))
+    return float(np.sqrt(max(val, 0.0))), eig
 
 
 # --------------------------------------------------------------------------- plant
@@ -237,11 +246,27 @@ def _check_ranks(D12: np.ndarray, D21: np.ndarray, discrete: bool) -> None:
             raise DesignError(what.format(full, rank))
 
 
-def _are(A, B, Q, R, S, what: str, discrete: bool, infos: dict[str, Any]) -> np.ndarray:
-    """Stabilising Riccati solution by the portable path of :mod:`ftavc.lti`."""
+def _are(A, B, Q, R, S, what: str, discrete: bool, infos: dict[str, Any],
+         cache: dict | None = None) -> np.ndarray:
+    """Stabilising Riccati solution by the portable path of :mod:`ftavc.lti`.
+
+    With ``cache`` (a dict the caller keeps), a solution is reused when every input
+    array is bit-identical to an earlier call: the filter equation of a controller
+    library does not depend on which actuators work.
+    """
+    key = None
+    if cache is not None:
+        key = (what, discrete) + tuple(
+            (np.asarray(M).shape, np.ascontiguousarray(M).tobytes()) for M in (A, B, Q, R, S))
+        if key in cache:
+            X, info = cache[key]
+            infos[what] = info
+            return X
     solve = solve_dare if discrete else solve_care
     X, info = solve(A, B, Q, R, S, equation=f"H2 {what} Riccati equation")
     infos[what] = info
+    if key is not None:
+        cache[key] = (X, info)
     return X
 
 
@@ -261,8 +286,16 @@ def _shift_d22(K0: control.StateSpace, D22: np.ndarray, dt) -> control.StateSpac
 
 
 def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
-              method: str = "auto") -> tuple[control.StateSpace, dict[str, Any]]:
+              method: str = "auto",
+              cache: dict | None = None) -> tuple[control.StateSpace, dict[str, Any]]:
     """H2-optimal controller plus a design record (see :func:`h2_controller`).
+
+    ``method``: ``"auto"`` (continuous: the central controller from the two verified
+    CARE solutions; discrete: the DARE design), ``"riccati"`` (the same), or
+    ``"h2syn"`` (continuous only: ``control.h2syn`` / SLICOT SB10HD, kept as the
+    independent check; it solves both Riccati equations a second time). ``cache``:
+    a dict kept across calls (a controller library) to reuse the filter Riccati
+    solution when the inputs are identical.
 
     The record holds ``norm`` (closed-loop H2 norm by :func:`h2_norm`),
     ``optimal_norm`` (from the Riccati solutions), ``riccati_residual``
@@ -299,7 +332,7 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
     are_info: dict[str, Any] = {}
     if disc:
         X = _are(A, B2, Qx, Rx, Sx, "control (X)", True, are_info)
-        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", True, are_info)
+        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", True, are_info, cache)
         Rxx = Rx + B2.T @ X @ B2
         Ryy = Ry + C2 @ Y @ C2.T
         F = -np.linalg.solve(Rxx, B2.T @ X @ A + D12.T @ C1)
@@ -316,11 +349,13 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
         record["method"] = "discrete riccati"
     else:
         X = _are(A, B2, Qx, Rx, Sx, "control (X)", False, are_info)
-        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", False, are_info)
+        Y = _are(A.T, C2.T, Qy, Ry, Sy, "filter (Y)", False, are_info, cache)
         F = -np.linalg.solve(Rx, B2.T @ X + D12.T @ C1)
         Lf = np.linalg.solve(Ry.T, (Y @ C2.T + B1 @ D21.T).T).T
         opt2 = float(np.trace(B1.T @ X @ B1) + np.trace(Rx @ F @ Y @ F.T))
-        if method == "riccati":
+        if method in ("riccati", "auto"):
+            # the central controller from the two verified CARE solutions: the same
+            # optimum as SB10HD, which would solve both Riccati equations again
             K0 = control.ss(A + B2 @ F - Lf @ C2, Lf, F, np.zeros((ncon, nmeas)))
             record["method"] = "continuous riccati"
         else:
@@ -341,7 +376,10 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
     record["riccati"] = {"X": are_info["control (X)"].as_dict(),
                          "Y": are_info["filter (Y)"].as_dict()}
     cl = closed_loop_lft(P, K, int(nmeas), int(ncon))
-    poles = np.linalg.eigvals(np.asarray(cl.A))
+    try:
+        norm, poles = _h2_norm_poles(cl)
+    except DesignError:
+        norm, poles = float("nan"), np.linalg.eigvals(np.asarray(cl.A))
     record["closed_loop_poles"] = poles
     record["stability"] = stability(np.zeros((0, 0)), dt if disc else None, eigenvalues=poles)
     if disc:
@@ -354,7 +392,7 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
         raise DesignError("H2 design gave an unstable closed loop (numerical failure): "
                           + (f"max |z| = {record['spectral_radius']:.6g}" if disc
                              else f"max Re = {record['max_real_part']:.6g}"))
-    record["norm"] = h2_norm(cl)
+    record["norm"] = norm
     record["optimal_norm"] = float(np.sqrt(max(opt2, 0.0)))
     record["nstates"] = int(K.nstates)
     kw = {"inputs": list(P.output_labels[-nmeas:]), "outputs": list(P.input_labels[-ncon:]),

@@ -186,6 +186,7 @@ class ControllerLibrary(Mapping):
         self._X0 = self._initial_covariance(X0)
         self.evaluation = self._prepare_evaluation(evaluation)
         self._modes = all_modes(self.monitored)
+        self._riccati_cache: dict = {}  # filter Riccati solution shared by the H2 modes
         self._ctrl: dict[FaultMode, control.StateSpace] = {}
         self._rec: dict[FaultMode, dict[str, Any]] = {}
         for mode in self._modes:
@@ -216,6 +217,7 @@ class ControllerLibrary(Mapping):
                     )
             self._ctrl[mode] = K
             self._rec[mode] = rec
+        self._riccati_cache = {}  # free the shared solution once every mode is designed
         for mode in self._modes:
             self._undetected(mode)
         self.design_time_s = time.perf_counter() - t0
@@ -337,7 +339,7 @@ class ControllerLibrary(Mapping):
             K, rec = decentralised_h2_design(P, nmeas, ncon,
                                              collocated_pairs(self.plant, working))
         else:
-            K, rec = h2_design(P, nmeas, ncon)
+            K, rec = h2_design(P, nmeas, ncon, cache=self._riccati_cache)
         rec["time_s"] = time.perf_counter() - t0
         nk = K.nstates
         Ck = np.zeros((m, nk))

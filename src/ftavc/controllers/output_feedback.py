@@ -303,7 +303,8 @@ def output_feedback(
     t0 = time.perf_counter()
     opts = {"tol": 1e-7, "max_iter": 2000, "max_time": None, "step": "line_search",
             "relax": 1.0, "c1": 1e-4,
-            "newton": True, "newton_switch": 1.0}
+            "newton": True, "newton_switch": 1.0, "modified_newton": True,
+            "step_memory": True}
     unknown = set(options) - set(opts)
     if unknown:
         raise ModelError(f"unknown output_feedback option(s): {sorted(unknown)}")

@@ -2,10 +2,10 @@
 
 :func:`calibrate_thresholds` -- per-residual thresholds from fault-free runs for a
 false-alarm rate per hour (or a false-alarm probability over a horizon). The per-window
-maxima of ``|r_j|`` are fitted with a generalised extreme-value (GEV) distribution by
-L-moments (Hosking, 1985: fast and reliable for tens of maxima); the threshold is the
-GEV quantile for the per-window exceedance probability that the target implies. The
-empirical quantile of the maxima is reported as a check when the data resolve it, the
+maxima of ``|r_j|`` are fitted with an extreme-value law whose *shape is bounded* (the
+Gumbel law unless a profile-likelihood test rejects it, see :func:`calibrate_thresholds`);
+the threshold is its quantile for the per-window exceedance probability that the target
+implies. The empirical quantile of the maxima is reported as a check when the data resolve it, the
 observed alarm rate at the threshold with a Poisson upper confidence bound, and a
 bootstrap interval over runs of the threshold itself.
 
@@ -28,7 +28,14 @@ import numpy as np
 from .._validation import check_positive
 from ..exceptions import ModelError
 from .runs import HOUR, Run, as_run, runs_of
-from .stats import gev_fit_lmoments, gev_isf, poisson_upper
+from .stats import (
+    gev_fit_lmoments,
+    gev_fit_mle,
+    gev_isf,
+    gev_shape_test,
+    gumbel_fit_mle,
+    poisson_upper,
+)
 
 __all__ = ["ResidualSummary", "ThresholdCalibration", "calibrate_thresholds"]
 
@@ -121,7 +128,7 @@ def calibrate_thresholds(
     false_alarm_probability: float | None = None,
     horizon: float | None = None,
     window: float = 1.0,
-    method: str = "gev",
+    method: str = "rice",
     split: str = "equal",
     settle: float = 0.0,
     n_bootstrap: int = 200,
@@ -129,6 +136,8 @@ def calibrate_thresholds(
     fault_names: Sequence[str] | None = None,
     seeds: Iterable[int] | int | None = None,
     pot_quantile: float = 0.999,
+    shape: str = "profile",
+    shape_bounds: tuple[float, float] = (-0.25, 0.25),
 ) -> ThresholdCalibration:
     """Per-residual thresholds meeting a false-alarm target, from fault-free runs.
 
@@ -138,7 +147,7 @@ def calibrate_thresholds(
         ``simulate(seed)`` callable (then ``seeds``)
         Residuals of fault-free runs (only the residuals are used), or a list of
         :class:`ResidualSummary` (block maxima and up-crossings, e.g. computed by the
-        workers of a campaign; methods "gev" and "empirical" only).
+        workers of a campaign; methods "rice", "gev" and "empirical" only).
     dt : float
         Sample time (taken from the runs when they carry ``t``).
     false_alarm_rate_per_hour : float
@@ -149,9 +158,17 @@ def calibrate_thresholds(
     window : float
         Block length (s) of the block maxima. It should be long against the residual's
         correlation time, so that one block holds at most one alarm cluster.
-    method : {"gev", "empirical", "pot"}
-        ``"gev"``: GEV quantile (L-moments) of the block maxima; ``"empirical"``: their
-        empirical quantile (raises when the data do not resolve the target); ``"pot"``:
+    method : {"rice", "gev", "empirical", "pot"}
+        ``"rice"`` (default): the alarm-onset rate of ``|r_j| > u`` is modelled by the
+        Rice form ``nu(u) = exp(a - b u^2)`` (eq. R below), fitted by Poisson likelihood
+        to the exact onset counts of the data at 12 levels between the median block
+        maximum and the tenth largest one; the threshold is the level where
+        ``nu(u) = target / k``. The premise (Gumbel domain) is checked first by the
+        profile-likelihood test of ``shape``; if it is rejected towards a heavier tail,
+        the bounded-shape GEV level is used instead and the statement says so.
+        ``"gev"``: extreme-value quantile of the block maxima (shape rule ``shape``);
+        ``"empirical"``: their empirical quantile (raises when the data do not resolve
+        the target); ``"pot"``:
         peaks over threshold -- the episodes of ``|r_j| > u0`` (``u0`` the
         ``pot_quantile`` of ``|r_j|``) are the alarm onsets at ``u0``; their peak excesses
         are fitted with a generalised Pareto law (L-moments) and the level whose onset
@@ -163,6 +180,46 @@ def calibrate_thresholds(
         Seconds discarded at the start of each run (filter start-up).
     n_bootstrap : int
         Bootstrap resamples over runs for the threshold interval (0: none).
+    shape : {"profile", "gumbel", "free"}
+        Shape of the extreme-value law of the block maxima ``M`` (scipy's sign: ``c > 0``
+        bounded, ``c < 0`` heavy upper tail):
+
+        * ``"gumbel"``: ``c = 0``, ``P(M <= x) = exp(-exp(-(x - loc) / scale))``,
+          ``(loc, scale)`` by maximum likelihood; the threshold for a per-window
+          exceedance probability ``p`` is ``loc - scale ln(-ln(1 - p))``.
+        * ``"profile"`` (default): the Gumbel law unless the one-sided profile-likelihood
+          test of ``c = 0`` against a heavier tail, ``c in [shape_bounds[0], 0]`` (a
+          bounded flat prior), rejects it at 95 %; then the GEV at the bounded
+          maximum-likelihood shape, and the statement says the Gumbel premise failed. A
+          lighter tail (``c > 0``) is not tested: the Gumbel law is conservative there.
+        * ``"free"``: GEV with a free shape by L-moments (the former rule; kept for
+          comparison -- from tens of windows its shape scatters by +-0.1 to 0.2, and
+          extrapolated to ``p ~ 1e-5`` that moves the threshold by a factor ~2).
+
+        Why (eq. R): a residual here is a linear filter of Gaussian disturbance
+        and noise (plus a smooth envelope of it); the maximum of a stationary Gaussian
+        sequence with summable correlations over ``n`` samples satisfies
+        ``P(M_n <= a_n + b_n x) -> exp(-exp(-x))`` (Leadbetter, Lindgren & Rootzen 1983,
+        Thm 4.3.3), with ``b_n ~ sigma / sqrt(2 ln n)``; its finite-``n`` (penultimate)
+        shape is ``c ~ +1 / (2 ln n) > 0``, so a Gumbel extrapolation errs on the safe
+        side (threshold slightly high). The alarm rate of ``|r| > u`` is then the Rice
+        rate ``nu(u) = (1/pi) sqrt(lambda_2 / lambda_0) exp(-u^2 / (2 lambda_0))``
+        (``lambda_i`` the spectral moments; Rice 1945, exact at every level for a stationary
+        Gaussian process; per sample, exactly
+        :func:`~ftavc.evaluation.stats.ar1_upcrossing_probability` with the lag-1
+        correlation), which tests use as the independent reference: ``ln nu`` is linear
+        in ``u^2``, equivalently the squared window maximum is Gumbel with scale
+        ``2 lambda_0`` -- the Gumbel (``c = 0``) law in the level's natural scale. A
+        Gumbel law fitted to the plain maxima ``M`` and extrapolated three to four decades
+        (``p ~ 1e-5`` from 80 windows) puts the threshold of a Gaussian residual about
+        35 % too high (rate ~1e-4 of the target, measured in the tests); the free shape
+        scatters by a factor ~2; the Rice form is on target (tests:
+        ``tests/test_calibration_shape.py``). A heavy-tailed fit
+        (``c < 0``) of Gaussian-driven residuals signals a violated premise (e.g. a
+        non-stationary residual: a random walk of marginal filter modes not removed by
+        the conditioning), which the test reports instead of extrapolating silently.
+    shape_bounds : (float, float)
+        Bounds of the shape in the profile test.
 
     Returns
     -------
@@ -179,8 +236,12 @@ def calibrate_thresholds(
     """
     if (false_alarm_rate_per_hour is None) == (false_alarm_probability is None):
         raise ModelError("give exactly one of false_alarm_rate_per_hour, false_alarm_probability")
-    if method not in ("gev", "empirical", "pot"):
-        raise ModelError(f"method must be 'gev', 'empirical' or 'pot', got {method!r}")
+    if shape not in ("profile", "gumbel", "free"):
+        raise ModelError(f"shape must be 'profile', 'gumbel' or 'free', got {shape!r}")
+    if not shape_bounds[0] < 0 < shape_bounds[1]:
+        raise ModelError(f"shape_bounds must contain 0 inside, got {shape_bounds}")
+    if method not in ("rice", "gev", "empirical", "pot"):
+        raise ModelError(f"method must be 'rice', 'gev', 'empirical' or 'pot', got {method!r}")
     if split != "equal":
         raise ModelError(f"split must be 'equal', got {split!r}")
     check_positive(window, "window")
@@ -211,14 +272,18 @@ def calibrate_thresholds(
             f"the empirical quantile needs n_windows * p >= 10; have {n_win} windows, "
             f"p = {p_w:.3g} per window: use method='gev' or more data"
         )
-    thr, gev, cluster, p_j, exact = _block_thresholds(summ, allmax, p_w, emp, method)
+    fit = _BlockFit(shape, tuple(float(b) for b in shape_bounds))
+    thr, gev, cluster, p_j, exact = _block_thresholds(summ, allmax, p_w, emp, method, fit)
+    rice: list[dict] = []
+    if method == "rice":
+        thr, rice = _rice_thresholds(summ, allmax, dt, target_rate / k, thr, fit.tests)
     pot_info: dict[str, Any] = {}
     hours_run = [s.n_samples * dt / HOUR for s in summ]
     if method == "pot":
         pot_info = _pot_thresholds(arrays, hours_run, target_rate / k, pot_quantile, thr)
         thr = np.array([p["level"] for p in pot_info["pot"]])
     ci = _bootstrap(method, n_bootstrap, seed, maxima, arrays, hours_run, p_j, pot_info,
-                    target_rate / k, k)
+                    target_rate / k, k, gev, summ, rice)
     # observed alarms at the thresholds in the nominal data
     hours = sum(s.n_samples for s in summ) * dt / HOUR
     obs = np.array([sum(s.onset_count(thr[j], j) for s in summ) for j in range(k)], int)
@@ -227,6 +292,10 @@ def calibrate_thresholds(
     upper = np.array([poisson_upper(int(o)) for o in obs]) / hours
     stmt = _calibration_statement(names, thr, target_rate, k, p_w, n_win, window, hours,
                                   resolved, emp, obs, upper, ci, len(summ), gev, cluster)
+    if method != "empirical":
+        stmt += _shape_statement(names, fit.tests, shape)
+    if method == "rice":
+        stmt += _rice_statement(names, rice)
     if method == "pot":
         stmt += _pot_statement(names, pot_info)
     return ThresholdCalibration(
@@ -236,6 +305,9 @@ def calibrate_thresholds(
         resolved=bool(resolved), observed_alarms=obs, observed_rate_per_hour=obs_rate,
         rate_upper_95_per_hour=upper, threshold_ci=ci, statement=stmt,
         info={"dt": dt, "settle": settle, "split": split, "cluster_size": cluster, **pot_info,
+              "shape_rule": shape, "shape_bounds": list(shape_bounds), "rice": rice,
+              "shape_tests": fit.tests,
+              "gumbel_rejected": [bool(t.get("heavier", False)) for t in fit.tests],
               "window_probability_per_residual": p_j, "onset_counts_exact": bool(exact)},
     )
 
@@ -256,8 +328,36 @@ def _window_probability(rate_h, prob, horizon, run_len, k, window) -> tuple[floa
     return p_w, -math.log1p(-P) / H * HOUR
 
 
-def _block_thresholds(summ, allmax, p_w, emp, method):
-    """GEV (or empirical) levels of the block maxima, corrected for alarm clusters."""
+class _BlockFit:
+    """The shape rule of the block maxima (``shape`` of :func:`calibrate_thresholds`);
+    remembers each residual's profile-likelihood test in ``tests``."""
+
+    def __init__(self, shape: str, bounds: tuple[float, float]) -> None:
+        self.shape, self.bounds = shape, bounds
+        self.tests: list[dict] = []
+
+    def __call__(self, x: np.ndarray) -> tuple[float, float, float]:
+        if self.shape == "free":
+            self.tests.append({"rule": "free"})
+            return gev_fit_lmoments(x)
+        if self.shape == "gumbel":
+            self.tests.append({"rule": "gumbel"})
+            return gumbel_fit_mle(x)
+        t = gev_shape_test(x, self.bounds, alternative="heavier")
+        self.tests.append({"rule": "profile", **t})
+        if t["heavier"]:
+            return gev_fit_mle(x, t["c_hat"])[:3]
+        return gumbel_fit_mle(x)
+
+
+def _refit(x: np.ndarray, c: float) -> tuple[float, float, float]:
+    """Refit ``(loc, scale)`` at the chosen shape ``c`` (bootstrap resamples)."""
+    return gumbel_fit_mle(x) if c == 0.0 else gev_fit_mle(x, c)[:3]
+
+
+def _block_thresholds(summ, allmax, p_w, emp, method, fit):
+    """Extreme-value (or empirical) levels of the block maxima, corrected for alarm
+    clusters."""
     k = allmax.shape[1]
     gev = []
     thr = np.empty(k)
@@ -265,7 +365,7 @@ def _block_thresholds(summ, allmax, p_w, emp, method):
     p_j = np.full(k, p_w)
     exact = True
     for j in range(k):
-        par = gev_fit_lmoments(allmax[:, j])
+        par = fit(allmax[:, j])
         gev.append(par)
         c0 = float(gev_isf(p_w, *par)) if method != "empirical" else float(emp[j])
         # alarms are onsets, and one exceeded window may hold several (a cluster): measure
@@ -308,12 +408,26 @@ def _pot_statement(names, pot_info) -> str:
 
 
 def _bootstrap(method, n_bootstrap, seed, maxima, arrays, hours_run, p_j, pot_info,
-               lam_j, k) -> np.ndarray:
+               lam_j, k, gev, summ, rice) -> np.ndarray:
     """95 % bootstrap interval over runs of each threshold (NaN when not computed)."""
     ci = np.full((k, 2), np.nan)
     if n_bootstrap <= 0 or len(maxima) < 3:
         return ci
     rng = np.random.default_rng(seed)
+    if method == "rice":
+        boot = np.full((n_bootstrap, k), np.nan)
+        for b in range(n_bootstrap):
+            pick = [summ[i] for i in rng.integers(0, len(summ), len(summ))]
+            mx = np.vstack([s.maxima for s in pick])
+            for j in range(k):
+                if rice[j].get("used"):
+                    try:
+                        boot[b, j] = _rice_fit(pick, mx[:, j], j, lam_j, pick[0].dt)["level"]
+                    except ModelError:
+                        pass
+                else:
+                    boot[b, j] = gev_isf(p_j[j], *_refit(mx[:, j], gev[j][0]))
+        return np.nanpercentile(boot, [2.5, 97.5], axis=0).T
     if method == "pot":
         boot = np.full((n_bootstrap, k), np.nan)
         for j in range(k):
@@ -334,7 +448,7 @@ def _bootstrap(method, n_bootstrap, seed, maxima, arrays, hours_run, p_j, pot_in
             mx = np.vstack([maxima[i] for i in pick])
             for j in range(k):
                 try:
-                    boot[b, j] = gev_isf(p_j[j], *gev_fit_lmoments(mx[:, j]))
+                    boot[b, j] = gev_isf(p_j[j], *_refit(mx[:, j], gev[j][0]))
                 except ModelError:
                     boot[b, j] = np.nan
         return np.nanpercentile(boot, [2.5, 97.5], axis=0).T
@@ -429,6 +543,87 @@ def _pot_level(peaks: Sequence[np.ndarray], hours: Sequence[float], u0: float,
             level = min(level, u0 + alpha / kk)  # bounded tail: its end point
     return float(level), {"u0": u0, "episodes": int(n), "rate_u0_per_hour": lam0,
                           "shape_c": -kk, "scale": alpha}
+
+
+def _rice_fit(summ: Sequence[ResidualSummary], mx: np.ndarray, j: int, lam: float,
+              dt: float, n_levels: int = 12) -> dict:
+    """Eq. R fitted to residual ``j``'s exact onset counts: ``N(u) ~ Poisson(H exp(a - b
+    u^2))`` at ``n_levels`` levels equally spaced in ``u^2`` from the median block maximum
+    (at least every run's count floor) to the tenth largest block maximum; IRLS on the
+    standardised ``s = (u^2 - u_lo^2) / (u_hi^2 - u_lo^2)``. Returns the level with onset
+    rate ``lam`` per hour and the fit."""
+    hours = sum(s.n_samples for s in summ) * dt / HOUR
+    srt = np.sort(mx)
+    u_lo = max(float(np.median(srt)), max(float(s.floor[j]) for s in summ))
+    u_hi = float(srt[-min(10, srt.size)])
+    if not u_hi > u_lo:
+        raise ModelError("the block maxima do not spread above the median: no tail to fit")
+    u = np.sqrt(np.linspace(u_lo**2, u_hi**2, n_levels))
+    n = np.array([sum(s.onset_count(float(x), j) for s in summ) for x in u], float)
+    sv = (u**2 - u_lo**2) / (u_hi**2 - u_lo**2)
+    X = np.c_[np.ones_like(sv), -sv]
+    beta = np.linalg.lstsq(X, np.log(np.maximum(n, 0.5)), rcond=None)[0]
+    for _ in range(50):  # Poisson IRLS (log link)
+        mu = np.exp(X @ beta)
+        step = np.linalg.solve(X.T @ (mu[:, None] * X), X.T @ (n - mu))
+        beta = beta + step
+        if np.max(np.abs(step)) < 1e-12:
+            break
+    a, b = float(beta[0]), float(beta[1])
+    if not b > 0:
+        raise ModelError(f"onset counts do not fall with the level (slope {b:.3g}): no tail")
+    s_star = (a - math.log(lam * hours)) / b
+    level = math.sqrt(max(u_lo**2 + s_star * (u_hi**2 - u_lo**2), 0.0))
+    # 2 lambda_0 of eq. R (the variance-like scale of the tail) in the residual's units^2
+    return {"level": level, "u_lo": u_lo, "u_hi": u_hi, "levels": u.tolist(),
+            "counts": n.astype(int).tolist(), "tail_variance": (u_hi**2 - u_lo**2) / (2 * b),
+            "rate_at_u_lo_per_hour": math.exp(a) / hours, "extrapolation": s_star}
+
+
+def _rice_thresholds(summ, allmax, dt, lam, thr_gev, tests) -> tuple[np.ndarray, list[dict]]:
+    """Eq. R thresholds; the bounded-shape GEV level where the premise test rejected the
+    Gumbel domain (heavier tail) or the counts show no tail."""
+    thr = np.array(thr_gev, float)
+    out = []
+    for j in range(allmax.shape[1]):
+        if tests[j].get("heavier"):
+            out.append({"used": False, "why": "Gumbel domain rejected (heavier tail)"})
+            continue
+        try:
+            fit = _rice_fit(summ, allmax[:, j], j, lam, dt)
+        except ModelError as exc:
+            out.append({"used": False, "why": str(exc)})
+            continue
+        thr[j] = fit["level"]
+        out.append({"used": True, **fit})
+    return thr, out
+
+
+def _rice_statement(names, rice) -> str:
+    lines = ["Tail: Rice form nu(u) = exp(a - b u^2) fitted to the exact onset counts "
+             "(eq. R)."]
+    for nm, r in zip(names, rice):
+        if r.get("used"):
+            lines.append(f"{nm}: onsets {r['counts'][0]} .. {r['counts'][-1]} at levels "
+                         f"{r['u_lo']:.4g} .. {r['u_hi']:.4g}; tail variance "
+                         f"{r['tail_variance']:.4g}; threshold {r['level']:.4g}")
+        else:
+            lines.append(f"{nm}: Rice form not used ({r['why']}); the GEV level stands")
+    return "\n" + "\n".join(lines)
+
+
+def _shape_statement(names, tests, shape) -> str:
+    if shape != "profile":
+        return f"\nShape rule: {shape} ({'c = 0' if shape == 'gumbel' else 'L-moments'})."
+    lines = ["Shape rule: Gumbel (c = 0) unless a profile-likelihood test rejects it towards "
+             "a heavier tail (95 %)."]
+    for nm, t in zip(names, tests):
+        verdict = ("REJECTED: heavier tail than Gumbel, GEV at the bounded shape used -- the "
+                   "residual is not a stationary Gaussian functional (check its conditioning)"
+                   if t["heavier"] else "Gumbel kept")
+        lines.append(f"{nm}: c_hat = {t['c_hat']:.3f}, deviance {t['deviance']:.2f} "
+                     f"(p = {t['p_value']:.3g}): {verdict}")
+    return "\n" + "\n".join(lines)
 
 
 def _calibration_statement(names, thr, rate, k, p_w, n_win, window, hours, resolved, emp,

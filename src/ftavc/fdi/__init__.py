@@ -16,9 +16,11 @@ from .beard_jones import (
     BeardJonesFilter,
     DedicatedFilterBank,
     DetectabilityReport,
+    FilterBank,
     analyze_detectability,
     design_beard_jones,
     design_dedicated_bank,
+    design_filter_bank,
 )
 from .parametric import RLSDetector, SystemLibrary, design_parametric_beard_jones
 from .parity import (
@@ -36,6 +38,7 @@ __all__ = [
     "DedicatedFilterBank",
     "DetectabilityReport",
     "DiscreteRLS",
+    "FilterBank",
     "ModalRegressionModel",
     "ObserverLibrary",
     "ParityGenerator",
@@ -45,6 +48,7 @@ __all__ = [
     "analyze_detectability",
     "design_beard_jones",
     "design_dedicated_bank",
+    "design_filter_bank",
     "design_parametric_beard_jones",
     "design_parity",
     "design_parity_space",

@@ -7,6 +7,11 @@
   the controllability staircase of the dual ``(A^T, C^T)`` with SLICOT ``AB01ND``.
 * :func:`invariant_zeros` - invariant zeros of ``(A, B, C, D)`` (SLICOT ``AB08ND`` and the
   QZ algorithm on the reduced pencil, as python-control does, but on the balanced model).
+* :func:`riccati_newton` - the eq. 3-20 / 4-13 completion Riccati equation by the Newton
+  (Kleinman / Hewer) iteration from ``K = 0`` when the observable part is already stable:
+  two or three Lyapunov solves of size ``n`` (one real Schur form each) instead of the
+  ordered generalized Schur form of the ``2n + m`` extended pencil (SLICOT ``SB02OD``:
+  118 s of a 128 s design at 1000 states, growing like ``n^4`` from cache misses).
 * :func:`classify` - stable / marginal / unstable with an explicit tolerance, so that
   the zeros at ``s = 0`` (``z = 1``) of strain-rate sensing are never called stable.
 * :func:`gap_rank`, :func:`is_negligible` (from :mod:`ftavc.lti`) - rank / zero decisions with
@@ -23,7 +28,23 @@ import numpy as np
 import scipy.linalg as sla
 import slycot
 
-from ..lti import GAP_BAND, balance, classify, gap_rank, is_negligible
+from .._validation import check_memory
+from ..lti import (
+    GAP_BAND,
+    RiccatiInfo,
+    balance,
+    care_residual,
+    classify,
+    dare_residual,
+    gap_rank,
+    is_negligible,
+)
+from ..lti._schur_lyap import LyapunovPair
+
+DESIGN_MATRICES = 24
+"""Peak number of dense ``n x n`` float64 arrays alive in a Beard-Jones design (model,
+balanced and filter matrices, the orthogonal split, the Schur factors and the right-hand
+sides of the Lyapunov solves, the verification products; measured peak ~20)."""
 
 __all__ = [
     "GAP_BAND",
@@ -33,7 +54,15 @@ __all__ = [
     "invariant_zeros",
     "is_negligible",
     "observable_split",
+    "check_design_memory",
+    "riccati_newton",
 ]
+
+
+def check_design_memory(n: int, what: str) -> None:
+    """Refuse (:class:`~ftavc.exceptions.ResourceError`, with the estimate) a design of
+    ``n`` states whose :data:`DESIGN_MATRICES` dense ``n x n`` arrays would not fit."""
+    check_memory(DESIGN_MATRICES * 8 * int(n) ** 2, f"{what} on {n} states")
 
 def balance_scaling(
     A: np.ndarray, B: np.ndarray | None = None, C: np.ndarray | None = None
@@ -154,3 +183,94 @@ def match_count(a: np.ndarray, b: np.ndarray, tol: float) -> int:
             used[j] = True
             count += 1
     return count
+
+
+def _are_residual(A, B, Q, R, X, discrete: bool):
+    """``(Res(X), relative residual, gain K)`` of the CARE / DARE (N = 0), in the form
+    and with the normalisation of :func:`ftavc.lti.care_residual` / ``dare_residual``."""
+    if discrete:
+        BX = B.T @ X
+        G = BX @ A
+        K = np.linalg.solve(R + BX @ B, G)
+        T3 = G.T @ K
+        AXA = A.T @ X @ A
+        res = AXA - X - T3 + Q
+        den = np.linalg.norm(AXA) + np.linalg.norm(X) + np.linalg.norm(T3) + np.linalg.norm(Q)
+    else:
+        G = B.T @ X
+        K = np.linalg.solve(R, G)
+        T3 = G.T @ K
+        AX = A.T @ X
+        res = AX + AX.T - T3 + Q
+        den = 2 * np.linalg.norm(AX) + np.linalg.norm(T3) + np.linalg.norm(Q)
+    res = 0.5 * (res + res.T)
+    return res, float(np.linalg.norm(res) / max(den, np.finfo(float).tiny)), K
+
+
+def riccati_newton(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, discrete: bool, *,
+    equation: str, tol: float = 1e-8, max_iter: int = 25, pair: LyapunovPair | None = None,
+) -> tuple[np.ndarray, RiccatiInfo, np.ndarray] | None:
+    """Stabilising Riccati solution of eq. 3-20 / 4-13 by Newton's method from ``K_0 = 0``.
+
+    CARE ``A^T X + X A - X B R^-1 B^T X + Q = 0`` (DARE ``A^T X A - X - A^T X B (R +
+    B^T X B)^-1 B^T X A + Q = 0``) for a stable ``A``. Newton's correction solves
+    ``A_K^T dX + dX A_K = -Res(X)`` (``A_K^T dX A_K - dX = -Res(X)``) with the closed loop
+    ``A_K = A - B K`` (Kleinman 1968, Hewer 1971: quadratic convergence, every iterate
+    stabilising from ``K_0 = 0``). As long as the gain is a small perturbation of ``A``
+    (the completion of a lightly damped structure: ``|B K| ~ 1e-7 |A|``) the correction is
+    solved with the Schur form of ``A`` itself (chord steps: one Schur form in all, each
+    step one recursive blocked ``dtrsyl`` and four products); a step that does not reduce
+    the residual fourfold switches to full Newton steps (a new Schur form of ``A_K``; CARE
+    only, a DARE then goes back to the caller).
+
+    Returns ``(X, info, eigenvalues of A - B K)``, or ``None`` when ``A`` is not stable or
+    the iteration does not reach ``tol``: the caller then uses :func:`ftavc.lti.solve_care` /
+    ``solve_dare``. Verified as there: relative residual (:func:`ftavc.lti.care_residual` /
+    ``dare_residual``, an independent evaluation) ``<= tol`` and a stable ``A - B K``.
+    ``pair``: the Schur form of ``A`` if the caller has it.
+    """
+    pair0 = LyapunovPair(A, discrete) if pair is None else pair
+    if not pair0.stable():
+        return None  # K_0 = 0 is not stabilising
+    X = X_prev = np.zeros_like(A)
+    solver, n_schur, n_solve = pair0, 1, 0
+    rel_prev = np.inf
+    prev = None
+    for _ in range(max_iter):
+        res, rel, K = _are_residual(A, B, Q, R, X, discrete)
+        if n_solve > 1 and rel > 0.25 * rel_prev and solver is pair0:
+            # chord steps too slow: undo the last one and go on with Newton steps on the
+            # closed loop's Schur form (the first step is Kleinman's, so K is stabilising).
+            # Not for the DARE: the Stein solve is a column recursion (level 2), so five
+            # Schur forms cost more than SLICOT's one (measured 0.09 s against 0.03 s on
+            # the 40-state 5 kHz beam)
+            if discrete:
+                return None
+            solver = None
+            X, (res, rel, K) = X_prev, prev
+        elif rel <= 1e-15 or (rel <= tol and rel > 0.5 * rel_prev):
+            break  # converged, or on the rounding floor
+        if solver is not pair0:
+            solver = LyapunovPair(A - B @ K, discrete)
+            n_schur += 1
+            if not solver.stable():
+                return None
+        try:
+            dX = solver.cost_matrix(res)
+        except np.linalg.LinAlgError:
+            return None
+        X_prev, prev = X, (res, rel, K)
+        X = X + dX
+        n_solve += 1
+        rel_prev = rel
+    if not rel <= tol:
+        return None
+    rel = (dare_residual if discrete else care_residual)(A, B, Q, R, np.zeros(B.shape), X)
+    ev = np.linalg.eigvals(A - B @ K)
+    marg = float(1.0 - np.max(np.abs(ev))) if discrete else float(-np.max(ev.real))
+    if not (rel <= tol and marg > 0):
+        return None
+    method = (f"newton-{'hewer' if discrete else 'kleinman'} ({n_solve} Lyapunov solves, "
+              f"{n_schur} Schur forms)")
+    return X, RiccatiInfo(equation, method, rel, None, marg, ()), ev

@@ -38,16 +38,23 @@ the new state (``eta`` is the fault input) and the monitored signal is the estim
 from __future__ import annotations
 
 from .bj_analysis import analyze_detectability
-from .bj_bank import DedicatedFilterBank, design_dedicated_bank
+from .bj_bank import DedicatedFilterBank, design_dedicated_bank, design_filter_bank
 from .bj_design import design_beard_jones
-from .bj_records import DEFAULT_DETECTION_HZ, BeardJonesFilter, DetectabilityReport
+from .bj_records import (
+    DEFAULT_DETECTION_HZ,
+    BeardJonesFilter,
+    DetectabilityReport,
+    FilterBank,
+)
 
 __all__ = [
     "DEFAULT_DETECTION_HZ",
     "BeardJonesFilter",
     "DedicatedFilterBank",
     "DetectabilityReport",
+    "FilterBank",
     "analyze_detectability",
     "design_beard_jones",
     "design_dedicated_bank",
+    "design_filter_bank",
 ]

@@ -16,6 +16,7 @@ from ..lti import sample_time
 from ._linalg import (
     GAP_BAND,
     balance_scaling,
+    check_design_memory,
     classify,
     gap_rank,
     invariant_zeros,
@@ -325,6 +326,7 @@ def analyze_detectability(
     """
     sys = check_statespace(sys)
     discrete = is_discrete(sys)
+    check_design_memory(sys.nstates, "a Beard-Jones detectability analysis")
     lay = _Layout(sys, disturbance)
     flist = _parse_faults(sys, faults, lay, names)
     mdl = _build_model(sys, flist, lay, alpha, augment, discrete)

@@ -14,12 +14,15 @@ import scipy.linalg as sla
 from .._validation import as_matrix, check_statespace, is_discrete
 from ..exceptions import DesignError, DetectabilityError, ModelError
 from ..lti import RiccatiInfo, sample_time, solve_care, solve_dare
+from . import bj_order
 from ._linalg import (
     balance_scaling,
+    check_design_memory,
     classify,
     gap_rank,
     match_count,
     observable_split,
+    riccati_newton,
     stability_margin,
 )
 from .bj_analysis import _analyze_model, _check_appended
@@ -72,21 +75,31 @@ def _delta(
 
 def _lqr_dual(
     Ao: np.ndarray, Co: np.ndarray, Qo: np.ndarray, Ro: np.ndarray, discrete: bool
-) -> tuple[np.ndarray, RiccatiInfo]:
-    """LQR on the dual ``(Ao^T, Co^T)`` (eq. 3-20 / 4-13, N = 0); returns ``(Eo, info)``.
+) -> tuple[np.ndarray, RiccatiInfo, np.ndarray]:
+    """LQR on the dual ``(Ao^T, Co^T)`` (eq. 3-20 / 4-13, N = 0).
 
-    Solved by the portable path :func:`ftavc.lti.solve_care` / :func:`ftavc.lti.solve_dare`
-    (SLICOT first, scipy fallback, input normalisation and balancing, residual checked).
+    Returns ``(Eo, info, eig(Ao - Eo Co))``. When ``Ao`` is stable (the usual case: a
+    damped structure) the Newton iteration from ``E = 0`` (:func:`ftavc.fdi._linalg.
+    riccati_newton`, 2-3 Lyapunov solves) is used; otherwise, or if it does not converge,
+    the portable path :func:`ftavc.lti.solve_care` / :func:`ftavc.lti.solve_dare` (SLICOT
+    first, scipy fallback, input normalisation and balancing, residual checked).
     """
     At, Bt = Ao.T, Co.T
     what = "eq. 4-13 LQR completion (DARE)" if discrete else "eq. 3-20 LQR completion (CARE)"
-    solve = solve_dare if discrete else solve_care
-    P, rinfo = solve(At, Bt, Qo, Ro, equation=what)
+    newton = riccati_newton(At, Bt, Qo, Ro, discrete, equation=what)
+    if newton is not None:
+        P, rinfo, ev = newton
+    else:
+        solve = solve_dare if discrete else solve_care
+        P, rinfo = solve(At, Bt, Qo, Ro, equation=what)
+        ev = None
     if discrete:
         K = np.linalg.solve(Ro + Bt.T @ P @ Bt, Bt.T @ P @ At)
     else:
         K = np.linalg.solve(Ro, Bt.T @ P)
-    return K.T, rinfo
+    if ev is None:
+        ev = np.linalg.eigvals(Ao - K.T @ Co)
+    return K.T, rinfo, ev
 
 
 def design_beard_jones(
@@ -185,6 +198,7 @@ def design_beard_jones(
         raise ModelError(f"detection_hz must be positive, got {detection_hz}")
     if q <= 0 or r <= 0:
         raise ModelError(f"q and r must be positive, got q={q}, r={r}")
+    check_design_memory(sys.nstates, "a Beard-Jones design")
     lay = _Layout(sys, disturbance)
     flist = _parse_faults(sys, faults, lay, names)
     mdl = _build_model(sys, flist, lay, alpha, augment, discrete)  # eq. 3-14..3-16
@@ -192,6 +206,10 @@ def design_beard_jones(
     job = _Job(sys=sys, discrete=discrete, dt=dt, lay=lay, flist=flist, mdl=mdl, rep=rep,
                work=work)
     _check_conditions(job, higher_order, allow_unstable_fixed)          # step 1
+    default_ev, order_choice = eigenvalues is None, None
+    if default_ev and max(rep.detection_orders) > 1:  # order > 1: conditioned default (bj_order)
+        eigenvalues, order_choice = bj_order.default_eigenvalues(
+            work["As"], work["Fs"], rep.detection_orders, discrete, dt, detection_hz)
     job.delta = _delta(eigenvalues, rep.detection_orders, discrete, dt, detection_hz,
                        rep.fault_names)
     _check_delta_alpha(job)
@@ -202,7 +220,9 @@ def design_beard_jones(
     _lqr_completion(job)                                                # eq. 3-18..3-20
     _verify(job)                                                        # step 5
     bj = _assemble(job)                                                 # step 6
-    _record(job, bj, eigenvalues is None, time.perf_counter() - t0)
+    _record(job, bj, default_ev, time.perf_counter() - t0)
+    if max(rep.detection_orders) > 1:  # full detection space verified, accuracy (bj_order)
+        bj_order.finish(job, bj, order_choice)
     return bj
 
 
@@ -527,7 +547,7 @@ def _lqr_completion(job: _Job) -> None:
         if np.min(np.linalg.eigvalsh(Ro)) <= 0:
             raise ModelError("R must be positive definite on the residual complement of C F")
         try:
-            Eo, rinfo = _lqr_dual(Ao, Co, 0.5 * (Qo + Qo.T), Ro, job.discrete)
+            Eo, rinfo, ev = _lqr_dual(Ao, Co, 0.5 * (Qo + Qo.T), Ro, job.discrete)
         except DesignError as exc:
             raise DesignError(
                 f"LQR completion (eq. {'4-13' if job.discrete else '3-20'}) failed on the "
@@ -536,7 +556,7 @@ def _lqr_completion(job: _Job) -> None:
         job.riccati_res = rinfo.residual
         job.riccati_info = rinfo.as_dict()
         job.E_s = Wo @ Eo @ U2.T
-        job.movable = np.sort_complex(np.linalg.eigvals(Ao - Eo @ Co).astype(complex))
+        job.movable = np.sort_complex(ev.astype(complex))
     else:
         job.E_s = np.zeros((n, p))
         job.movable = np.zeros(0, complex)

@@ -92,6 +92,7 @@ def _check_fault_list(out: list[_Fault], lay: _Layout, names: Sequence[str] | No
                 raise ModelError(f"fault {f.name!r}: {what} has a non-finite entry")
         if not np.any(f.b) and not np.any(f.d):
             raise ModelError(f"fault {f.name!r}: the fault direction is zero")
+    n_listed = len(out)
     if lay.disturbance == "fault":
         present = {f.name for f in out}
         for j in range(len(lay.disturbances)):
@@ -101,8 +102,9 @@ def _check_fault_list(out: list[_Fault], lay: _Layout, names: Sequence[str] | No
                 out.append(fd)
     if names is not None:
         names = list(names)
-        if len(names) != len(out):
-            raise ModelError(f"names must have {len(out)} entries, got {len(names)}")
+        # names of the listed faults, or of every direction (appended disturbances too)
+        if len(names) not in (n_listed, len(out)):
+            raise ModelError(f"names must have {n_listed} entries, got {len(names)}")
         for f, nm in zip(out, names):
             f.name = str(nm)
     seen = [f.name for f in out]

@@ -315,3 +315,158 @@ def _fmt_any(v: Any) -> str:
     return str(v)
 
 
+
+
+# --------------------------------------------------------------------------- filter bank
+@dataclass
+class FilterBank:
+    """A bank of Beard-Jones filters run in parallel, with its isolation logic.
+
+    Filter ``i`` confines the directions :attr:`blind_to` ``[i]`` (plus every unmonitored
+    direction, e.g. an unknown disturbance) to their own output directions, and its
+    residual is projected on a unit vector orthogonal to them: output ``i`` is exactly
+    blind to those faults and sees the others. Row ``i`` of :attr:`incidence` says which
+    faults output ``i`` sees (the *structured residual set*); a fault mode is isolated by
+    the pattern of outputs that fire (:meth:`decode`). ``scheme`` is
+
+    * ``"single"``: one Beard-Jones filter for the whole set (mutually detectable), the
+      outputs of eq. 3-21 directly (incidence = identity);
+    * ``"dedicated"``: one filter per fault, blind to all the others (incidence = identity:
+      output ``i`` fires exactly when fault ``i`` is present, any combination);
+    * ``"structured"``: one filter per fault, blind to as many others as the outputs
+      allow; the incidence has more ones per row and only the modes with a unique
+      signature are isolable (:attr:`isolable_modes`).
+
+    Attributes
+    ----------
+    scheme : str
+    filters : list of BeardJonesFilter
+    blind_to : list of list of str
+        Monitored faults each filter confines (decouples).
+    fault_names : list of str
+        The monitored faults (columns of :attr:`incidence`).
+    residual_names : list of str
+        One name per output (the fault it monitors for single / dedicated).
+    incidence : ndarray (m, k) of int
+        Structural incidence: 1 where output ``i`` sees fault ``j``.
+    cross_gain : ndarray (m, k)
+        Measured peak gain (over :attr:`info` ``["cross_gain_frequencies_hz"]``) from
+        fault ``j`` to output ``i``, divided by the largest gain of row ``i``: ~1e-12 where
+        the incidence is 0.
+    projections : ndarray (m, p)
+    monitor : control.StateSpace
+        (known inputs, sensors) -> ``f1..fm`` (block diagonal: one block per filter).
+    single_filter : dict
+        Why one filter for the whole set was (not) possible: ``possible``, ``condition``
+        (``"more_faults_than_outputs"``, ``"rank_CF"``, ``"detection_order"``,
+        ``"unstable_fixed_eigenvalues"``, ``"appended_unobservable"``, ``"design"``), the
+        error ``error`` and its ``message``.
+    groups : list of list of str
+        A partition of the faults into mutually detectable groups (Beard's condition:
+        output separable, no unstable fixed eigenvalue; greedy, in the given order).
+    snr, noise_h2, fault_h2 : ndarray (m,)
+        As :class:`DedicatedFilterBank` (``inf`` / ``nan`` when a marginal filter has no
+        finite H2 norm).
+    info : dict
+    """
+
+    scheme: str
+    filters: list[BeardJonesFilter]
+    blind_to: list[list[str]]
+    fault_names: list[str]
+    residual_names: list[str]
+    incidence: np.ndarray
+    cross_gain: np.ndarray
+    projections: np.ndarray
+    monitor: control.StateSpace
+    single_filter: dict[str, Any]
+    groups: list[list[str]]
+    snr: np.ndarray
+    noise_h2: np.ndarray
+    fault_h2: np.ndarray
+    info: dict[str, Any]
+
+    @property
+    def dt(self) -> float | None:
+        return self.monitor.dt if is_discrete(self.monitor) else None
+
+    @property
+    def input_labels(self) -> list[str]:
+        return list(self.monitor.input_labels)
+
+    @property
+    def diagonal(self) -> bool:
+        """Each output sees exactly one fault (one output per fault): the outputs are the
+        discrete residual vector of eq. 3-21 as they are."""
+        inc = self.incidence
+        return inc.shape[0] == inc.shape[1] and bool(np.all(inc == np.eye(inc.shape[0])))
+
+    def signature(self, failed: Any) -> np.ndarray:
+        """Outputs that fire (0/1 per output) when the faults ``failed`` (names or column
+        indices) are present: the OR of their incidence columns."""
+        cols = [self.fault_names.index(f) if isinstance(f, str) else int(f) for f in failed]
+        if not cols:
+            return np.zeros(self.incidence.shape[0], int)
+        return (self.incidence[:, cols].sum(axis=1) > 0).astype(int)
+
+    def isolable_modes(self, max_faults: int | None = None) -> dict[str, bool]:
+        """For every fault mode (subset of at most ``max_faults`` faults), whether its
+        signature differs from every other mode's: ``{"u1+u2": True, ...}``."""
+        from itertools import combinations
+
+        k = len(self.fault_names)
+        top = k if max_faults is None else min(max_faults, k)
+        modes = [c for r in range(top + 1) for c in combinations(range(k), r)]
+        sig = {c: tuple(self.signature(c)) for c in modes}
+        out = {}
+        for c in modes:
+            name = "+".join(self.fault_names[j] for j in c) or "none"
+            out[name] = sum(1 for s in sig.values() if s == sig[c]) == 1
+        return out
+
+    def decode(self, fired: Any, max_faults: int | None = None) -> list[str] | None:
+        """Isolation logic: the fault mode whose signature equals the discrete residual
+        vector ``fired`` (one 0/1 per output), as a list of fault names (``[]`` for no
+        fault); ``None`` when no mode or more than one mode has that signature."""
+        from itertools import combinations
+
+        d = (np.asarray(fired, float).ravel() > 0).astype(int)
+        if d.size != self.incidence.shape[0]:
+            raise ValueError(f"fired must have {self.incidence.shape[0]} entries, got {d.size}")
+        k = len(self.fault_names)
+        top = k if max_faults is None else min(max_faults, k)
+        hits = [c for r in range(top + 1) for c in combinations(range(k), r)
+                if np.array_equal(self.signature(c), d)]
+        if len(hits) != 1:
+            return None
+        return [self.fault_names[j] for j in hits[0]]
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-safe description of the bank."""
+        return {
+            "type": "beard_jones_bank",
+            "scheme": self.scheme,
+            "discrete": is_discrete(self.monitor),
+            "dt": self.dt,
+            "n_states": int(self.monitor.nstates),
+            "fault_names": list(self.fault_names),
+            "residual_names": list(self.residual_names),
+            "blind_to": [list(b) for b in self.blind_to],
+            "incidence": self.incidence.tolist(),
+            "cross_gain": _json_safe(self.cross_gain),
+            "diagonal": self.diagonal,
+            "isolable_modes": self.isolable_modes(),
+            "single_filter": _json_safe(self.single_filter),
+            "groups": [list(g) for g in self.groups],
+            "snr": _json_safe(self.snr),
+            "monitor_inputs": list(self.monitor.input_labels),
+            "monitor_outputs": list(self.monitor.output_labels),
+            "filters": [f.summary() for f in self.filters],
+            "info": _json_safe(self.info),
+        }
+
+    def __repr__(self) -> str:
+        dom = f"dt={self.dt:g}" if self.dt else "continuous"
+        return (f"FilterBank({self.scheme}, {dom}, filters={len(self.filters)}, "
+                f"states={self.monitor.nstates}, faults={self.fault_names}, "
+                f"incidence={self.incidence.tolist()})")

@@ -4,7 +4,7 @@ Every packet is a fixed 48-byte little-endian header followed by ``n`` IEEE-754
 doubles::
 
     offset  type  field
-    0       u32   magic      0x46544856 ("VHTF" on the wire: FTavc Hil, Version-checked)
+    0       u32   magic      0x46544856 (bytes 56 48 54 46 on the wire)
     4       u8    version    PROTOCOL_VERSION
     5       u8    kind       HELLO, READY, SENSOR, COMMAND, STOP
     6       u16   n          payload doubles
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -58,14 +58,16 @@ KINDS = {HELLO: "hello", READY: "ready", SENSOR: "sensor", COMMAND: "command", S
 HEADER = struct.Struct("<IBBHQQqqiI")
 MAX_DOUBLES = 1024  # 8 KiB of payload: far below the loopback MTU of 64 KiB
 _CRC_AT = HEADER.size - 4
+_CRC = struct.Struct("<I")
+_ZERO4 = b"\0\0\0\0"
+_F8 = np.dtype("<f8")
 
 
 class PacketError(ModelError):
     """A datagram that is not a valid packet (counted and dropped by the ends)."""
 
 
-@dataclass(frozen=True)
-class Packet:
+class Packet(NamedTuple):
     """A decoded packet (see the module docstring for the fields)."""
 
     kind: int
@@ -81,42 +83,42 @@ def encode(kind: int, seq: int, payload=(), *, ack: int = 0, t_send: int = 0,
            t_echo: int = 0, mode: int = 0) -> bytes:
     """One packet as bytes (header, payload doubles, CRC-32).
 
-    Raises :class:`PacketError` for an unknown kind, a negative sequence number or a
-    payload of more than :data:`MAX_DOUBLES` values.
+    Raises :class:`PacketError` for an unknown kind, a sequence number outside
+    ``0 .. 2**64-1``, a mode outside int32 or a payload of more than
+    :data:`MAX_DOUBLES` values.
     """
     if kind not in KINDS:
         raise PacketError(f"unknown packet kind {kind!r}")
-    if seq < 0 or ack < 0:
-        raise PacketError(f"sequence numbers must be >= 0, got seq={seq}, ack={ack}")
     body = np.ascontiguousarray(payload, dtype="<f8").ravel()
     if body.size > MAX_DOUBLES:
         raise PacketError(f"payload of {body.size} doubles exceeds {MAX_DOUBLES}")
-    buf = bytearray(HEADER.size + 8 * body.size)
-    HEADER.pack_into(buf, 0, MAGIC, PROTOCOL_VERSION, kind, body.size, seq, ack, t_send,
-                     t_echo, mode, 0)
-    buf[HEADER.size:] = body.tobytes()
-    struct.pack_into("<I", buf, _CRC_AT, zlib.crc32(buf))
-    return bytes(buf)
+    data = body.tobytes()
+    try:
+        head = HEADER.pack(MAGIC, PROTOCOL_VERSION, kind, body.size, seq, ack, t_send, t_echo,
+                           mode, 0)
+    except struct.error as exc:
+        raise PacketError(f"a header field is out of range: {exc}") from None
+    crc = zlib.crc32(data, zlib.crc32(head))
+    return head[:_CRC_AT] + _CRC.pack(crc) + data
 
 
 def decode(data: bytes | bytearray | memoryview, expect_n: int | None = None) -> Packet:
     """Parse and check one datagram; raise :class:`PacketError` if it is not valid.
 
-    ``expect_n`` (optional) is the payload size the receiver needs; another size is
-    rejected too.
+    ``expect_n`` (optional) is the payload size the receiver needs; a SENSOR or COMMAND
+    of another size is rejected too.
     """
-    view = memoryview(data)
-    if view.nbytes < HEADER.size:
-        raise PacketError(f"truncated packet: {view.nbytes} bytes < header {HEADER.size}")
+    view = memoryview(data).cast("B")
+    nbytes = view.nbytes
+    if nbytes < HEADER.size:
+        raise PacketError(f"truncated packet: {nbytes} bytes < header {HEADER.size}")
     magic, version, kind, n, seq, ack, t_send, t_echo, mode, crc = HEADER.unpack_from(view)
     if magic != MAGIC:
         raise PacketError(f"bad magic 0x{magic:08x}")
-    if view.nbytes != HEADER.size + 8 * n:
-        raise PacketError(f"packet of {view.nbytes} bytes, header says {n} doubles "
+    if nbytes != HEADER.size + 8 * n:
+        raise PacketError(f"packet of {nbytes} bytes, header says {n} doubles "
                           f"({HEADER.size + 8 * n} bytes)")
-    buf = bytearray(view)
-    buf[_CRC_AT:HEADER.size] = b"\0\0\0\0"
-    if zlib.crc32(buf) != crc:
+    if zlib.crc32(view[HEADER.size:], zlib.crc32(_ZERO4, zlib.crc32(view[:_CRC_AT]))) != crc:
         raise PacketError("CRC mismatch (corrupted packet)")
     if version != PROTOCOL_VERSION:
         raise PacketError(f"protocol version {version}, expected {PROTOCOL_VERSION}")
@@ -124,5 +126,5 @@ def decode(data: bytes | bytearray | memoryview, expect_n: int | None = None) ->
         raise PacketError(f"unknown packet kind {kind}")
     if expect_n is not None and kind in (SENSOR, COMMAND) and n != expect_n:
         raise PacketError(f"{KINDS[kind]} packet with {n} values, expected {expect_n}")
-    payload = np.frombuffer(buf, dtype="<f8", offset=HEADER.size, count=n).astype(float)
+    payload = np.frombuffer(view, dtype=_F8, offset=HEADER.size, count=n).copy()
     return Packet(kind, seq, ack, t_send, t_echo, mode, payload)

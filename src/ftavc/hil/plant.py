@@ -29,6 +29,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import control
+import numba
 import numpy as np
 
 from .._validation import is_discrete
@@ -39,6 +40,45 @@ from ..simulation.engine import Simulator
 from ..simulation.stepping import BlockRun
 
 __all__ = ["PlantModel"]
+
+
+@numba.njit(cache=True, nogil=True)
+def _output(k, x, udac, C, Dw, Du, S, off, feed, kd, out):  # pragma: no cover - compiled
+    """Sensor payload of sample ``k`` into ``out`` (the module docstring's ``y_k``);
+    ``S[k] = [w, bias, smask, nanmask, gains, p]`` at offsets ``off``."""
+    my, nw, mu = C.shape[0], Dw.shape[1], Du.shape[1]
+    row = S[k]
+    for i in range(my):
+        acc = 0.0
+        for j in range(x.size):
+            acc += C[i, j] * x[j]
+        for j in range(nw):
+            acc += Dw[i, j] * row[j]
+        if feed:
+            for j in range(mu):
+                acc += Du[i, j] * (row[off[4] + j] * udac[j] + row[off[5] + j])
+        acc = (acc + row[off[1] + i]) * row[off[2] + i]
+        out[i] = np.nan if row[off[3] + i] != 0.0 else acc
+    for c in range(kd.size):
+        out[my + c] = row[kd[c]]
+
+
+@numba.njit(cache=True, nogil=True)
+def _advance(k, x, u, A, Bu, Bw, S, off, xn):  # pragma: no cover - compiled
+    """``x <- A x + B_u (g_k u + p_k) + B_w w_k`` (``xn``: scratch of the state size)."""
+    n, mu, nw = A.shape[0], Bu.shape[1], Bw.shape[1]
+    row = S[k]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += A[i, j] * x[j]
+        for j in range(mu):
+            acc += Bu[i, j] * (row[off[4] + j] * u[j] + row[off[5] + j])
+        for j in range(nw):
+            acc += Bw[i, j] * row[j]
+        xn[i] = acc
+    for i in range(n):
+        x[i] = xn[i]
 
 
 def _zero_controller(my: int, mu: int, dt: float) -> control.StateSpace:
@@ -107,6 +147,9 @@ class PlantModel:
         self._streams(run)
         self._matrices(sim)
         self.reset()
+        self.output(0)  # compile the kernels now (numba), not in the first real-time sample
+        self.advance(0, np.zeros(self.mu))
+        self.reset()
 
     # ------------------------------------------------------------------ set-up
     def _streams(self, run: BlockRun) -> None:
@@ -122,7 +165,11 @@ class PlantModel:
         tl = run.tl
         self.gains, self.p, self.bias = tl.gains, tl.p, tl.bias
         self.smask, self.nanmask, self.plant_id = tl.smask, tl.nanmask, tl.plant_id
-        self.w = np.ascontiguousarray(np.hstack([self.d, self.noise]))
+        w = np.hstack([self.d, self.noise])
+        parts = [w, self.bias, self.smask, self.nanmask.astype(float), self.gains, self.p]
+        self._off = np.cumsum([0] + [a.shape[1] for a in parts])[:-1].astype(np.int64)
+        self._S = np.ascontiguousarray(np.hstack(parts))
+        self._kd = np.asarray(self.known_d, dtype=np.int64)
 
     def _matrices(self, sim: Simulator) -> None:
         """Per plant in force: ``A, B_u, B_w, C, D_w, D_u`` (``w = [d, n]``)."""
@@ -144,25 +191,45 @@ class PlantModel:
     def reset(self) -> None:
         """Zero state, zero command on the DAC."""
         self.x = np.zeros(self.nstates)
+        self._xn = np.zeros(self.nstates)
         self.u_dac = np.zeros(self.mu)
 
     def output(self, k: int) -> np.ndarray:
         """The sensor packet payload of sample ``k``: ``[y_k, d_k (known ones)]``."""
-        A, Bu, Bw, C, Dw, Du = self._mats[self.plant_id[k]]
-        y = C @ self.x + Dw @ self.w[k] + self.bias[k]
-        if self.feedthrough:
-            y += Du @ (self.gains[k] * self.u_dac + self.p[k])
-        y *= self.smask[k]
-        y[self.nanmask[k]] = np.nan
-        if self.nd:
-            return np.concatenate([y, self.d[k, self.known_d]])
-        return y
+        _, _, _, C, Dw, Du = self._mats[self.plant_id[k]]
+        out = np.empty(self.my + self.nd)
+        _output(k, self.x, self.u_dac, C, Dw, Du, self._S, self._off, self.feedthrough,
+                self._kd, out)
+        return out
 
     def advance(self, k: int, u: np.ndarray) -> None:
         """Apply command ``u`` (finite, checked by the caller) over sample ``k``."""
         A, Bu, Bw, _, _, _ = self._mats[self.plant_id[k]]
-        self.u_dac = u
-        self.x = A @ self.x + Bu @ (self.gains[k] * u + self.p[k]) + Bw @ self.w[k]
+        self.u_dac[:] = u
+        _advance(k, self.x, self.u_dac, A, Bu, Bw, self._S, self._off, self._xn)
+
+    @classmethod
+    def from_deployment(cls, dep, seconds: float, known_d: Sequence[str] | None = None
+                        ) -> PlantModel:
+        """The plant of a deployed scenario (:func:`ftavc.studies.deploy.build_deployment`)
+        for a run of ``seconds``: its true plant, fault events, seed, the disturbance of
+        its ``[disturbance]`` settings and its sensor noise, as the study simulates them
+        (:mod:`ftavc.studies.ftc`). ``known_d``: default the runtime's ``d_labels``."""
+        from ..simulation.faults import Disturbance, SensorNoise
+
+        if not (np.isfinite(seconds) and seconds > 0):
+            raise ModelError(f"seconds must be positive, got {seconds!r}")
+        d = dep.settings["disturbance"]
+        dist = None if d["kind"] == "none" or d["rms"] == 0 else Disturbance(
+            rms=d["rms"], band=tuple(d["band_hz"]))
+        rms = dep.noise_rms
+        noise = (SensorNoise(rms=rms) if rms is not None and np.any(np.asarray(rms) > 0)
+                 else None)
+        if known_d is None:
+            known_d = list(getattr(dep.runtime, "d_labels", []))
+        n = int(round(seconds / dep.dt)) + 1
+        return cls(dep.plant, dep.dt, n, dep.fault_events, disturbance=dist,
+                   sensor_noise=noise, seed=dep.seed, known_d=known_d)
 
     @property
     def payload_size(self) -> int:

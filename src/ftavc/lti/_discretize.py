@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..exceptions import ModelError
+from ._balance import balance
 
 __all__ = ["zoh"]
 
@@ -28,5 +29,9 @@ def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
     M[:n, n:] = B
-    E = sla.expm(M * h)
+    # expm on a power-of-two balanced M (an exact similarity): scipy's expm does not
+    # balance, and on badly scaled loops (4-pole anti-aliased beam with a detection-order-5
+    # Beard-Jones filter, |M| ~ 5e17 raw, 1.5e5 balanced) it lost the filter's decoupling
+    t = balance(M)
+    E = sla.expm(M * (t[None, :] / t[:, None]) * h) * (t[:, None] / t[None, :])
     return E[:n, :n], E[:n, n:]

@@ -25,7 +25,7 @@ from scipy.linalg.lapack import dtrsyl
 
 __all__ = ["trlyap", "trsyl"]
 
-LEAF = 48
+LEAF = 64
 
 
 def _split(T: np.ndarray) -> int:

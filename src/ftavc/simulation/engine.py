@@ -33,6 +33,7 @@ themselves), :mod:`.stepping` the run as named steps (with the signal guard).
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping, Sequence
 
 import control
@@ -52,7 +53,10 @@ from .lifting import Config
 from .results import SimulationResult
 from .stepping import BlockRun
 
-__all__ = ["ENGINE_GUARD", "Simulator", "simulate"]
+__all__ = ["CHUNK_SAMPLES", "ENGINE_GUARD", "Simulator", "simulate"]
+
+CHUNK_SAMPLES = 4096
+"""Samples evaluated per chunk (one output GEMM) when ``chunk_blocks`` is automatic."""
 
 ENGINE_GUARD = Guard(full_scale=np.inf, actuator_limit=np.inf)
 """The simulator's default guard: non-finite sensor samples (NaN dropouts) replaced by 0,
@@ -113,8 +117,11 @@ class Simulator:
         (``C_new x = u_prev - D_new y``). The monitor keeps running; with a
         mode-dependent monitor (observer library) a *different* observer starts from
         zero (use ``Supervisor(blanking=...)`` to ignore its start-up transient).
-    block : int
-        Lifted block length ``N``.
+    block : int, optional
+        Lifted block length ``N``; default: from the sizes of each configuration,
+        ``~ n / sqrt(n_inputs n_outputs)`` (:func:`ftavc.simulation.lifting.auto_block`).
+    chunk_blocks : int, optional
+        Blocks evaluated per output GEMM; default: about :data:`CHUNK_SAMPLES` samples.
     guard : Guard, optional
         Signal guard (:class:`ftavc.supervisor.Guard`), emulated exactly as the runtime
         applies it: out-of-range sensor samples replaced (0 or last good), NaN dropouts
@@ -132,8 +139,8 @@ class Simulator:
         dt: float | None = None,
         delay: bool = False,
         controller_init: str = "reset",
-        block: int = 16,
-        chunk_blocks: int = 128,
+        block: int | None = None,
+        chunk_blocks: int | None = None,
         guard: Guard | None = None,
     ) -> None:
         if not isinstance(plant, control.StateSpace):
@@ -148,10 +155,12 @@ class Simulator:
         self.plant = plant
         self.controllers = controllers
         self.controller_init = controller_init
-        self.block = int(block)
-        self.chunk_blocks = int(chunk_blocks)
-        if self.block < 1 or self.chunk_blocks < 1:
-            raise ModelError("block and chunk_blocks must be >= 1")
+        self.block = None if block is None else int(block)
+        self.chunk_blocks = None if chunk_blocks is None else int(chunk_blocks)
+        if (self.block is not None and self.block < 1) or (
+                self.chunk_blocks is not None and self.chunk_blocks < 1):
+            raise ModelError(f"block and chunk_blocks must be >= 1 (or None: automatic), got "
+                             f"{block}, {chunk_blocks}")
         self.u_idx = input_indices(plant, "u")
         self.d_idx = input_indices(plant, "d")
         self.n_idx = input_indices(plant, "n")
@@ -167,6 +176,8 @@ class Simulator:
         self._plants: list[tuple] = []
         self._plant_ids: dict[int, int] = {}
         self._cache: dict = {}
+        self._workspace: dict = {}
+        self._work_lock = threading.Lock()
         self._plant_index(plant)
 
     # ------------------------------------------------------------------ set-up
@@ -241,6 +252,11 @@ class Simulator:
             self.fault_names = self.bound.fault_names
         elif self.fault_names is None:
             self.fault_names = [f"f{i + 1}" for i in range(self.n_faults)]
+
+    def chunk(self, N: int) -> int:
+        """Blocks per chunk (one GEMM): ``chunk_blocks``, or about :data:`CHUNK_SAMPLES`
+        samples."""
+        return self.chunk_blocks or max(1, CHUNK_SAMPLES // N)
 
     # ------------------------------------------------------------------ inputs
     def _as_monitor(self, obj: object) -> control.StateSpace:
@@ -336,11 +352,18 @@ class Simulator:
         x0: np.ndarray | None = None,
     ) -> SimulationResult:
         """Simulate ``duration`` seconds; see :func:`simulate`."""
-        run = BlockRun(self, duration, faults, disturbance, sensor_noise, seed, mode_schedule,
-                       initial_mode, x0)
-        with single_thread_blas():
-            run.loop()
-        return run.result()
+        # the run-internal buffers are reused from run to run (one run at a time: a
+        # concurrent run of the same simulator gets its own)
+        mine = self._work_lock.acquire(blocking=False)
+        try:
+            run = BlockRun(self, duration, faults, disturbance, sensor_noise, seed,
+                           mode_schedule, initial_mode, x0, self._workspace if mine else None)
+            with single_thread_blas():
+                run.loop()
+            return run.result()
+        finally:
+            if mine:
+                self._work_lock.release()
 
 def _keys(lib) -> list:
     for attr in ("keys", "modes"):
@@ -360,7 +383,7 @@ def simulate(plant, controllers, monitor=None, supervisor=None, *, duration: flo
              dt: float | None = None, faults: Sequence = (),
              disturbance: Disturbance | None = None, sensor_noise: SensorNoise | None = None,
              seed: int = 0, mode_schedule=None, initial_mode=None, delay: bool = False,
-             controller_init: str = "reset", x0=None, block: int = 16,
+             controller_init: str = "reset", x0=None, block: int | None = None,
              guard: Guard | None = None) -> SimulationResult:
     """Simulate the fault-tolerant loop (one-shot :class:`Simulator`).
 

@@ -14,7 +14,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-__all__ = ["Config", "carry", "resize"]
+from .._validation import check_memory
+
+__all__ = ["MAX_BLOCK", "Config", "auto_block", "carry", "lift_bytes", "matrix_power", "resize"]
+
+MAX_BLOCK = 256
+"""Largest automatic block length (:func:`auto_block`)."""
 
 
 @dataclass
@@ -29,44 +34,93 @@ class Config:
     stable: bool
     rho: float
     lifted: tuple | None = None
+    block: int = 0  # the automatic block length, once chosen
+
+    def block_length(self, fixed: int | None) -> int:
+        """``fixed`` if given, else :func:`auto_block` of this configuration's sizes."""
+        if fixed:
+            return int(fixed)
+        if not self.block:
+            self.block = auto_block(self.Phi.shape[0], self.Gam.shape[1], self.H.shape[0])
+        return self.block
 
     def lift(self, N: int) -> tuple:
-        """``(N, [O; T] stacked for [X_0 | W] @ ., Psi^T, Phi^N)`` (cached per ``N``)."""
+        """``(N, [O; T] stacked for [X_0 | W] @ ., Psi^T, Phi^N)`` (cached per ``N``).
+
+        Built with ``O(N nz n^2 + N nw n^2 + log2(N) n^3)`` work: the free response
+        ``O_i = H Phi^i`` by right products (``nz`` rows each), the Markov parameters
+        ``H Phi^i Gamma = O_i Gamma``, ``Psi`` by ``Phi``-products of ``Gamma`` (``nw``
+        columns each) and ``Phi^N`` by binary powering (``N`` a power of two: squarings
+        only); the memory of the lifted matrices is checked first.
+        """
         if self.lifted is not None and self.lifted[0] == N:
             return self.lifted
         Phi, Gam, H, J = self.Phi, self.Gam, self.H, self.J
         n, nw = Gam.shape
         nz = H.shape[0]
-        O = np.empty((N, nz, n))
-        P = np.eye(n)
+        check_memory(lift_bytes(n, nw, nz, N),
+                     f"the lifted blocks (N = {N}) of a {n}-state loop configuration")
+        # stacked for one GEMM per chunk: [X_0 | W] @ OT, OT = [O^T; T^T]
+        OT = np.zeros((n + N * nw, N * nz))
+        Ot = OT[:n].reshape(n, N, nz)  # Ot[:, i, :] = (H Phi^i)^T
+        Oi = np.array(H, dtype=float)
         for i in range(N):
-            O[i] = H @ P
-            P = Phi @ P
-        PhiN = P
-        markov = np.empty((max(N - 1, 1), nz, nw))
-        G = Gam.copy()
-        for i in range(N - 1):
-            markov[i] = H @ G
-            G = Phi @ G
-        T = np.zeros((N, nz, N, nw))
+            Ot[:, i, :] = Oi.T
+            if i + 1 < N:
+                Oi = Oi @ Phi
+        Tt = OT[n:].reshape(N, nw, N, nz)  # Tt[j, :, i, :] = T[i, j]^T
+        # markov[d] = H Phi^d Gamma for d = 0 .. N-2 (row blocks of O times Gamma)
+        markov = (Gam.T @ OT[:n]).reshape(nw, N, nz).transpose(1, 0, 2)
         for i in range(N):
-            T[i, :, i, :] = J
+            Tt[i, :, i, :] = J.T
             for j in range(i):
-                T[i, :, j, :] = markov[i - j - 1]
+                Tt[j, :, i, :] = markov[i - j - 1]
         Psi = np.empty((n, N, nw))
         G = Gam.copy()
         for j in range(N - 1, -1, -1):
             Psi[:, j, :] = G
-            G = Phi @ G
-        # one GEMM per chunk: [X_0 | W] @ [O; T]
-        OT = np.vstack([O.reshape(N * nz, n).T, T.reshape(N * nz, N * nw).T])
-        self.lifted = (
-            N,
-            np.ascontiguousarray(OT),
-            np.ascontiguousarray(Psi.reshape(n, N * nw).T),
-            np.ascontiguousarray(PhiN),
-        )
+            if j:
+                G = Phi @ G
+        # Phi^N stays in the loop's own coordinates: a real Schur form Phi^N = U S U^T
+        # (half of it read by the recursion) was measured 5x slower in the compiled
+        # recursion (no SIMD for the triangular row loop: 124 ms against 23 ms for 390
+        # blocks of 640 states) and lost 3 digits on the unbalanced [q, qdot] states
+        self.lifted = (N, OT, np.ascontiguousarray(Psi.reshape(n, N * nw).T),
+                       np.ascontiguousarray(matrix_power(Phi, N)))
         return self.lifted
+
+
+def matrix_power(Phi: np.ndarray, N: int) -> np.ndarray:
+    """``Phi^N`` by binary powering (``floor(log2 N)`` squarings plus one product per
+    further set bit of ``N``)."""
+    result = None
+    base = Phi
+    k = int(N)
+    while k:
+        if k & 1:
+            result = base.copy() if result is None else result @ base
+        k >>= 1
+        if k:
+            base = base @ base
+    return np.eye(Phi.shape[0]) if result is None else result
+
+
+def lift_bytes(n: int, nw: int, nz: int, N: int) -> int:
+    """Bytes of the lifted matrices of one configuration (``OT``, ``Psi``, ``Phi^N``) and
+    the transient copies made while building them."""
+    return 8 * ((n + N * nw) * N * nz + 2 * n * N * nw + 4 * n * n + N * nw * nz)
+
+
+def auto_block(n: int, nw: int, nz: int) -> int:
+    """Block length ``N`` from the sizes: the per-sample cost of the engine is
+    ``n^2 / N`` (the sequential block-end recursion, matrix-vector speed) plus
+    ``(n + N nw) nz`` (the outputs, one GEMM) plus ``n nw`` (the block inputs); the sum is
+    smallest at ``N ~ n / sqrt(nw nz)``. Rounded up to a power of two (``Phi^N`` by
+    squarings only; the recursion runs at matrix-vector speed, the outputs at GEMM speed, so
+    the longer side of the flat optimum is the faster one: measured 0.40 / 0.43 / 0.45
+    us/step for N = 32 / 16 / 8 at 80 states) and kept in ``[8, 256]``."""
+    est = n / np.sqrt(max(nw, 1) * max(nz, 1))
+    return int(2 ** int(np.clip(np.ceil(np.log2(max(est, 1.0)) - 1e-9), 3, 8)))
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True)

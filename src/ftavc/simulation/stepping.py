@@ -24,17 +24,16 @@ the guard use exactly the configurations (and input columns) they used before it
 from __future__ import annotations
 
 import bisect
-import os
 
 import numpy as np
 
-from .._validation import check_positive
-from ..exceptions import ModelError, ResourceError, ScenarioError
+from .._validation import check_memory, check_positive
+from ..exceptions import ModelError, ScenarioError
 from ..modes import FaultMode, mode_from_code
 from ..supervisor.guard import consecutive_flags
 from .assembly import input_offsets
 from .faults import band_limited_noise
-from .lifting import carry, resize
+from .lifting import MAX_BLOCK, carry, resize
 from .results import SimulationResult
 from .timeline import FaultTimeline
 
@@ -42,19 +41,12 @@ __all__ = ["BlockRun", "check_run_memory"]
 
 
 def check_run_memory(n: int, per_sample: int, duration: float, fraction: float = 0.5) -> None:
-    """Raise :class:`ResourceError` before allocating when a run of ``n`` samples
-    (``per_sample`` bytes each) needs more than ``fraction`` of the free memory."""
-    need = float(n) * per_sample
-    try:
-        avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - non-POSIX
-        return
-    if need > fraction * avail:
-        raise ResourceError(
-            f"a run of {duration:g} s ({n} samples) needs about {need / 2**30:.1f} GiB, more "
-            f"than {fraction:.0%} of the {avail / 2**30:.1f} GiB of free memory; simulate "
-            "a shorter duration (or several runs)"
-        )
+    """Raise :class:`~ftavc.exceptions.ResourceError` before allocating when a run of ``n``
+    samples (``per_sample`` bytes each) needs more than ``fraction`` of the available
+    memory (:func:`ftavc._validation.check_memory`: the message names both numbers)."""
+    check_memory(int(n) * int(per_sample),
+                 f"a run of {duration:g} s ({n} samples; simulate a shorter duration or "
+                 "several runs)", fraction)
 
 
 class ModeCodes:
@@ -81,9 +73,10 @@ class BlockRun:
     """State of one run of :class:`~ftavc.simulation.Simulator` (see the module doc)."""
 
     def __init__(self, sim, duration, faults, disturbance, sensor_noise, seed, mode_schedule,
-                 initial_mode, x0) -> None:
+                 initial_mode, x0, workspace: dict | None = None) -> None:
         check_positive(duration, "duration")
         self.sim = sim
+        self.ws = workspace
         self.dt = dt = sim.dt
         self.n = n = int(round(duration / dt)) + 1
         mu, my, kz = sim.mu, sim.my, sim.n_faults
@@ -126,8 +119,8 @@ class BlockRun:
         spec += [(ow[4] + i, ("q", i)) for i in range(mu) if self.dither_amp[i] != 0]
         self.spec = spec
         self.cols = tuple(c for c, _ in spec) or (0,)
-        self.pad = sim.block * sim.chunk_blocks  # zero rows: whole blocks past the end
-        W = np.zeros((n + self.pad, max(1, len(spec))))
+        self.pad = sim.block or MAX_BLOCK  # zero rows: a whole block past the end
+        W = self._buffer("W", (n + self.pad, max(1, len(spec))), float, zero=True)
         dist = (band_limited_noise(n, dt, disturbance.band, disturbance.rms, s_dist,
                                    disturbance.order, nd) if disturbance is not None else None)
         noise = (np.random.default_rng(s_noise).standard_normal((n, my))
@@ -164,7 +157,9 @@ class BlockRun:
         sim, n = self.sim, self.n
         kz, my, mu = sim.n_faults, sim.my, sim.mu
         self.nz = nz = kz + my + mu
-        self.Zall = np.zeros((n + self.pad, nz))  # engine outputs [r, y, u_cmd]
+        # engine outputs [r, y, u_cmd]: every row is written (one GEMM per chunk) before it
+        # is read, so a reused buffer needs no clearing
+        self.Zall = self._buffer("Zall", (n + self.pad, nz), float, zero=False)
         self.cres = np.zeros((n, kz))
         self.bits = np.zeros((n, kz), dtype=np.int8)
         self.mode_rec = np.zeros(n, dtype=np.int64)
@@ -176,11 +171,27 @@ class BlockRun:
         self.fs = g.sensor_limits(my)
         self.ulim = g.actuator_limits(mu)
         self.hold = g.policy == "hold"
-        self.cmask = np.zeros((n, mu))
-        self.ranged = np.zeros((n, my), dtype=bool)   # replaced by the range check
+        # a guard without a finite limit never replaces a finite sample (non-finite outputs
+        # are the loop diverging, left to the divergence check): skip its scan
+        self.guard_limits = bool(np.any(np.isfinite(self.fs)) or np.any(np.isfinite(self.ulim)))
+        self.cmask = self._buffer("cmask", (n, mu), float, zero=True)
+        self.ranged = self._buffer("ranged", (n, my), bool, zero=True)  # range-replaced
         self.raw_y: dict[tuple[int, int], float] = {}
-        self.hfilled = np.zeros((n, my), dtype=bool)
+        self.hfilled = self._buffer("hfilled", (n, my), bool, zero=True)
         self.clipped = np.zeros(mu, dtype=np.int64)
+
+    def _buffer(self, name: str, shape: tuple, dtype, zero: bool) -> np.ndarray:
+        """A run-internal array, reused from the simulator's workspace when it has one of
+        this shape (campaigns run many equal runs: no fresh pages, no page faults)."""
+        ws = self.ws
+        buf = None if ws is None else ws.get(name)
+        if buf is None or buf.shape != shape or buf.dtype != dtype:
+            buf = np.zeros(shape, dtype=dtype)
+            if ws is not None:
+                ws[name] = buf
+        elif zero:
+            buf.fill(0)
+        return buf
 
     def _initial_state(self, x0) -> None:
         mode = self.initial_mode
@@ -311,7 +322,8 @@ class BlockRun:
     # ------------------------------------------------------------------ loop
     def _outputs(self, pos: int, L: int):
         """Lifted outputs ``Z`` of samples ``[pos, pos + L)`` and the block-start states."""
-        cfg, N = self.cfg, self.sim.block
+        cfg = self.cfg
+        N = cfg.block_length(self.sim.block)
         nb = -(-L // N)
         _, OT, Psi2, PhiN = cfg.lift(N)
         nx_, nw = self.x.size, self.W.shape[1]
@@ -349,9 +361,10 @@ class BlockRun:
                 self.x = resize(self.x, self.cfg.sizes, newcfg.sizes)
             self.cfg = newcfg
         self.visited[id(self.cfg)] = self.cfg
-        L = min(end - pos, self.sim.block * self.sim.chunk_blocks)
+        N = self.cfg.block_length(self.sim.block)
+        L = min(end - pos, N * self.sim.chunk(N))
         Z, X0 = self._outputs(pos, L)
-        g = self._guard(pos, Z)
+        g = self._guard(pos, Z) if self.guard_limits else -1
         if g == 0:
             return None
         if g > 0:
@@ -369,7 +382,6 @@ class BlockRun:
         if self.forced:
             self.mode_rec[sl] = self.codes.code(self.mode)
         Lk = L if isw < 0 else isw + 1
-        N = self.sim.block
         j = Lk // N
         x = X0[j].copy()
         Phi, Gam = self.cfg.Phi, self.cfg.Gam

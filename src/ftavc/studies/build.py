@@ -461,9 +461,12 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
     if f["method"] in ("beard_jones", "beard_jones_bank"):
         if f["method"] == "beard_jones":
             from ..fdi.beard_jones import design_beard_jones as design
+        elif f["bank"] == "auto":
+            from ..fdi.beard_jones import design_filter_bank as design
         else:
             from ..fdi.beard_jones import design_dedicated_bank as design
-        kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else "ignore",
+        unknown = "fault" if f["unknown_disturbance"] == "decouple" else "ignore"
+        kw: dict[str, Any] = {"disturbance": "known" if f["disturbance_known"] else unknown,
                               "q": f["completion_q"], "r": f["completion_r"]}
         kw["augment"] = {"auto": "auto", "always": True, "never": False}[f["augment"]]
         if f["higher_order"]:
@@ -479,6 +482,9 @@ def residual_generator(s: dict, ctx, model: control.StateSpace, controllers: dic
         names = list(bj.fault_names)
         if hasattr(bj, "design_model"):
             info.update(_bj_info(bj, np.asarray(bj.design_model.A)))
+            info.update(_order_info(bj))
+        elif hasattr(bj, "incidence"):  # automatic bank (ftavc.fdi.design_filter_bank)
+            info.update(_filter_bank_info(bj))
         else:  # dedicated bank: one filter per fault
             info["filter_states"] = int(bj.monitor.nstates)
             info["bank_filters"] = len(bj.filters)
@@ -537,6 +543,49 @@ def _bj_info(bj, A) -> dict:
             out["movable_max_real_part"] = float(np.max(mv.real))
     out["filter_states"] = int(bj.monitor.nstates)
     return out
+
+
+def _order_info(bj) -> dict:
+    """Detection order > 1 (ftavc.fdi.bj_order): the record of the full detection space."""
+    rec = bj.info.get("detection_order")
+    if not rec:
+        return {"detection_orders": list(bj.analysis.detection_orders)}
+    return {"detection_orders": rec["detection_orders"],
+            "invariance_residual": float(bj.info["invariance_residual"]),
+            "invariance_full_detection_space": rec["invariance_full"],
+            "invariance_eigenvectors": rec["invariance_eigen"],
+            "detection_eigenvalue_error": rec["eigenvalue_error"],
+            "chain_condition_max": max(rec["chain_condition"]),
+            "eigenvalue_bookkeeping": bj.info.get("eigenvalue_bookkeeping"),
+            "fixed_classification": list(bj.fixed_classification)}
+
+
+def _filter_bank_info(bank) -> dict:
+    """Design facts of an automatic bank; a non-diagonal (structured) incidence is refused:
+    the supervisor reads output i as fault i (eq. 3-21)."""
+    if not bank.diagonal:
+        raise ScenarioError(f"[fdi] bank = 'auto' gave a structured residual set (incidence "
+                            f"{bank.incidence.tolist()}): the supervisor needs one output per "
+                            "fault; monitor fewer actuators or add sensors")
+    sf = bank.single_filter
+    return {"bank_scheme": bank.scheme, "bank_filters": len(bank.filters),
+            "filter_states": int(bank.monitor.nstates),
+            "single_filter_possible": bool(sf["possible"]),
+            "single_filter_condition": sf["condition"] or "none",
+            "single_filter_error": sf["error"] or "none",
+            "single_filter_message": sf["message"],
+            "single_filter_unstable_fixed": sf["n_unstable_fixed"],
+            "mutually_detectable": sf["mutually_detectable"],
+            "groups": bank.groups, "blind_to": bank.blind_to,
+            "incidence": bank.incidence.tolist(), "incidence_diagonal": bank.diagonal,
+            "max_decoupled_gain": bank.info["max_decoupled_gain"],
+            "min_coupled_gain": bank.info["min_coupled_gain"],
+            "invariance_residual_max": max(bank.info["invariance_residual"]),
+            "isolable_modes_all": all(bank.info["isolable_modes"].values()),
+            "unmonitored_directions": bank.info["unmonitored_directions"],
+            "monitor_inputs": list(bank.monitor.input_labels),
+            "detection_orders_max": max(max(f.analysis.detection_orders)
+                                        for f in bank.filters)}
 
 
 # ------------------------------------------------------------------ supervisor, faults

@@ -178,3 +178,61 @@ def build_deployment(scenario: str | Path, *, seed: int = 0,
                       fault_events=build.fault_events(s), seed=int(s["run"]["seed"]),
                       name=sc.name, library=lib, monitor=mon, supervisor=sup, guard=guard,
                       noise_rms=noise_rms, sampled_from_continuous=converted, notes=notes)
+
+
+def record_of(dep: Deployment, steps: int | None = None, *, max_steps: int = 10_000,
+              glitches: bool = True) -> dict:
+    """Closed-loop record of the deployed runtime against its true plant
+    (:func:`ftavc.export.closed_loop_record`) for the self-test vectors: the scenario's
+    disturbance, sensor noise and faults, plus guard events. Longer than ``max_steps``
+    samples, the run is shortened and the fault times scaled alike."""
+    import dataclasses
+
+    from ..export import closed_loop_record
+
+    s = dep.settings
+    n_full = int(round(s["run"]["duration"] / dep.dt))
+    n = int(steps) if steps else min(n_full, max_steps)
+    scale = n / max(n_full, 1)
+    faults = dep.fault_events
+    if scale != 1.0:
+        faults = [dataclasses.replace(e, start=e.start * scale,
+                                      stop=None if e.stop is None else e.stop * scale)
+                  for e in faults]
+    dist = s["disturbance"]
+    rms = 0.0 if dist.get("kind") == "none" else float(dist["rms"])
+    return closed_loop_record(dep.runtime, dep.plant, n, faults=faults, seed=dep.seed,
+                              disturbance_rms=rms, band_hz=dist["band_hz"],
+                              noise_rms=dep.noise_rms, glitches=glitches)
+
+
+def export_deployment(dep: Deployment, out: str | Path, *, precision: str = "double",
+                      steps: int | None = None, check: bool = False):
+    """Write the C library of ``dep`` into the existing directory ``out``
+    (:func:`ftavc.export.generate`, with the self-test record of :func:`record_of`).
+
+    With ``check`` the library is compiled in a temporary directory and replayed on the
+    record against the Python runtime. Returns ``(ExportInfo, check facts or None)``.
+    """
+    from ..export import CRuntime, compile_shared, generate, replay
+
+    rec = record_of(dep, steps)
+    meta = {"notes": dep.notes, "thresholds": dep.thresholds,
+            "sampled_from_continuous": dep.sampled_from_continuous,
+            "record": {"steps": int(rec["y"].shape[0]), "switches": int(rec["switched"].sum()),
+                       "mode_codes": sorted({int(m) for m in rec["mode"]})}}
+    info = generate(dep.runtime, out, precision=precision, name=f"ftavc_{dep.name}"
+                    .replace("-", "_"), scenario=dep.name, seed=dep.seed, vectors=rec,
+                    meta=meta)
+    facts = None
+    if check:
+        with tempfile.TemporaryDirectory(prefix="ftavc-check-") as tmp:
+            c = CRuntime(compile_shared(out, Path(tmp) / "libftavc_loop.so"))
+            got = replay(c, rec["y"], rec["d"])
+            del c
+        facts = {"steps": int(rec["y"].shape[0]),
+                 "modes_equal": bool(np.array_equal(got["mode"], rec["mode"]))}
+        for k in ("u", "residual"):
+            scale = max(float(np.max(np.abs(rec[k]))), 1e-300)
+            facts[k] = float(np.max(np.abs(got[k] - rec[k]))) / scale
+    return info, facts

@@ -268,10 +268,11 @@ def alpha_sweep_fig(sweep: Mapping[str, Any], onset: float, target_hz: Sequence[
     noise = np.asarray(sweep["noise_pct"], float)
     fig, (ax, ax2) = figure(1, 2, figsize=(11.0, 4.0))
     ax.plot(a, np.where(np.isfinite(conv), conv, np.nan), "o-", color="C0",
-            label="convergence time (1 % band)")
+            label=f"convergence time ({100 * sweep['rel_tol']:g} % band)")
     ax.set_xscale("log")
     ax.set_xlabel("forgetting rate alpha (1/s)")
     ax.set_ylabel("convergence time after the fault (s)", color="C0")
+    ax.set_xticks(a, [f"{x:g}" for x in a])
     axn = ax.twinx()
     axn.plot(a, noise, "s--", color="C3", label="estimate noise (std, fault-free)")
     axn.set_ylabel("std of f_hat / f - 1, fault-free (%)", color="C3")

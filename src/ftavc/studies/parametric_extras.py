@@ -97,41 +97,61 @@ def modal_weight_effect(lib, Ws: float, Wm: float, R: float, f: np.ndarray,
     return metrics, curves
 
 
+def _entry_time(t: np.ndarray, inside: np.ndarray, start: float, dwell: float) -> float:
+    """First time after ``start`` from which ``inside`` holds for ``dwell`` seconds
+    (minus ``start``; ``inf`` if never)."""
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    n = max(1, int(round(dwell / dt)))
+    ok = inside & (t >= start)
+    run = np.convolve(ok.astype(int), np.ones(n, int), mode="full")[: ok.size]
+    k = np.flatnonzero(run >= n)
+    return float(t[k[0] - n + 1] - start) if k.size else math.inf
+
+
 def alpha_sweep(model, record, known: Sequence[str], dt: float, onset: float,
                 target_hz: np.ndarray, nominal_hz: np.ndarray, alphas: Sequence[float],
-                arm: float = 0.5, rel_tol: float = 0.01) -> dict[str, Any]:
+                rel_tol: float = 0.02, dwell: float = 0.25) -> dict[str, Any]:
     """Continuous RLS (eq. 6-8) on one record for each forgetting rate ``alpha``.
 
     ``record``: the study's base run (controller nominal, plant changed at ``onset``),
     with ``y``, ``d`` (known disturbance drive) and ``u``. Per ``alpha``:
 
-    * ``convergence_s``: the largest over modes of the time after ``onset`` from which
-      the frequency estimate stays within ``rel_tol`` of ``target_hz`` (the faulty
-      model's) to the end of the record (``inf`` if it never settles);
+    * ``convergence_s``: time after ``onset`` at which every mode's frequency estimate
+      has entered the ``rel_tol`` band (default 2 %, the RLS detector's threshold) of
+      ``target_hz`` (the faulty model's) and stayed there for ``dwell`` seconds
+      (``inf`` if never);
     * ``noise_pct``: the largest over modes of the standard deviation of
-      ``f_hat / f_nominal - 1`` over ``[arm + 3 / alpha, onset]`` (the fault-free part
-      after the start-up transient), in percent (NaN if that window is empty).
+      ``f_hat / f_nominal - 1`` over the fault-free window ``[onset / 2, onset]``, in
+      percent: the estimate noise the detector's threshold has to clear;
+    * ``tail_noise_pct`` / ``bias_pct``: standard deviation and ``|median|`` of
+      ``f_hat / f_target - 1`` over the last quarter of the record after ``onset``
+      (largest over modes, %).
     """
     from ..fdi.rls import ContinuousRLS
 
     inputs = {**{lab: record.d[:, i] for i, lab in enumerate(known)},
               **{f"u{i + 1}": record.u[:, i] for i in range(record.u.shape[1])}}
-    conv, noise, series = [], [], []
+    target = np.asarray(target_hz, float)
+    out: dict[str, list] = {"convergence_s": [], "noise_pct": [], "tail_noise_pct": [],
+                            "bias_pct": [], "frequencies_hz": []}
     for a in alphas:
         est = ContinuousRLS(model, alpha=float(a),
                             input_hold={lab: "zoh" for lab in known}).run(record.y, inputs, dt)
-        st = est.settling_time(target_hz, rel_tol=rel_tol, start=onset)
-        conv.append(float(np.max(st)) if np.all(np.isfinite(st)) else math.inf)
         fh = np.asarray(est.frequencies_hz)
-        win = (est.t >= arm + 3.0 / float(a)) & (est.t < onset)
-        if win.sum() >= 10:
-            rel = fh[win] / np.asarray(nominal_hz)[None, :] - 1.0
-            noise.append(float(100 * np.max(np.nanstd(rel, axis=0))))
-        else:
-            noise.append(math.nan)
-        series.append(fh)
-    return {"alphas": [float(a) for a in alphas], "convergence_s": conv, "noise_pct": noise,
-            "t": np.asarray(record.t), "frequencies_hz": series}
+        t = np.asarray(est.t)
+        with np.errstate(invalid="ignore"):
+            inside = np.all(np.abs(fh / target[None, :] - 1) <= rel_tol, axis=1)
+        out["convergence_s"].append(_entry_time(t, inside, onset, dwell))
+        pre = (t >= onset / 2) & (t < onset)
+        rel0 = fh[pre] / np.asarray(nominal_hz, float)[None, :] - 1.0
+        out["noise_pct"].append(float(100 * np.max(np.nanstd(rel0, axis=0))))
+        tail = t >= t[-1] - 0.25 * (t[-1] - onset)
+        rel = fh[tail] / target[None, :] - 1.0
+        out["tail_noise_pct"].append(float(100 * np.max(np.nanstd(rel, axis=0))))
+        out["bias_pct"].append(float(100 * np.max(np.abs(np.nanmedian(rel, axis=0)))))
+        out["frequencies_hz"].append(fh)
+    return {"alphas": [float(a) for a in alphas], "t": np.asarray(record.t),
+            "rel_tol": rel_tol, "dwell": dwell, **out}
 
 
 def mass_vs_stiffness(lib, mass: str, stiffness: str) -> dict[str, Any]:

@@ -1,10 +1,11 @@
 """Study kind ``parametric``: a mass added to the beam, RLS vs Beard-Jones (Chapter VI).
 
-Runs :func:`ftavc.studies.parametric_runner.run_parametric_scenario` (issue 8): the plant
-switches to the added-mass model (or, ``[parametric] fault = "stiffness"``, to a beam with
-a stiffer/softer section; the library then holds both) at ``[parametric] onset``; continuous RLS on the modal
-parameters (eq. 6-7, 6-8) drives the system-library automaton (Figure 6-3, 6-4) and a
-Beard-Jones filter on the dominant direction of Delta A (eq. 6-9..6-11) switches the
+Runs :func:`ftavc.studies.parametric_runner.run_parametric_scenario` (issue 8): the
+plant switches to the added-mass model (or, ``[parametric] fault = "stiffness"``, to a
+beam with a softer section; the library then holds both) at ``[parametric] onset``;
+continuous RLS on the modal parameters (eq. 6-7, 6-8) drives the system-library
+automaton (Figure 6-3, 6-4) and a Beard-Jones filter on the dominant direction of
+Delta A (eq. 6-9..6-11) switches the
 controller (Figure 6-5, 6-6). Each method's re-simulated run (switch scheduled at its
 detection) is written as a time series: ``mode`` 0 = nominal, 1 = added mass;
 ``residual`` is, for RLS, the largest relative frequency deviation ``max_n |f_n_hat /
@@ -150,14 +151,16 @@ def _library(beam, p: dict):
     cases = [par.ParametricCase("nominal", beam, "nominal beam"),
              par.added_mass_case(beam, p["mass_fraction"], p["position"])]
     if p["fault"] == "stiffness":
+        # the injected case is code 1 (the runner reads mode codes as fault bits: code 1
+        # = the one monitored fault); a switch to added_mass (code 2) is a wrong one
         span = p["stiffness_span"]
         if len(span) != 2 or not 0 <= span[0] < span[1] <= beam.beam.length:
             from ..exceptions import ScenarioError
 
             raise ScenarioError(f"[parametric] stiffness_span = {span}: must be [x1, x2] "
                                 f"with 0 <= x1 < x2 <= {beam.beam.length} m")
-        cases.append(par.stiffness_case(beam, p["stiffness_factor"], span[0], span[1],
-                                        name="stiffness"))
+        cases.insert(1, par.stiffness_case(beam, p["stiffness_factor"], span[0], span[1],
+                                           name="stiffness"))
     return par.SystemLibrary(cases)
 
 
@@ -191,9 +194,21 @@ def _extras(ctx: Context, s: dict, lib, out: dict, metrics: dict) -> list:
         metrics["alpha_sweep_alphas"] = sw["alphas"]
         metrics["alpha_sweep_convergence_s"] = sw["convergence_s"]
         metrics["alpha_sweep_noise_pct"] = sw["noise_pct"]
-        conv, noise = np.asarray(sw["convergence_s"]), np.asarray(sw["noise_pct"])
-        metrics["alpha_sweep_faster_with_alpha"] = bool(conv[-1] < conv[0])
-        metrics["alpha_sweep_noisier_with_alpha"] = bool(noise[-1] > noise[0])
+        metrics["alpha_sweep_tail_noise_pct"] = sw["tail_noise_pct"]
+        metrics["alpha_sweep_bias_pct"] = sw["bias_pct"]
+        conv, noise = np.asarray(sw["convergence_s"]), np.asarray(sw["noise_pct"], float)
+        ok = np.isfinite(conv)
+        metrics["alpha_sweep_converged"] = int(ok.sum())
+        metrics["alpha_sweep_noise_ratio"] = float(noise[-1] / max(noise[0], 1e-300))
+        # the trade-off of eq. 6-8: memory 1/alpha -- noise grows with alpha, while the
+        # convergence time falls from the smallest alpha to the fastest one
+        metrics["alpha_sweep_noise_monotone"] = bool(np.all(np.diff(noise) > 0))
+        best = int(np.argmin(np.where(ok, conv, np.inf)))
+        metrics["alpha_sweep_fastest_alpha"] = float(sw["alphas"][best])
+        # (a convergence time of 0: the estimate was already in the band at the onset)
+        metrics["alpha_sweep_speedup"] = (float(max(conv[0], s["run"]["dt"])
+                                                / max(conv[best], s["run"]["dt"]))
+                                          if ok[0] else math.inf)
         paths = alpha_sweep_figure(sw, p["onset"], lib[p["fault"]].natural_frequencies_hz,
                                    ctx.out / "rls_alpha_sweep")
         figures += [(q, "forgetting rate alpha of eq. 6-8: convergence time and estimate "
@@ -220,6 +235,8 @@ def _runs(out: dict, kw: dict, lib, fault: str) -> tuple[list[RunData], dict]:
             extra = {"rls_deviation": dev}
         else:
             env = rec.get("envelope")
+            if env is None:  # no detection: the record is the base run, its envelope
+                env = out.get("bj_envelope_base")
             r = (np.zeros((t.size, 1)) if env is None else np.abs(np.asarray(env, float))
                  .reshape(t.size, -1)[:, :1])
             thr = np.atleast_1d(np.asarray(out["bj_threshold"], float))[:1]

@@ -136,7 +136,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "(docs/sysid.md)"),
     },
     "controller": {
-        "type": Key("str", "sof", "controller family", choices=("sof", "h2", "none")),
+        "type": Key("str", "sof", "controller family", choices=("sof", "h2", "h2-decentralised", "none")),
         "design_modes": Key("int", 0, "modes of the design model (0 = the plant's)", min=0),
         "sensor_weight": Key("float", 1.0, "W_s of eq. 2-5 / W of eq. 3-6", min=0.0),
         "modal_weight": Key("float", 0.0, "W_m of eq. 2-5", min=0.0),
@@ -182,9 +182,17 @@ SCHEMA: dict[str, dict[str, Key]] = {
                             min=0.0, min_exclusive=True),
         "feedthrough_alpha": Key("float", 0.0, "first-order fault dynamics alpha of eq. 3-15 "
                                  "(0 = the module's default)"),
-        "higher_order": Key("bool", False, "Beard-Jones: detection space span{f, A f, ..} for "
-                            "faults with C f = 0 (strain sensing: the actuators drive "
-                            "velocities the sensors do not read directly)"),
+        "higher_order": Key("bool", True, "Beard-Jones: detection space span{f, A f, ..} for "
+                            "faults with C f = 0 (strain sensing, anti-aliasing filters: "
+                            "detection order > 1; false = refuse such faults)"),
+        "unknown_disturbance": Key("str", "ignore", "with disturbance_known = false: leave "
+                                   "the disturbance out of the filter (ignore), or confine it "
+                                   "to its own output direction as an unmonitored Beard-Jones "
+                                   "direction (decouple)", choices=("ignore", "decouple")),
+        "bank": Key("str", "dedicated", "method = 'beard_jones_bank': the dedicated bank "
+                    "(one filter per fault, blind to the others), or auto (one filter when the "
+                    "fault set is mutually detectable, else the bank; ftavc.fdi."
+                    "design_filter_bank)", choices=("dedicated", "auto")),
         "augment": Key("str", "auto", "append a fault state mu per actuator (eq. 3-16): "
                        "when the model has feed-through D (auto), always, or never (d_i "
                        "ignored)", choices=("auto", "always", "never")),

@@ -78,7 +78,8 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
              method: str = "truncate", solver: str = "auto",
              low_band: tuple[float, float] | None = (3.0, 70.0), refine: bool | None = None,
              arx_fit: ArxFit | None = None, progress: bool = False,
-             decimate: int | str = "auto", feedthrough: str = "auto") -> IdentificationResult:
+             decimate: int | str = "auto", feedthrough: str = "auto",
+             oe: bool = True) -> IdentificationResult:
     """Identify a discrete state-space model of ``order`` states from ``data``.
 
     Parameters
@@ -122,6 +123,11 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
         (``C`` refitted) and keep ``D`` only when it gains at least
         ``D_TOLERANCE_PTS`` points (the data support it); ``free``: keep it; ``zero``:
         ``D = 0``.
+    oe : bool
+        Output-error refinement of the poles in ``low_band`` (variable projection by
+        :func:`scipy.optimize.least_squares`, :func:`ftavc.sysid.oe.refine_low_poles`),
+        and added modes that do not lower the held-out low-band error dropped (their
+        states go back to the main model). Needs ``low_band``.
 
     A dataset without ``band_hz`` (a plain recording) gets the band of its inputs'
     spectrum (:func:`ftavc.sysid.rates.estimate_band`, recorded in ``info``).
@@ -134,7 +140,7 @@ def identify(data: Dataset, order: int = 36, arx_orders: Sequence[int] = (12, 16
         raise ModelError("arx_fit cannot be reused with decimation (pass decimate=1)")
     kw = dict(order=order, arx_orders=arx_orders, select=select, val_fraction=val_fraction,
               weighted=weighted, method=method, solver=solver, low_band=low_band,
-              refine=refine, arx_fit=arx_fit, progress=progress)
+              refine=refine, arx_fit=arx_fit, progress=progress, oe=oe)
     if q == 1:
         res = _identify_at_rate(data, **kw)
         est, starts = _estimation(data, val_fraction)
@@ -178,7 +184,8 @@ def _estimation(data: Dataset, val_fraction: float) -> tuple[Dataset, list[int]]
 
 
 def _identify_at_rate(data: Dataset, order, arx_orders, select, val_fraction, weighted, method,
-                      solver, low_band, refine, arx_fit, progress) -> IdentificationResult:
+                      solver, low_band, refine, arx_fit, progress, oe
+                      ) -> IdentificationResult:
     """The chain at the data's own rate: ARX -> candidates -> best -> low modes / refit."""
     t0 = time.perf_counter()
     orders = sorted({int(o) for o in arx_orders})
@@ -194,7 +201,13 @@ def _identify_at_rate(data: Dataset, order, arx_orders, select, val_fraction, we
     best = _best_candidate(table, fit, data, starts, order, weight, method, low_modes, select,
                            est, progress)
     row, red, rinfo, v = best
-    do_refine = bool(rinfo.get("modes", {}).get("added")) if refine is None else bool(refine)
+    oinfo: dict[str, Any] = {}
+    if oe and low_band is not None:
+        red, rinfo, v, oinfo = _oe_step(red, rinfo, row, data, starts, order, weight, method,
+                                        low_modes, est, tuple(low_band))
+    moved = bool(oinfo.get("modes"))
+    do_refine = (bool(rinfo.get("modes", {}).get("added")) or moved) if refine is None \
+        else bool(refine)
     if do_refine:
         from .modal import refine_io
         red, _ = refine_io(red, est)
@@ -208,6 +221,7 @@ def _identify_at_rate(data: Dataset, order, arx_orders, select, val_fraction, we
         "time_arx_s": t_fit,
         "low_band_modes": [{k: x for k, x in m.items() if k != "pole"} for m in low_modes],
         "added_modes": rinfo.get("modes", {}).get("added", []),
+        "oe": oinfo,
     }
     return IdentificationResult(red, row["model"], table, v, info, fit)
 
@@ -294,6 +308,34 @@ def _best_candidate(table, fit, data, starts, order, weight, method, low_modes, 
         if with_modes is not None:
             return (row, *with_modes)
     return best[1:]
+
+
+def _oe_step(red, rinfo, row, data, starts, order, weight, method, low_modes, est, band):
+    """Output-error refinement of the low-band poles; spurious added modes dropped.
+
+    :func:`ftavc.sysid.oe.refine_low_poles` moves the poles; an *added* mode that it
+    reports as spurious (no gain on the held-out low band) is removed from ``low_modes``
+    and the candidate rebuilt (the main model gets its states back), then refined again.
+    Returns the model, the reduction info, its validation and the refinement record.
+    """
+    from .oe import refine_low_poles
+
+    out, oinfo = refine_low_poles(red, data, starts, band)
+    added = [m for m in low_modes if round(m["f_hz"], 3) in row.get("added_modes_hz", [])]
+    bad = [m for m in added if any(abs(f / m["f_hz"] - 1) < 0.02
+                                   for f in oinfo.get("spurious_hz", []))]
+    if bad:
+        keep = [m for m in low_modes if m not in bad]
+        got = _candidate(row, data, starts, order, weight, method, keep, est)
+        if got is not None:
+            red, rinfo, _ = got
+            out, again = refine_low_poles(red, data, starts, band, prune=False)
+            oinfo = {**again, "first_pass": oinfo,
+                     "dropped_hz": [round(m["f_hz"], 3) for m in bad]}
+    mp = float(np.abs(np.linalg.eigvals(np.asarray(out.A))).max())
+    if mp >= 1:  # cannot happen with the bounds (zeta > 0); kept as a guard
+        return red, rinfo, validate_model(red, data, starts), {**oinfo, "rejected": mp}
+    return out, {**rinfo, "max_pole": mp}, validate_model(out, data, starts), oinfo
 
 
 def _candidate(row, data, starts, order, weight, method, low_modes, est):

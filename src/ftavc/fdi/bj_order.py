@@ -1,0 +1,255 @@
+"""Detection order > 1 for Beard-Jones filters (Ch. III, eq. 3-7 with ``C A^(k-1) f != 0``).
+
+With strain (charge) sensing, dynamic sensors (anti-aliasing filters) or dynamic
+controllers in the model, a fault direction ``f`` is not seen by the outputs directly:
+``C f = 0`` and the *detection order* ``nu`` is the smallest ``k`` with ``C A^(k-1) f != 0``.
+The detection space of the fault is then the Krylov space
+
+    W = span{f, A f, .., A^(nu-1) f}      (nu eigenvalues of A - L'C live on it)
+
+and the gain can only choose the image of the last vector (the others are forced:
+``(A - L'C) A^j f = A^(j+1) f`` because ``C A^j f = 0`` for ``j < nu - 1``). The restricted
+map is a companion matrix whose eigenvectors are ``v_i = prod_{j != i} (A - lambda_j I) f``.
+
+What makes such designs inaccurate is *not* the invariance ``(A - L'C) W = W M`` (it holds
+to round-off for any choice) but the conditioning of that eigenvector basis: when the
+``nu`` eigenvalues are all chosen slow (tens of rad/s) while the chain ``f, A f, ..`` moves
+at the scale of the dynamics it passes through (the 600 Hz anti-aliasing filters, the
+beam's upper modes), the ``v_i`` are nearly parallel, the condition number of the basis
+grows like ``(|A| / |Delta|)^(nu - 1)`` (3e11 for the 4-pole anti-aliased 20-mode beam) and
+the computed eigenvalues of ``A - L'C`` near the fixed zeros move by ~1e-2.
+
+This module holds
+
+* :func:`chain_condition` - the condition number of that eigenvector basis (computed from
+  ``A`` and ``f`` alone, an independent reference to the design's own companion block);
+* :func:`default_eigenvalues` - the default ``Delta`` for faults of order ``nu > 1``: the
+  slow eigenvalue of the fault (the one the residual shows, as for order one) plus
+  ``nu - 1`` eigenvalues on the chain's own time scale, chosen on a grid to minimise
+  :func:`chain_condition`; the previous default is kept when it is already well
+  conditioned (``<= KEEP_CONDITION``);
+* :func:`order_record` - the verification of a finished design: the defining property
+  ``(A - L'C) W = W M`` with ``W`` the *full* detection space (every Krylov vector),
+  relative to ``|A - L'C| |W|``, the same in eigenvector form ``(A - L'C) V = V Lambda``,
+  and the accuracy of the computed eigenvalues of ``A - L'C`` against ``Delta``;
+* :func:`check_accuracy` - refuses (``DesignError``) a design whose detection eigenvalues
+  carry fewer than ~6 digits (basis condition above ``MAX_CONDITION``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import DesignError
+
+KEEP_CONDITION = 200.0
+"""The previous default ``Delta`` is kept for a chain whose basis condition is below this."""
+
+MAX_CONDITION = 1e10
+"""Detection eigenvector bases worse than this are refused (eigenvalues to < ~6 digits)."""
+
+_RHO_GRID = np.logspace(-1.0, 2.0, 31)  # fast scale / chain scale
+_SPREAD_GRID = (1.25, 1.5, 2.0, 3.0)
+
+
+def chain_vectors(As: np.ndarray, f: np.ndarray, lambdas: np.ndarray) -> np.ndarray:
+    """Eigenvectors ``v_i = prod_{j != i} (A - lambda_j I) f`` (unit columns) of the
+    detection space of one fault whose ``len(lambdas)`` eigenvalues are ``lambdas``."""
+    n = As.shape[0]
+    lam = np.asarray(lambdas, complex)
+    V = np.zeros((n, lam.size), complex)
+    for i in range(lam.size):
+        v = np.asarray(f, complex)
+        for j in range(lam.size):
+            if j != i:
+                v = As @ v - lam[j] * v
+                v = v / max(np.linalg.norm(v), 1e-300)
+        V[:, i] = v / max(np.linalg.norm(v), 1e-300)
+    return V
+
+
+def chain_condition(As: np.ndarray, f: np.ndarray, lambdas: np.ndarray) -> float:
+    """2-norm condition number of the eigenvector basis of one fault's detection space.
+
+    ``As`` should be the balanced state matrix (the design's coordinates); 1 for order one.
+    """
+    if np.size(lambdas) <= 1:
+        return 1.0
+    sv = np.linalg.svd(chain_vectors(As, f, lambdas), compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+
+def _chain_scale(As: np.ndarray, f: np.ndarray, order: int) -> float:
+    """Geometric mean growth ``(|A^(nu-1) f| / |f|)^(1/(nu-1))`` of the Krylov chain (rad/s)."""
+    v = np.asarray(f, float) / max(np.linalg.norm(f), 1e-300)
+    logs = 0.0
+    for _ in range(order - 1):
+        w = As @ v
+        nw = max(np.linalg.norm(w), 1e-300)
+        logs += np.log(nw)
+        v = w / nw
+    return float(np.exp(logs / max(order - 1, 1)))
+
+
+def default_eigenvalues(As: np.ndarray, Fs: np.ndarray, orders: list[int], discrete: bool,
+                        dt: float | None, detection_hz: float,
+                        spread: float = 0.25) -> tuple[np.ndarray, dict]:
+    """Default ``Delta`` (one per unit of detection order) and a record of the choice.
+
+    Fault ``i`` gets the slow eigenvalue of the order-one default,
+    ``-2 pi detection_hz (1 + spread i)`` rad/s (``exp`` of it times ``dt`` in discrete
+    time), followed, when its order ``nu_i > 1``, by ``nu_i - 1`` eigenvalues
+    ``-rho g^m`` (``m = 0 .. nu_i - 2``) with ``rho`` on a grid around the chain's own
+    scale and ``g`` in ``{1.25, 1.5, 2, 3}``, the pair with the smallest
+    :func:`chain_condition`; the previous default (consecutive slow eigenvalues) is kept
+    when its condition is at most :data:`KEEP_CONDITION`.
+
+    Parameters
+    ----------
+    As, Fs : ndarray
+        Balanced design matrices (state matrix, fault directions as columns).
+    orders : list of int
+        Detection orders.
+    discrete, dt, detection_hz, spread
+        As :func:`ftavc.fdi.design_beard_jones`.
+    """
+    total = int(sum(orders))
+    w_old = -2 * np.pi * detection_hz * (1.0 + spread * np.arange(total))
+    to_domain = (lambda s: np.exp(np.asarray(s) * dt)) if discrete else (lambda s: np.asarray(s))
+    out: list[float] = []
+    rec: dict[str, Any] = {"rule": [], "chain_condition": [], "previous_default_condition": []}
+    pos = 0
+    for i, o in enumerate(orders):
+        old = to_domain(w_old[pos: pos + o])
+        kold = chain_condition(As, Fs[:, i], old)
+        rec["previous_default_condition"].append(kold)
+        if o == 1 or kold <= KEEP_CONDITION:
+            out += list(old)
+            rec["rule"].append("previous default")
+            rec["chain_condition"].append(kold)
+            pos += o
+            continue
+        slow = -2 * np.pi * detection_hz * (1.0 + spread * i)
+        scale = _chain_scale(As, Fs[:, i], o)
+        if discrete:  # the chain of Phi has no rate: take a quarter of the Nyquist band
+            scale = 0.25 * np.pi / float(dt)
+        best = (np.inf, None)
+        for g in _SPREAD_GRID:
+            for r in _RHO_GRID:
+                rho = max(r * scale, 2.0 * abs(slow))
+                cand = np.concatenate([[slow], -rho * g ** np.arange(o - 1) * (1 + 0.01 * i)])
+                cand_d = to_domain(cand)
+                if discrete and np.any(np.abs(cand_d) < 1e-12):
+                    continue
+                kap = chain_condition(As, Fs[:, i], cand_d)
+                if kap < best[0]:
+                    best = (kap, cand_d)
+        out += list(best[1])
+        rec["rule"].append("chain time scale")
+        rec["chain_condition"].append(float(best[0]))
+        pos += o
+    return np.asarray(out, float), rec
+
+
+def order_record(G: np.ndarray, W: np.ndarray, M: np.ndarray, As: np.ndarray, Fs: np.ndarray,
+                 delta: np.ndarray, orders: list[int]) -> dict[str, Any]:
+    """Verification of a finished design with detection order(s) > 1.
+
+    Parameters
+    ----------
+    G : ndarray
+        ``A - L'C`` in the balanced coordinates of the design.
+    W, M : ndarray
+        The full detection space (every Krylov vector of every fault, as columns) and its
+        block matrix (companion blocks): the defining property is ``G W = W M``.
+    As, Fs, delta, orders
+        Balanced state matrix and fault directions, ``Delta`` and the detection orders.
+
+    Returns
+    -------
+    dict
+        ``invariance_full`` (``|G W - W M| / ((|A| + |M|) |W|)``), ``invariance_eigen`` (the same in
+        eigenvector form ``G V = V Lambda``, ``V`` from :func:`chain_vectors`),
+        ``chain_condition`` per fault, ``eigenvalue_error`` (largest relative distance of a
+        ``Delta`` entry to the computed spectrum of ``G``), ``detection_orders``.
+    """
+    # dimensionless: relative to the size of the two sides' terms (|A| |W| and |W| |M|);
+    # |G| itself is not used (the invariant-zero gain can be large)
+    nG = max(np.linalg.norm(As, 2) + np.linalg.norm(M, 2), 1e-300)
+    inv_full = float(np.linalg.norm(G @ W - W @ M) / (nG * max(np.linalg.norm(W), 1e-300)))
+    eig = np.linalg.eigvals(G)
+    pos = 0
+    kap, inv_eig = [], 0.0
+    for i, o in enumerate(orders):
+        lam = np.asarray(delta[pos: pos + o], complex)
+        V = chain_vectors(As, Fs[:, i], lam)
+        kap.append(chain_condition(As, Fs[:, i], lam))
+        r = np.linalg.norm(G @ V - V * lam[None, :]) / (nG * np.linalg.norm(V))
+        inv_eig = max(inv_eig, float(r))
+        pos += o
+    used = np.zeros(eig.size, bool)
+    err = 0.0
+    for lam in np.asarray(delta, complex):
+        d = np.abs(eig - lam)
+        d[used] = np.inf
+        j = int(np.argmin(d))
+        used[j] = True
+        err = max(err, float(d[j] / max(abs(lam), 1e-300)))
+    return {"detection_orders": list(orders), "invariance_full": inv_full,
+            "invariance_eigen": inv_eig, "chain_condition": kap, "eigenvalue_error": err}
+
+
+def check_accuracy(rec: dict[str, Any], names: list[str]) -> None:
+    """Raise :class:`DesignError` when a detection eigenvector basis is so ill conditioned
+    that the assigned eigenvalues are not what the filter has (condition > MAX_CONDITION)."""
+    bad = [(n, k) for n, k in zip(names, rec["chain_condition"]) if not k <= MAX_CONDITION]
+    if bad:
+        det = ", ".join(f"{n!r}: {k:.2e}" for n, k in bad)
+        raise DesignError(
+            f"detection order > 1: the eigenvector basis of the detection space "
+            f"span{{f, A f, ..}} is ill conditioned ({det} > {MAX_CONDITION:.0e}); the "
+            f"eigenvalues of A - L'C would differ from Delta by up to "
+            f"{rec['eigenvalue_error']:.1e} relative. Give eigenvalues on the chain's own "
+            "time scale (leave eigenvalues=None for the default that minimises this "
+            "condition number)"
+        )
+
+
+def finish(job: Any, bj: Any, choice: dict | None) -> None:
+    """Hook at the end of :func:`ftavc.fdi.design_beard_jones` for detection order > 1:
+    :func:`order_record` of the design into ``bj.info["detection_order"]`` (with the
+    default-eigenvalue choice, if any), then :func:`check_accuracy`."""
+    As, Cs = job.work["As"], job.work["Cs"]
+    Gs = As - job.Lp_s @ Cs
+    rec = order_record(Gs, job.Wt, job.M, As, job.work["Fs"], job.delta,
+                       list(job.rep.detection_orders))
+    if choice is not None:
+        rec["default_choice"] = choice
+    bj.info["detection_order"] = rec
+    check_accuracy(rec, list(job.rep.fault_names))
+
+
+def balanced_monitor(mon: Any) -> Any:
+    """The same monitor (identical input/output map) in power-of-two balanced state
+    coordinates ``x_s = diag(t)^-1 x`` (:func:`ftavc.lti.balance`, exact in floating point).
+
+    With detection order > 1 the filter matrix ``A - L'C`` in the plant's raw coordinates
+    is far from normal and badly scaled (``|A - L'C| ~ 5e17`` for the 4-pole anti-aliased
+    20-mode beam, ``1.5e5`` balanced); an exact-ZOH discretisation by ``expm`` of the raw
+    closed loop then loses the decoupling (a unit u1 fault leaked 5e-3 into the u2 output
+    after 0.3 s, against 3e-10 balanced). Simulate the balanced form.
+    """
+    import control
+
+    from ..lti import balance
+
+    A = np.asarray(mon.A, float)
+    if A.size == 0:
+        return mon
+    t = balance(A)
+    return control.ss(A * t[None, :] / t[:, None], np.asarray(mon.B, float) / t[:, None],
+                      np.asarray(mon.C, float) * t[None, :], np.asarray(mon.D, float),
+                      mon.dt, inputs=list(mon.input_labels), outputs=list(mon.output_labels),
+                      states=[f"{s}_bal" for s in mon.state_labels], name=mon.name)

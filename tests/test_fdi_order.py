@@ -1,0 +1,169 @@
+"""Beard-Jones detection order > 1 (ftavc.fdi.bj_order): strain sensing (order 2) and the
+4-pole anti-aliased beam (order 5).
+
+Every assertion is against a reference computed here from the plant alone: the Krylov
+detection space ``W = [f, A f, .., A^(nu-1) f]`` built from the design model's ``A`` and
+``b_i`` (not from the design's own record), the eigenvalues of ``A - L'C`` restricted to it,
+and the eigenvalues of the full filter matrix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftavc.exceptions import DesignError, DetectabilityError
+from ftavc.fdi import analyze_detectability, design_beard_jones
+from ftavc.fdi import bj_order
+from ftavc.models import add_antialiasing, input_indices, preset
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {
+        "strain3": preset("m1", n_modes=3, sensing="strain").statespace(),
+        "strain20": preset("m1", n_modes=20, sensing="strain").statespace(),
+        "aa20": add_antialiasing(preset("m1", n_modes=20).statespace(), 600.0, 4),
+    }
+
+
+def _krylov(A: np.ndarray, f: np.ndarray, order: int) -> np.ndarray:
+    """Orthonormal basis of span{f, A f, .., A^(order-1) f} (Gram-Schmidt twice)."""
+    Q = np.zeros((A.shape[0], 0))
+    v = f / np.linalg.norm(f)
+    for _ in range(order):
+        w = v.copy()
+        for _ in range(2):
+            w = w - Q @ (Q.T @ w)
+        Q = np.column_stack([Q, w / np.linalg.norm(w)])
+        v = A @ v
+        v = v / np.linalg.norm(v)
+    return Q
+
+
+def _reference_check(sys, bj, orders):
+    """The defining property on the full detection space, from the plant alone: span W is
+    invariant under G = A - L'C, and G restricted to it has the eigenvalues Delta."""
+    A = np.asarray(sys.A, float)
+    B = np.asarray(sys.B, float)
+    G = np.asarray(bj.filter.A, float)
+    # balance once (exact powers of two) so that the Krylov vectors are computable
+    from ftavc.lti import balance as lti_balance
+
+    t = lti_balance(A)
+    As = A * t[None, :] / t[:, None]
+    Gs = G * t[None, :] / t[:, None]
+    iu = input_indices(sys, "u")
+    pos = 0
+    for i, o in enumerate(orders):
+        f = B[:, iu[i]] / t
+        W = _krylov(As, f, o)
+        GW = Gs @ W
+        leak = np.linalg.norm(GW - W @ (W.T @ GW)) / (np.linalg.norm(As, 2) * np.linalg.norm(W))
+        assert leak < 1e-10, (i, leak)
+        lam = np.sort(np.linalg.eigvals(W.T @ GW).real)
+        want = np.sort(np.asarray(bj.detection_eigenvalues[pos: pos + o], float))
+        np.testing.assert_allclose(lam, want, rtol=1e-8)
+        pos += o
+
+
+def test_strain_sensing_order_two(models):
+    sys = models["strain20"]
+    rep = analyze_detectability(sys, [0, 1])
+    assert rep.detection_orders == [2, 2]
+    with pytest.raises(DetectabilityError, match="detection order 2"):
+        design_beard_jones(sys, [0, 1])
+    bj = design_beard_jones(sys, [0, 1], higher_order=True)
+    rec = bj.info["detection_order"]
+    assert rec["detection_orders"] == [2, 2]
+    assert rec["invariance_full"] < 1e-10 and rec["invariance_eigen"] < 1e-10
+    assert rec["eigenvalue_error"] < 1e-9
+    _reference_check(sys, bj, [2, 2])
+    # every eigenvalue of the filter is where the design says (bookkeeping), all stable
+    assert bj.info["eigenvalue_bookkeeping"] == "40/40"
+    assert np.max(np.linalg.eigvals(np.asarray(bj.filter.A)).real) < 0
+
+
+def test_antialiased_order_five_is_accurate(models):
+    """The case the experimental path got wrong: 52 states, order 5; with the previous
+    default Delta the basis condition is ~3e11 and eigenvalues moved by ~1e-2."""
+    sys = models["aa20"]
+    bj = design_beard_jones(sys, [0, 1], higher_order=True)
+    rec = bj.info["detection_order"]
+    assert rec["detection_orders"] == [5, 5]
+    assert rec["default_choice"]["rule"] == ["chain time scale"] * 2
+    assert min(rec["default_choice"]["previous_default_condition"]) > 1e9
+    assert max(rec["chain_condition"]) < 1e3
+    assert rec["invariance_full"] < 1e-10
+    assert rec["eigenvalue_error"] < 1e-8
+    _reference_check(sys, bj, [5, 5])
+    # the two fixed eigenvalues at s = 0 (strain-rate) are marginal, nothing unstable
+    assert bj.fixed_classification == ["marginal", "marginal"]
+    ev = np.linalg.eigvals(np.asarray(bj.filter.A))
+    assert np.sum(ev.real > -1e-6) == 2
+    assert bj.info["eigenvalue_bookkeeping"] == "52/52"
+
+
+def test_ill_conditioned_delta_is_refused(models):
+    """Delta all slow on the order-5 chain: the eigenvector basis is ~1e11 conditioned, the
+    assigned eigenvalues are not the filter's: refused with the number (not returned)."""
+    sys = models["aa20"]
+    slow = -2 * np.pi * 10 * (1 + 0.25 * np.arange(10))
+    with pytest.raises(DesignError, match="ill conditioned"):
+        design_beard_jones(sys, [0, 1], slow, higher_order=True)
+
+
+def test_well_conditioned_previous_default_is_kept(models):
+    """3-mode strain sensing: the previous default (basis condition ~1e2) is kept, so the
+    shipped m1 study designs are unchanged."""
+    bj = design_beard_jones(models["strain3"], [0, 1], higher_order=True)
+    np.testing.assert_allclose(bj.detection_eigenvalues,
+                               -2 * np.pi * 10 * (1 + 0.25 * np.arange(4)))
+    assert bj.info["detection_order"]["default_choice"]["rule"] == ["previous default"] * 2
+    _reference_check(models["strain3"], bj, [2, 2])
+
+
+def test_chain_condition_reference():
+    """chain_condition against a hand computation: a 2-state chain f = e1, A e1 = e2."""
+    A = np.array([[0.0, 0.0], [1.0, 0.0]])
+    f = np.array([1.0, 0.0])
+    lam = np.array([-1.0, -3.0])
+    # v_1 = (A - l2 I) f = [3, 1] / |.|, v_2 = (A - l1 I) f = [1, 1] / |.|
+    V = np.column_stack([np.array([3.0, 1.0]) / np.sqrt(10), np.array([1.0, 1.0]) / np.sqrt(2)])
+    sv = np.linalg.svd(V, compute_uv=False)
+    assert abs(bj_order.chain_condition(A, f, lam) - sv[0] / sv[-1]) < 1e-12
+    assert bj_order.chain_condition(A, f, lam[:1]) == 1.0
+
+
+def test_sabotage_record_detects_wrong_gain(models):
+    """The verification can fail: a gain perturbed off the detection space shows up in the
+    full-space invariance and in the eigenvalue error."""
+    sys = models["strain20"]
+    bj = design_beard_jones(sys, [0, 1], higher_order=True)
+    A = np.asarray(sys.A, float)
+    G = np.asarray(bj.filter.A, float)
+    rng = np.random.default_rng(0)
+    Gbad = G + 1e-6 * np.linalg.norm(G) * rng.standard_normal(G.shape) / G.shape[0]
+    from ftavc.lti import balance as lti_balance
+
+    t = lti_balance(A)
+    As = A * t[None, :] / t[:, None]
+    iu = input_indices(sys, "u")
+    F = np.asarray(sys.B, float)[:, iu[:2]] / t[:, None]
+    W, M = [], np.zeros((4, 4))
+    pos = 0
+    for i in range(2):
+        w0 = F[:, i]
+        W += [w0, As @ w0]
+        lam = bj.detection_eigenvalues[pos: pos + 2]
+        # companion block in the basis [f, A f]: G A f = -a0 f - a1 A f
+        a1, a0 = -(lam[0] + lam[1]), lam[0] * lam[1]
+        M[pos: pos + 2, pos: pos + 2] = [[0.0, -a0], [1.0, -a1]]
+        pos += 2
+    W = np.column_stack(W)
+    good = bj_order.order_record(G * t[None, :] / t[:, None], W, M, As, F,
+                                 bj.detection_eigenvalues, [2, 2])
+    bad = bj_order.order_record(Gbad * t[None, :] / t[:, None], W, M, As, F,
+                                bj.detection_eigenvalues, [2, 2])
+    assert good["invariance_full"] < 1e-10 and good["eigenvalue_error"] < 1e-9
+    assert bad["invariance_full"] > 1e-8 or bad["eigenvalue_error"] > 1e-6
