@@ -105,6 +105,7 @@ def main() -> None:
     us_campaign = sim_cpu / steps * 1e6
     eval_share = tm["eval_cpu_s"] / (tm["sim_cpu_s"] + tm["eval_cpu_s"] + tm["setup_cpu_s"])
     out_share = tm["outputs_s"] / wall
+    agg_share = tm["roc_metrics_s"] / wall
     t_sweep, t_loop = roc_alternatives(runs, res.campaign["thresholds"], spec.scales,
                                        spec.settings["supervisor"]["debounce"])
     print(f"campaign: {a.runs} faulty + {a.calibration_runs} calibration runs x "
@@ -120,8 +121,12 @@ def main() -> None:
     print(f"  ratio                {us_campaign / us_engine:8.2f}     (target <= 1.3)")
     print(f"  per-run evaluation   {100 * eval_share:8.1f} %   of worker time "
           "(decision metrics + sweep over all ROC scales)")
-    print(f"  outputs + ROC        {100 * out_share:8.1f} %   of wall time")
-    print(f"  ROC + metrics        {100 * (eval_share + out_share):8.1f} %   (target <= 10 %)")
+    print(f"  ROC table + metrics  {100 * agg_share:8.1f} %   of wall time (campaign.json, "
+          "roc.csv, confusion; in the main process)")
+    print(f"  ROC + metrics        {100 * (eval_share + agg_share):8.1f} %   (target <= 10 %: "
+          "per-run share of the workers + aggregation share of the wall)")
+    print(f"  all outputs          {100 * out_share:8.1f} %   of wall time (aggregation, "
+          "files, figures, report.html)")
     print(f"  ROC of 20 runs x {len(spec.scales)} scales: sweep {t_sweep * 1e3:.1f} ms, "
           f"re-evaluation per scale {t_loop * 1e3:.1f} ms (x{t_loop / t_sweep:.1f})")
     print(f"  CPU/wall in faulty runs: {tm['sim_cpu_s'] + tm['eval_cpu_s']:.1f} s CPU / "

@@ -7,10 +7,12 @@ Run: ``python benchmarks/sysid_speed.py [--samples 1000000] [--arx-order 12]``;
 inputs (``d, u1..u6``) excited at once by independent band-limited noise, six outputs,
 5 kHz, 1e5 and 1e6 samples. Timed: the whole default ``identify(ds, order=36)``
 (figures excluded: decimation to 2.5 kHz, ARX 12/16/20, reduction, MIMO-H1 low-band
-mode search, modes added, refit, mapping back to 5 kHz, feed-through decision), wall
+mode search, modes added, output-error refinement of the low-band poles, refit, mapping
+back to 5 kHz, feed-through decision), wall
 and process CPU time (the CPU time is what an unloaded machine would take, the machine
 being shared), against the obvious alternative measured in the same run: the same
-chain at the recording's rate (``decimate=1``), with its fit.
+chain at the recording's rate (``decimate=1``), with its fit, and the chain without the
+output-error pole refinement (``oe=False``), with its fit and worst resonance error.
 
 Data: the virtual laboratory with the six actuators excited in turn (``u1..u6``,
 1e6 samples in all at 2.5 kHz, 1 % sensor noise). Timed:
@@ -79,7 +81,19 @@ def simultaneous_5k(samples: int) -> float:
     print(f"  alternative, no decimation (ARX at 5 kHz): {wall1:.2f} s wall, {cpu1:.2f} s CPU "
           f"(x{cpu1 / cpu:.2f} of the default), median fit "
           f"{np.median(alt.validation['fit']):.1f} %, ||D|| {alt.info['D_norm']:.3g}")
+    fixed, wall2, cpu2 = _timed(lambda: identify(ds, order=36, oe=False))
+    print(f"  alternative, fixed low-band poles (oe=False): {wall2:.2f} s wall, {cpu2:.2f} s "
+          f"CPU (x{cpu2 / cpu:.2f} of the default), median fit "
+          f"{np.median(fixed.validation['fit']):.1f} %; worst peak error below the band edge "
+          f"{_worst_peak(fixed):.2f} % against {_worst_peak(res):.2f} % with the OE step "
+          f"({res.info.get('oe', {}).get('time_s', 0.0):.2f} s wall of the default)")
     return wall
+
+
+def _worst_peak(res) -> float:
+    errs = [abs(r["error_pct"]) if r.get("error_pct") is not None else np.inf
+            for r in res.info.get("resonances", [])]
+    return float(max(errs)) if errs else float("nan")
 
 
 def main() -> None:

@@ -204,3 +204,36 @@ def test_sabotage_broken_filter_fails_the_detection_claim(tmp_path, monkeypatch)
     assert res.verdict == "FAIL"
     assert not next(c for c in res.checks if c["metric"] == "faults.u1.detection_rate_ci.1"
                     )["passed"]
+
+
+def _random_run(rng, n=4000):
+    """A run with random mode switches (true, false, late, wrong) and on/off faults."""
+    t = np.arange(n) * 2e-4
+    fa = np.zeros((n, 2), bool)
+    for j in range(2):
+        on = int(rng.integers(0, n - 10))
+        off = int(rng.integers(on + 1, n + 200))  # may last to the end
+        fa[on:min(off, n), j] = True
+    mode = np.zeros(n, np.int64)
+    for _ in range(int(rng.integers(0, 6))):
+        k = int(rng.integers(0, n))
+        mode[k:] = int(rng.integers(0, 4))
+    return t, mode, fa
+
+
+def test_compressed_decision_evaluation_equals_the_full_one():
+    """``evaluate_faulty_run`` evaluates the decision level on the change points only;
+    the events and metrics must equal those of the full record (independent path:
+    :func:`evaluate_run` on every sample)."""
+    from ftavc.evaluation.campaign import change_points
+    from ftavc.evaluation.events import evaluate_run
+
+    rng = np.random.default_rng(3)
+    args = ([0, 1], ["u1", "u2"], [0, 1, 2, 3], ["none", "u1", "u2", "u1+u2"])
+    for _ in range(200):
+        t, mode, fa = _random_run(rng)
+        k = change_points(mode, fa)
+        assert k.size < t.size
+        full = evaluate_run(t, mode, fa, *args, settle=0.05)
+        comp = evaluate_run(t[k], mode[k], fa[k], *args, settle=0.05)
+        assert comp == full

@@ -177,3 +177,32 @@ def test_sabotage_projection_on_the_wrong_direction_is_caught(beam20):
     lay = _Layout(beam20, "fault")
     flist = [x for x in _parse_faults(beam20, [0, 1], lay, None) if x.monitored]
     assert _cross_gain(beam20, bad, lay, flist, f)[0, 1] > 1e-3
+
+
+def _orthogonal(sys, seed: int):
+    """Random orthogonal similarity of the exactly balanced model (as test_perturbation)."""
+    from ftavc.lti import balance, scale_state
+
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    t = balance(A, B, C)
+    As, Bs, Cs = scale_state(t, A, B, C)
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal(A.shape))
+    return control.ss(Q.T @ As @ Q, Q.T @ Bs, Cs @ Q, D, inputs=list(sys.input_labels),
+                      outputs=list(sys.output_labels))
+
+
+def test_bank_on_another_machine(beam20):
+    """Orthogonal similarity of the balanced plant ('another machine's rounding'): same
+    scheme, incidence and single-filter condition; the fault -> output map (coordinate
+    free) agrees to 1e-7 and the decoupling holds on the transformed plant."""
+    ref = design_filter_bank(beam20, [0, 1], disturbance="fault")
+    other = _orthogonal(beam20, 3)
+    bank = design_filter_bank(other, [0, 1], disturbance="fault")
+    assert bank.scheme == ref.scheme and bank.single_filter["condition"] == \
+        ref.single_filter["condition"]
+    np.testing.assert_array_equal(bank.incidence, ref.incidence)
+    f = np.array([3.0, 17.0, 60.0, 240.0])
+    Hr = _fault_to_outputs(beam20, ref.monitor, [0, 1], f)
+    Hb = _fault_to_outputs(other, bank.monitor, [0, 1], f)
+    assert np.linalg.norm(Hb - Hr) <= 1e-7 * np.linalg.norm(Hr)
+    assert bank.info["max_decoupled_gain"] < 1e-8

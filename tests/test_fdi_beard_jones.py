@@ -429,3 +429,85 @@ def test_square_case_all_remaining_eigenvalues_fixed(plants):
     assert "unstable" not in bj.fixed_classification
     assert bj.info["invariance_residual"] < 1e-9
     np.testing.assert_allclose(bj.completion_gain, 0.0)
+
+
+# ---------------------------------------------------------------- scaling (issue 18 item 4)
+def _stable_pair(n: int, m: int, discrete: bool, seed: int):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n)) / np.sqrt(n)
+    ev = np.linalg.eigvals(A)
+    A = A / (1.2 * np.max(np.abs(ev))) if discrete else A - (np.max(ev.real) + 0.5) * np.eye(n)
+    return A, rng.standard_normal((n, m))
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("r", [1e3, 1e-2])
+def test_riccati_newton_matches_scipy(discrete, r):
+    """The completion's Newton path against scipy's Riccati solvers (independent, QZ): small
+    gains (chord steps on one Schur form) and large gains (full Newton, CARE)."""
+    import scipy.linalg as sla
+
+    from ftavc.fdi._linalg import riccati_newton
+
+    A, B = _stable_pair(30, 2, discrete, 3)
+    Q, R = np.eye(30), r * np.eye(2)
+    ref = (sla.solve_discrete_are if discrete else sla.solve_continuous_are)(A, B, Q, R)
+    out = riccati_newton(A, B, Q, R, discrete, equation="test")
+    if out is None:  # allowed only for the DARE with a large gain (chord too slow)
+        assert discrete and r < 1
+        return
+    X, info, ev = out
+    assert np.linalg.norm(X - ref) <= 1e-9 * np.linalg.norm(ref)
+    assert info.residual < 1e-12 and info.closed_loop_margin > 0
+    K = (np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A) if discrete
+         else np.linalg.solve(R, B.T @ X))
+    np.testing.assert_allclose(np.sort_complex(ev), np.sort_complex(np.linalg.eigvals(A - B @ K)),
+                               rtol=1e-9, atol=1e-12)
+    if not discrete and r < 1:  # the full Newton steps were needed
+        import re
+
+        assert int(re.search(r"(\d+) Schur forms", info.method).group(1)) > 1
+
+
+def test_riccati_newton_refuses_an_unstable_start():
+    from ftavc.fdi._linalg import riccati_newton
+
+    A, B = _stable_pair(10, 2, False, 4)
+    assert riccati_newton(A + 3.0 * np.eye(10), B, np.eye(10), np.eye(2), False,
+                          equation="x") is None
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_newton_completion_equals_the_slicot_path(discrete):
+    """Two code paths for eq. 3-20 / 4-13 (Newton on one Schur form, SLICOT SB02OD via
+    ftavc.lti): the same filter to 1e-9, both verified by invariance and Riccati residual."""
+    from unittest import mock
+
+    P = preset("m1", n_modes=20).statespace()
+    P = discretize(P, DT) if discrete else P
+    bj = design_beard_jones(P, [0, 1])
+    with mock.patch("ftavc.fdi.bj_design.riccati_newton", return_value=None):
+        ref = design_beard_jones(P, [0, 1])
+    assert "slycot" in ref.info["riccati"]["method"]
+    if not discrete:
+        assert bj.info["riccati"]["method"].startswith("newton")
+    for f in (bj, ref):
+        assert f.info["invariance_residual"] < 1e-10 and f.info["riccati_residual"] < 1e-10
+    assert np.linalg.norm(bj.gain - ref.gain) <= 1e-9 * np.linalg.norm(ref.gain)
+    E, E0 = bj.completion_gain, ref.completion_gain
+    assert np.linalg.norm(E - E0) <= 1e-9 * np.linalg.norm(E0)
+    np.testing.assert_allclose(np.sort_complex(bj.movable_eigenvalues),
+                               np.sort_complex(ref.movable_eigenvalues), rtol=1e-8)
+
+
+def test_design_too_large_for_memory_is_refused_with_the_estimate(monkeypatch):
+    import ftavc._validation as val
+    from ftavc.exceptions import ResourceError
+
+    P = preset("m1", n_modes=20).statespace()
+    monkeypatch.setattr(val, "available_memory", lambda: 100_000)
+    with pytest.raises(ResourceError, match=r"Beard-Jones design on 40 states needs about "
+                                            r"[\d.]+ KiB"):
+        design_beard_jones(P, [0, 1])
+    with pytest.raises(ResourceError, match="detectability analysis"):
+        analyze_detectability(P, [0, 1])

@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 
 from ftavc.exceptions import DesignError, DetectabilityError
-from ftavc.fdi import analyze_detectability, design_beard_jones
-from ftavc.fdi import bj_order
+from ftavc.fdi import analyze_detectability, bj_order, design_beard_jones
 from ftavc.models import add_antialiasing, input_indices, preset
 
 
@@ -167,3 +166,50 @@ def test_sabotage_record_detects_wrong_gain(models):
                                 bj.detection_eigenvalues, [2, 2])
     assert good["invariance_full"] < 1e-10 and good["eigenvalue_error"] < 1e-9
     assert bad["invariance_full"] > 1e-8 or bad["eigenvalue_error"] > 1e-6
+
+
+def test_order_five_filter_keeps_decoupling_through_exact_zoh(models):
+    """The simulation path: plant and order-5 filter in series, discretised by
+    ftavc.lti.zoh at 5 kHz and stepped 0.3 s with a unit u1 fault. The u1 output reads 1
+    (steady), the u2 output stays at round-off (raw expm leaked 5e-3 here)."""
+    import control
+
+    from ftavc.lti import zoh
+
+    sys = models["aa20"]
+    bj = design_beard_jones(sys, [0, 1], higher_order=True)
+    mon = bj.monitor
+    A0, B0, C0 = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C))
+    yc = [list(mon.input_labels).index(lab) for lab in sys.output_labels]
+    By, Dy = np.asarray(mon.B)[:, yc], np.asarray(mon.D)[:, yc]
+    n0, nm = A0.shape[0], mon.nstates
+    A = np.block([[A0, np.zeros((n0, nm))], [By @ C0, np.asarray(mon.A)]])
+    b = np.concatenate([B0[:, input_indices(sys, "u")[0]], np.zeros(nm)])
+    C = np.hstack([Dy @ C0, np.asarray(mon.C)])
+    Phi, Gam = zoh(A, b[:, None], 2e-4)
+    x = np.zeros(A.shape[0])
+    for _ in range(1500):
+        x = Phi @ x + Gam[:, 0]
+    r = C @ x
+    assert abs(r[0] - 1.0) < 1e-3 and abs(r[1]) < 1e-8, r
+    assert control.ss(A, b[:, None], C, 0).nstates == A.shape[0]
+
+
+def test_discrete_order_two_direction():
+    """Discrete time: a position-only direction on strain-rate sensors has order 2
+    (C v = 0, C Phi v != 0); the default Delta stays away from deadbeat (|z| >= 0.05) and
+    the design is accurate."""
+    from ftavc.models import discretize
+
+    sys = discretize(preset("m1", n_modes=20).statespace(), 2e-4)
+    v = np.zeros(sys.nstates)
+    v[0] = 1.0
+    b1 = np.asarray(sys.B)[:, input_indices(sys, "u")[0]]
+    bj = design_beard_jones(sys, [v, b1], higher_order=True)
+    rec = bj.info["detection_order"]
+    assert bj.analysis.detection_orders == [2, 1]
+    assert np.all(np.abs(bj.detection_eigenvalues) >= 0.05)
+    assert np.all(np.abs(bj.detection_eigenvalues) < 1.0)
+    assert rec["invariance_full"] < 1e-10 and rec["eigenvalue_error"] < 1e-9
+    assert rec["default_choice"]["previous_default_condition"][0] > 1e3
+    assert rec["chain_condition"][0] < 10.0

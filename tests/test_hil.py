@@ -205,7 +205,7 @@ def test_injected_loss_is_counted_held_and_guarded(loop):
     pc, cc = s["plant"]["counters"], s["controller"]["counters"]
     assert pc["sensor_dropped"] == n_sensor and pc["sensor_sent"] == n - n_sensor
     assert pc["cmd_dropped"] == n_cmd
-    assert s["hold_reasons"]["sensor dropped"] == n_sensor
+    assert s["hold_reasons"]["sensor not sent"] == n_sensor
     assert s["hold_reasons"]["command dropped"] == n_cmd
     assert pc["held"] >= n_sensor + n_cmd
     tail = int((n - 1) % K == K - 1)  # a dropped last sample is never stepped
@@ -370,6 +370,21 @@ def test_controller_fills_gaps_through_the_guard_and_drops_stale_packets(loop):
     assert np.all(np.isfinite(rec.u))
 
 
+def test_each_end_gives_up_by_itself_without_a_peer(loop):
+    from ftavc.exceptions import ModelError
+
+    P, F, lib, sup, rt = loop
+    pm = model(P, 0.01)
+    for make in (lambda s: PlantEnd(pm, s, connect_timeout=0.3),
+                 lambda s: ControllerEnd(rt, s, ("127.0.0.1", 9), hello_timeout=0.3)):
+        sock = bind_udp(0)
+        t0 = time.monotonic()
+        with pytest.raises(ModelError, match="within 0.3 s"):
+            make(sock).run()
+        assert time.monotonic() - t0 < 5.0
+        sock.close()
+
+
 # ---------------------------------------------------------------------- compare
 def test_compare_detects_a_different_mode_sequence(loop):
     P, F, lib, sup, rt = loop
@@ -436,6 +451,19 @@ def test_cli_plant_and_controller_processes_on_loopback(tmp_path):
     assert cs["controller"]["stop_reason"] == "stop"
     assert ps["plant"]["counters"]["cmd_accepted"] + ps["plant"]["counters"]["held"] == n
     assert cs["controller_mode_sequence"][0] == [0, 0]
+
+
+@pytest.mark.slow
+def test_cli_run_with_the_exported_c_loop(tmp_path, capsys):
+    assert main(["export", "m2-high-order", "--quick", "--out", str(tmp_path / "c")]) == 0
+    rc = main(["hil", "run", "m2-high-order", "--quick", "--seconds", "0.3", "--c",
+               str(tmp_path / "c"), "--out", str(tmp_path / "r")])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["runtime"] == "exported C loop" and s["check"]["replay"]["modes_equal"]
+    if s["check"]["clean"]:  # none -> u1 -> u1+u2, as the offline loop
+        assert [c for _, c in s["controller_mode_sequence"]] == [0, 1, 3]
 
 
 @pytest.mark.slow

@@ -292,3 +292,98 @@ def test_fault_events_fill_the_timeline_themselves():
         simulate(P, velocity_library(3, G), F, faults=[object()], **kw)
     with pytest.raises(ScenarioError, match="bias must be finite"):
         SensorBias(sensor=0, bias=np.inf)
+
+
+# ---------------------------------------------------------------- scaling (issue 18 item 4)
+def test_lifted_blocks_equal_the_step_recursion():
+    """[x0 | W] @ OT and Phi^N x0 + Psi w against N explicit steps (independent loop)."""
+    from ftavc.simulation.lifting import Config
+
+    rng = np.random.default_rng(5)
+    n, nw, nz = 9, 3, 4
+    Phi = rng.standard_normal((n, n)) / 3.5
+    Gam, H, J = (rng.standard_normal(s) for s in ((n, nw), (nz, n), (nz, nw)))
+    for N in (1, 5, 8, 16):
+        cfg = Config(Phi, Gam, H, J, (n, 0, 0, 0), True, 0.5)
+        _, OT, Psi2, PhiN = cfg.lift(N)
+        x0 = rng.standard_normal(n)
+        W = rng.standard_normal((N, nw))
+        x, Z = x0.copy(), []
+        for k in range(N):
+            Z.append(H @ x + J @ W[k])
+            x = Phi @ x + Gam @ W[k]
+        Zl = np.concatenate([x0, W.ravel()]) @ OT
+        np.testing.assert_allclose(Zl, np.concatenate(Z), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(PhiN @ x0 + W.ravel() @ Psi2, x, rtol=1e-12, atol=1e-12)
+
+
+def test_block_length_from_the_sizes():
+    from ftavc.simulation.lifting import MAX_BLOCK, auto_block
+
+    assert auto_block(80, 2, 10) == 32 and auto_block(640, 2, 10) == 256
+    assert auto_block(200, 2, 10) == 64 and auto_block(6, 1, 3) == 8
+    for n in (1, 10, 100, 1000, 10_000):
+        N = auto_block(n, 3, 7)
+        assert N & (N - 1) == 0 and 8 <= N <= MAX_BLOCK
+
+
+def test_reused_run_buffers_leave_runs_unchanged():
+    """The simulator reuses its run buffers: a run after runs of other lengths, seeds and
+    faults is bit-identical to the same run on a fresh simulator (same code path)."""
+    P = beam(3)
+    F = plain_bj(P)
+    sup = Supervisor(threshold=0.3, fault_names=["u1", "u2"])
+    kw = dict(disturbance=Disturbance(rms=2.0), seed=4)
+    faults = [AdditiveFault(actuator=1, start=0.2)]
+    sim = Simulator(P, velocity_library(3, 2.0), F, sup, dt=DT)
+    first = sim.run(0.4, faults, **kw)
+    sim.run(0.7, [Disconnect(actuator=0, start=0.1)], disturbance=Disturbance(rms=5.0), seed=9)
+    sim.run(0.2, (), seed=1)
+    again = sim.run(0.4, faults, **kw)
+    fresh = Simulator(P, velocity_library(3, 2.0), F, sup, dt=DT).run(0.4, faults, **kw)
+    for r in (again, fresh):
+        assert np.array_equal(r.y, first.y) and np.array_equal(r.u_cmd, first.u_cmd)
+        assert np.array_equal(r.residual_raw, first.residual_raw)
+        assert np.array_equal(r.mode, first.mode)
+    assert first.y is not again.y and not np.shares_memory(first.y, again.y)
+
+
+def test_lift_too_large_for_memory_is_refused(monkeypatch):
+    import ftavc._validation as val
+    from ftavc.exceptions import ResourceError
+    from ftavc.simulation.lifting import Config, lift_bytes
+
+    n, nw, nz = 300, 4, 10
+    cfg = Config(0.5 * np.eye(n), np.ones((n, nw)), np.ones((nz, n)), np.zeros((nz, nw)),
+                 (n, 0, 0, 0), True, 0.5)
+    need = lift_bytes(n, nw, nz, 64)
+    monkeypatch.setattr(val, "available_memory", lambda: need)  # 80 % of it is allowed
+    with pytest.raises(ResourceError, match=r"lifted blocks \(N = 64\) of a 300-state loop "
+                                            r"configuration needs about [\d.]+ MiB"):
+        cfg.lift(64)
+    assert cfg.lifted is None
+    monkeypatch.setattr(val, "available_memory", lambda: 2 * need)
+    assert cfg.lift(64)[0] == 64
+
+
+def test_automatic_block_is_shortened_on_a_non_normal_loop():
+    """A stable loop ``Phi = V D V^-1`` with cond(V) = 1e5 (|Phi| ~ 3e3, eigenvalues
+    < 0.95: the powers decay only through cancellation, as in the identified 36-state model
+    with its mu-augmented filter): the automatic block length is halved until one lifted
+    block matches the step recursion; the long block on the same loop is measurably wrong
+    (the check can fail)."""
+    from ftavc.simulation.lifting import LIFT_TOL, Config, auto_block
+
+    n = 40
+    rng = np.random.default_rng(2)
+    Q1, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    Q2, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V = Q1 @ np.diag(np.logspace(0, -5, n)) @ Q2
+    Phi = V @ np.diag(rng.uniform(0.5, 0.95, n)) @ np.linalg.inv(V)
+    Gam, H, J = rng.standard_normal((n, 2)), rng.standard_normal((3, n)), np.zeros((3, 2))
+    cfg = Config(Phi, Gam, H, J, (n, 0, 0, 0), True, 0.95)
+    N = cfg.block_length(None)
+    assert 1 < N < auto_block(n, 2, 3) and cfg.lift_error <= LIFT_TOL
+    long = Config(Phi, Gam, H, J, (n, 0, 0, 0), True, 0.95)
+    long.lift(auto_block(n, 2, 3))
+    assert long.probe_error() > 100 * LIFT_TOL

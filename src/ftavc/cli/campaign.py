@@ -39,6 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, help="output directory (default results/<name>-campaign)")
     p.add_argument("--seed", type=int, default=None,
                    help="campaign seed S (default: the scenario's [run] seed)")
+    p.add_argument("--variant", default=None,
+                   help="the variant to run (default: [campaign] variant)")
     p.add_argument("--jobs", type=int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="submit the runs to a running dask.distributed scheduler, e.g. "
@@ -64,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or Path("results") / f"{name}-campaign"
     res = run_campaign(args.scenario, out, runs=args.runs, seed=args.seed, jobs=args.jobs,
                        scheduler=args.scheduler, resume=args.resume, force=args.force,
-                       calibration_runs=args.calibration_runs,
+                       calibration_runs=args.calibration_runs, variant=args.variant,
                        progress=progress_enabled(args))
     c = res.campaign
     print(f"campaign {name}: {c['runs']} runs, {c['calibration_runs']} calibration runs, "

@@ -60,11 +60,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "numbers, timestamps, CRC). Late or lost commands are counted and the previous "
         "command held; lost sensor samples go through the runtime's guard. See "
         "docs/deploy.md, section 'Hardware-in-the-loop over UDP'.",
-        epilog="examples:\n  ftavc hil run demo --seconds 2\n"
+        epilog="examples:\n  ftavc hil run m2-high-order --quick --seconds 0.3\n"
         "  ftavc hil plant demo --port 47000 --seconds 5 &\n"
         "  ftavc hil controller demo --port 47000",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    hs = p.add_subparsers(dest="hil_command", metavar="END")
+    hs = p.add_subparsers(dest="hil_command", metavar="END", help="which end to run")
     pp = hs.add_parser("plant", help="the simulated plant at a fixed rate (UDP server)")
     _common(pp)
     pp.add_argument("--port", type=int, required=True, help="UDP port on 127.0.0.1 "

@@ -34,8 +34,8 @@ from .performance import SweepCounts, threshold_sweep
 from .runs import HOUR, Run
 from .stats import poisson_interval, poisson_upper, wilson_interval
 
-__all__ = ["check_campaign", "confusion", "evaluate_faulty_run", "roc_rows",
-           "summarise_rows"]
+__all__ = ["change_points", "check_campaign", "confusion", "evaluate_faulty_run",
+           "roc_rows", "summarise_rows"]
 
 
 def evaluate_faulty_run(arrays: Mapping[str, Any], scales: Sequence[float], *,
@@ -48,8 +48,11 @@ def evaluate_faulty_run(arrays: Mapping[str, Any], scales: Sequence[float], *,
     """
     t = np.asarray(arrays["t"], float)
     names = [str(x) for x in arrays["fault_names"]]
-    ev = evaluate_run(t, arrays["mode"], arrays["fault_active"], arrays["fault_bits"], names,
-                      arrays["mode_codes"], arrays["mode_names"], settle=settle)
+    fact = np.asarray(arrays["fault_active"], bool)
+    keep = change_points(arrays["mode"], fact)
+    ev = evaluate_run(t[keep], np.asarray(arrays["mode"])[keep], fact[keep],
+                      arrays["fault_bits"], names, arrays["mode_codes"], arrays["mode_names"],
+                      settle=settle)
     per: dict[str, dict] = {n: {"events": 0, "detected": 0, "isolated": 0, "delays": [],
                                 "declared": []} for n in names}
     for e in ev["events"]:
@@ -61,8 +64,7 @@ def evaluate_faulty_run(arrays: Mapping[str, Any], scales: Sequence[float], *,
             p["delays"].append(float(e["detection_delay"]))
         p["declared"].append("missed" if not e["detected"] else
                              str(e["isolated_as"] or "(unchanged)"))
-    run = Run(t, np.asarray(arrays["residual"], float),
-              np.asarray(arrays["fault_active"], bool))  # engine output: already checked
+    run = Run(t, np.asarray(arrays["residual"], float), fact)  # engine output: checked
     sw = threshold_sweep(run, arrays["threshold"], scales, min_duration=min_duration,
                          settle=settle, cross_alarms=False)
     m = ev["metrics"]
@@ -76,6 +78,24 @@ def evaluate_faulty_run(arrays: Mapping[str, Any], scales: Sequence[float], *,
                 "n_isolated": sw.n_isolated.tolist(), "false_alarms": sw.false_alarms.tolist(),
                 "free_samples": sw.free_samples, "dt": sw.dt},
     }
+
+
+def change_points(mode: Any, fault_active: np.ndarray) -> np.ndarray:
+    """Indices of the first sample, every sample where the mode or a fault column
+    changes, and the last sample. The decision-level evaluation
+    (:func:`~ftavc.evaluation.events.evaluate_run` without residuals) depends on the
+    run only through these samples -- the mode and the faults are constant in between,
+    so every detection, isolation, false alarm and switch happens at one of them -- so
+    evaluating the compressed run gives the same events and metrics (tested) at a
+    fraction of the cost (a 10-s run at 5 kHz has a handful of change points)."""
+    m = np.asarray(mode)
+    fa = np.asarray(fault_active, bool)
+    fa = fa[:, None] if fa.ndim == 1 else fa
+    ch = m[1:] != m[:-1]
+    for j in range(fa.shape[1]):
+        ch |= fa[1:, j] != fa[:-1, j]
+    idx = np.flatnonzero(ch) + 1
+    return np.unique(np.r_[0, idx, max(m.size - 1, 0)]) if m.size else idx
 
 
 def _ci(pair: tuple[float, float]) -> list[float]:

@@ -212,14 +212,13 @@ def threshold_sweep(run: Any, thresholds: Any, scales: Sequence[float] | np.ndar
     h = _held(r, max(1, int(round(min_duration / dt))))  # (k, N)
     factT = np.ascontiguousarray(fact.T)
     free = fault_free_mask(fact, dt, guard, settle)
-    any_f = factT.any(axis=0)
     fa = np.zeros((k, sc.size), int)
     cross = np.zeros((k, sc.size), int)
+    any_f = factT.any(axis=0) if cross_alarms else None
     for j in range(k):
         fa[j] = _onset_counts(h[j], free, L[j])
         if cross_alarms:
             cross[j] = _onset_counts(h[j], ~factT[j] & any_f, L[j])
-    wrong_h = np.where(factT, -np.inf, h)  # alarm on a residual whose fault is inactive
     n_iso_w = int(round(isolation_window / dt))
     n_events = np.zeros(k, int)
     n_det = np.zeros((k, sc.size), int)
@@ -232,7 +231,7 @@ def threshold_sweep(run: Any, thresholds: Any, scales: Sequence[float] | np.ndar
         hit = np.searchsorted(M, L[j], "right")  # first index with M > L (M is sorted)
         det = hit < M.size
         stop = np.minimum(N, s0 + hit + n_iso_w + 1)  # the isolation window [s0, stop)
-        clean = ~np.any(_prefix_max_at(wrong_h, s0, stop) > L, axis=0)
+        clean = ~np.any(_prefix_max_at(h, factT, s0, stop) > L, axis=0)
         n_det[j] += det
         n_iso[j] += det & clean
         delays[j].append(np.where(det, hit * dt, np.nan)[None, :])
@@ -241,10 +240,14 @@ def threshold_sweep(run: Any, thresholds: Any, scales: Sequence[float] | np.ndar
                        int(free.sum()), dt)
 
 
-def _prefix_max_at(x: np.ndarray, s0: int, stops: np.ndarray) -> np.ndarray:
-    """``max(x[:, s0:stop])`` for every ``stop`` (``(k, S)``), in one pass over ``x``."""
+def _prefix_max_at(h: np.ndarray, active: np.ndarray, s0: int,
+                   stops: np.ndarray) -> np.ndarray:
+    """``max(h[:, s0:stop])`` over the samples where the residual's own fault is
+    *inactive* (an alarm there spoils the isolation), for every ``stop`` (``(k, S)``), in
+    one pass over ``h[:, s0:max(stops)]``."""
     u, inv = np.unique(stops, return_inverse=True)
-    seg = np.maximum.reduceat(x[:, s0:u[-1]], np.r_[0, u[:-1] - s0], axis=1)
+    x = np.where(active[:, s0:u[-1]], -np.inf, h[:, s0:u[-1]])
+    seg = np.maximum.reduceat(x, np.r_[0, u[:-1] - s0], axis=1)
     return np.maximum.accumulate(seg, axis=1)[:, inv]
 
 

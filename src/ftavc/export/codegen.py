@@ -107,10 +107,11 @@ def footprint(rt, precision: str = "double") -> dict:
     nx, ny, nd, nu, nz = int(rt._Ib[0]), rt.my, rt.nd, rt.mu, rt.kz
     ncode = rt._v["code2idx"].size
     nd1 = max(nd, 1)
-    const = ((nm * ncol * rows + nm * nu + 4 * nz + 9 * nz) * r
+    rpad = -(-rows // 8) * 8
+    const = ((nm * ncol * rpad + nm * nu + 4 * nz + 9 * nz) * r
              + (ny + nd1 + nu) * 8 + nz * 8 + ncode * 4 + nm * 4 + nm * nm
              + 3 * nz * 8 + 5 * 8)
-    reals = (ncol + nx + rows + ny + nd1 + 2 * nz + 9 * nz) * r
+    reals = (ncol + nx + rows + rpad + ny + nd1 + 2 * nz + 9 * nz) * r
     state = -(-reals // 8) * 8 + 8 * (4 * ny + nd1 + nz + 3 * nz + 5 + 10)
     return {"const_bytes": int(const), "state_bytes": int(state),
             "total_bytes": int(const + state), "modes": int(nm), "rows": int(rows),
@@ -132,8 +133,11 @@ def _fields(rt, L: dict, precision: str, name: str, scenario: str, seed: int,
     nm, rows, ncol = L["M3"].shape
     nz = rt.kz
     fp, ip = L["fpar"], L["ipar"]
+    rpad = -(-rows // 8) * 8
+    M = np.zeros((nm, rpad, ncol))
+    M[:, :rows] = L["M3"]
     mt = ",\n".join(
-        "  {" + ",\n   ".join("{" + _arr(L["M3"][m][:, j], single) + "}"
+        "  {" + ",\n   ".join("{" + _arr(M[m][:, j], single) + "}"
                              for j in range(ncol)) + "}" for m in range(nm))
     q = ",\n".join("  {" + _arr(L["Q"][m], single) + "}" for m in range(nm))
     dfs = L["dfs"] if rt.nd else np.zeros(1)
@@ -150,7 +154,7 @@ def _fields(rt, L: dict, precision: str, name: str, scenario: str, seed: int,
         fault_names=", ".join(rt.fault_names), mode_table=_mode_table(L["codes"]),
         yfs_text=lim, ulim_text=ulim, after=L["after"],
         hold_text="last good value" if L["hold"] else "0",
-        ny=rt.my, nd=rt.nd, nu=rt.mu, nz=nz, nx=L["nx"], nk=L["nk"], rows=rows,
+        ny=rt.my, nd=rt.nd, nu=rt.mu, nz=nz, nx=L["nx"], nk=L["nk"], rows=rows, rpad=rpad,
         nv=ncol - rt.mu, nm=nm, ncode=L["code2idx"].size,
         mt=mt, q=q, yfs=_arr(L["yfs"]), dfs=_arr(dfs), ulim=_arr(L["ulim"]),
         th=", ".join("{" + _arr(row, single) + "}" for row in L["th"].reshape(4, nz)),

@@ -239,6 +239,8 @@ def riccati_newton(
     prev = None
     for _ in range(max_iter):
         res, rel, K = _are_residual(A, B, Q, R, X, discrete)
+        if rel <= 1e-15 or (rel <= tol and rel > 0.5 * rel_prev):
+            break  # converged, or on the rounding floor
         if n_solve > 1 and rel > 0.25 * rel_prev and solver is pair0:
             # chord steps too slow: undo the last one and go on with Newton steps on the
             # closed loop's Schur form (the first step is Kleinman's, so K is stabilising).
@@ -249,8 +251,6 @@ def riccati_newton(
                 return None
             solver = None
             X, (res, rel, K) = X_prev, prev
-        elif rel <= 1e-15 or (rel <= tol and rel > 0.5 * rel_prev):
-            break  # converged, or on the rounding floor
         if solver is not pair0:
             solver = LyapunovPair(A - B @ K, discrete)
             n_schur += 1

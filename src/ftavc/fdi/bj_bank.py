@@ -1,4 +1,14 @@
-"""Dedicated Beard-Jones filter bank (one filter per fault, designed on all the others)."""
+"""Banks of Beard-Jones filters (Ch. III / V: "multiple BJ filters are designed and
+operated in parallel" when the fault set is not mutually detectable).
+
+* :func:`design_dedicated_bank` - one filter per fault, designed on all the others,
+  projection SNR-optimal (the noise-robust bank of the identified-model studies);
+* :func:`design_filter_bank` - the automatic bank: one filter when the set is mutually
+  detectable, else one filter per fault blind to the others (and to unmonitored
+  directions such as an unmeasured disturbance), or a structured residual set when the
+  outputs are too few; the isolation logic is :class:`~ftavc.fdi.bj_records.FilterBank`
+  (incidence, :meth:`~ftavc.fdi.bj_records.FilterBank.decode`).
+"""
 
 from __future__ import annotations
 
@@ -596,34 +606,43 @@ def design_filter_bank(
         incidence = np.eye(k, dtype=int)
         name = "single"
     else:
-        max_size = p - 1 - n_unmon
-        blocks, filters, blind, P = [], [], [], np.zeros((k, p))
-        cands = [_bank_candidates(sys, i, specs, names_m, ev, max_size, kwargs, attempts)
-                 for i in range(k)]
-        for i, c in enumerate(_choose_blind_sets(cands, k)):
-            S, bj = cands[i][c]
-            pi, G, Cf = _bank_direction(bj, mon_f[i], lay, Sig, A0, C0, plant_stable,
-                                        discrete, p)
-            P[i] = pi
-            filters.append(bj)
-            blind.append(S)
-            blocks.append((G, np.asarray(bj.filter.B, float), pi[None, :] @ Cf,
-                           pi[None, :] @ np.asarray(bj.filter.D, float)))
-        in_labels = list(filters[0].filter.input_labels)
-        mon = control.ss(
-            sla.block_diag(*[b[0] for b in blocks]), np.vstack([b[1] for b in blocks]),
-            sla.block_diag(*[b[2] for b in blocks]), np.vstack([b[3] for b in blocks]),
-            sys.dt if discrete else 0, inputs=in_labels,
-            outputs=[f"f{i + 1}" for i in range(k)],
-            states=[f"b{i + 1}_{lab}" for i, bj in enumerate(filters)
-                    for lab in bj.filter.state_labels], name="beard_jones_bank_monitor")
-        incidence = np.ones((k, k), dtype=int)
-        for i, S in enumerate(blind):
-            incidence[i, S] = 0
-        name = "dedicated" if all(len(S) == k - 1 for S in blind) else "structured"
+        filters, blind, mon, P, incidence, name = _assemble_bank(
+            sys, specs, names_m, ev, p - 1 - n_unmon, kwargs, attempts, mon_f, lay, Sig, A0,
+            C0, plant_stable, discrete)
     return _finish_bank(FilterBank, sys, name, filters, blind, names_m, incidence, P, mon,
                         single_rec, groups, lay, mon_f, Sig, A0, C0, plant_stable, discrete,
                         _freqs(sys, freqs_hz), attempts)
+
+
+def _assemble_bank(sys, specs, names_m, ev, max_size, kwargs, attempts, mon_f, lay, Sig, A0,
+                   C0, plant_stable: bool, discrete: bool):
+    """Filters of the bank (blind sets chosen for isolability), their SNR-optimal
+    projections and the block-diagonal monitor. Returns
+    ``(filters, blind, monitor, projections, incidence, scheme)``."""
+    k, p = len(mon_f), sys.noutputs
+    blocks, filters, blind, P = [], [], [], np.zeros((k, p))
+    cands = [_bank_candidates(sys, i, specs, names_m, ev, max_size, kwargs, attempts)
+             for i in range(k)]
+    for i, c in enumerate(_choose_blind_sets(cands, k)):
+        S, bj = cands[i][c]
+        pi, G, Cf = _bank_direction(bj, mon_f[i], lay, Sig, A0, C0, plant_stable, discrete, p)
+        P[i] = pi
+        filters.append(bj)
+        blind.append(S)
+        blocks.append((G, np.asarray(bj.filter.B, float), pi[None, :] @ Cf,
+                       pi[None, :] @ np.asarray(bj.filter.D, float)))
+    in_labels = list(filters[0].filter.input_labels)
+    mon = control.ss(
+        sla.block_diag(*[b[0] for b in blocks]), np.vstack([b[1] for b in blocks]),
+        sla.block_diag(*[b[2] for b in blocks]), np.vstack([b[3] for b in blocks]),
+        sys.dt if discrete else 0, inputs=in_labels, outputs=[f"f{i + 1}" for i in range(k)],
+        states=[f"b{i + 1}_{lab}" for i, bj in enumerate(filters)
+                for lab in bj.filter.state_labels], name="beard_jones_bank_monitor")
+    incidence = np.ones((k, k), dtype=int)
+    for i, S in enumerate(blind):
+        incidence[i, S] = 0
+    name = "dedicated" if all(len(S) == k - 1 for S in blind) else "structured"
+    return filters, blind, mon, P, incidence, name
 
 
 def _finish_bank(FilterBank, sys, scheme, filters, blind, names_m, incidence, P, mon,

@@ -141,7 +141,7 @@ def default_eigenvalues(As: np.ndarray, Fs: np.ndarray, orders: list[int], discr
                 rho = max(r * scale, 2.0 * abs(slow))
                 cand = np.concatenate([[slow], -rho * g ** np.arange(o - 1) * (1 + 0.01 * i)])
                 cand_d = to_domain(cand)
-                if discrete and np.any(np.abs(cand_d) < 1e-12):
+                if discrete and np.min(np.abs(cand_d)) < 0.05:  # no near-deadbeat poles
                     continue
                 kap = chain_condition(As, Fs[:, i], cand_d)
                 if kap < best[0]:
@@ -154,7 +154,7 @@ def default_eigenvalues(As: np.ndarray, Fs: np.ndarray, orders: list[int], discr
 
 
 def order_record(G: np.ndarray, W: np.ndarray, M: np.ndarray, As: np.ndarray, Fs: np.ndarray,
-                 delta: np.ndarray, orders: list[int]) -> dict[str, Any]:
+                 delta: np.ndarray, orders: list[int], discrete: bool = False) -> dict[str, Any]:
     """Verification of a finished design with detection order(s) > 1.
 
     Parameters
@@ -172,8 +172,9 @@ def order_record(G: np.ndarray, W: np.ndarray, M: np.ndarray, As: np.ndarray, Fs
     dict
         ``invariance_full`` (``|G W - W M| / ((|A| + |M|) |W|)``), ``invariance_eigen`` (the same in
         eigenvector form ``G V = V Lambda``, ``V`` from :func:`chain_vectors`),
-        ``chain_condition`` per fault, ``eigenvalue_error`` (largest relative distance of a
-        ``Delta`` entry to the computed spectrum of ``G``), ``detection_orders``.
+        ``chain_condition`` per fault, ``eigenvalue_error`` (largest distance of a
+        ``Delta`` entry to the computed spectrum of ``G``, relative to ``|lambda|``;
+        discrete: to ``max(|z|, 1)``), ``detection_orders``.
     """
     # dimensionless: relative to the size of the two sides' terms (|A| |W| and |W| |M|);
     # |G| itself is not used (the invariant-zero gain can be large)
@@ -196,7 +197,8 @@ def order_record(G: np.ndarray, W: np.ndarray, M: np.ndarray, As: np.ndarray, Fs
         d[used] = np.inf
         j = int(np.argmin(d))
         used[j] = True
-        err = max(err, float(d[j] / max(abs(lam), 1e-300)))
+        # relative to |lambda| (continuous); to the unit circle's scale (discrete)
+        err = max(err, float(d[j] / max(abs(lam), 1.0 if discrete else 1e-300)))
     return {"detection_orders": list(orders), "invariance_full": inv_full,
             "invariance_eigen": inv_eig, "chain_condition": kap, "eigenvalue_error": err}
 
@@ -224,7 +226,7 @@ def finish(job: Any, bj: Any, choice: dict | None) -> None:
     As, Cs = job.work["As"], job.work["Cs"]
     Gs = As - job.Lp_s @ Cs
     rec = order_record(Gs, job.Wt, job.M, As, job.work["Fs"], job.delta,
-                       list(job.rep.detection_orders))
+                       list(job.rep.detection_orders), job.discrete)
     if choice is not None:
         rec["default_choice"] = choice
     bj.info["detection_order"] = rec

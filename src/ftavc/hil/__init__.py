@@ -1,5 +1,10 @@
 """Hardware-in-the-loop over UDP on one machine: a fixed-rate plant, a controller, the check.
 
+The dissertation ran its filters, supervisor and controllers on a dSPACE board at 5 kHz
+against the laboratory beam (Chapters IV-V); this package runs the designed loop the
+same way against the scenario's true plant, over a real (loopback) link, before it goes
+onto a target (issue 20, item 4).
+
 * :mod:`.packets` -- the wire format (header with magic, version, sequence numbers,
   CLOCK_MONOTONIC timestamps, mode code, CRC-32; payload doubles);
 * :class:`PlantModel` -- the true plant at the control rate with the scenario's
@@ -11,7 +16,7 @@
 * :func:`run_loopback`, :func:`verify`, :func:`summary` -- both ends as two processes
   on 127.0.0.1 and their comparison with the reference.
 
-See ``docs/deploy.md`` (section "Hardware-in-the-loop over UDP").
+See ``docs/deploy.md``, section "Hardware-in-the-loop over UDP".
 """
 
 from .controller_end import ControllerEnd, ControllerRecord

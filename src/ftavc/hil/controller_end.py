@@ -178,9 +178,12 @@ class ControllerEnd:
         self._oneway[j] = t - pkt.t_send
         u = self._step(j, pkt.payload)
         self._seq += 1
-        self.sock.sendto(encode(COMMAND, self._seq, u, ack=j, t_send=now_ns(),
-                                t_echo=pkt.t_send, mode=int(self._mode[j])), self.plant)
-        c["cmd_sent"] += 1
+        try:
+            self.sock.sendto(encode(COMMAND, self._seq, u, ack=j, t_send=now_ns(),
+                                    t_echo=pkt.t_send, mode=int(self._mode[j])), self.plant)
+            c["cmd_sent"] += 1
+        except OSError:  # e.g. ENOBUFS, or the plant gone: the plant holds
+            c["send_errors"] += 1
         self._next = j + 1
 
     def _loop(self, rate: float) -> str:
@@ -209,7 +212,7 @@ class ControllerEnd:
         """Handshake, answer sensors until STOP (bounded); returns the record."""
         self.count = {k: 0 for k in ("received", "cmd_sent", "out_of_order", "duplicate",
                                      "invalid", "rejected", "foreign", "unexpected",
-                                     "nonfinite_u_replaced")}
+                                     "nonfinite_u_replaced", "send_errors")}
         self.rt.reset()
         safe_step(self.rt, np.zeros(self.my + self.nd), self.my, self.nd)  # compile, warm
         self.rt.reset()

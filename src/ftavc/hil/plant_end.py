@@ -46,7 +46,7 @@ __all__ = ["HOLD_REASONS", "PlantEnd", "PlantRecord", "STOP_DONE", "STOP_MISMATC
 
 STOP_DONE, STOP_MISMATCH = 0, 1
 #: why a sample held the previous command (``PlantRecord.hold_reason``)
-HOLD_REASONS = {0: "applied", 1: "sensor dropped", 2: "command dropped", 3: "invalid command",
+HOLD_REASONS = {0: "applied", 1: "sensor not sent", 2: "command dropped", 3: "invalid command",
                 4: "missed deadline"}
 
 
@@ -231,7 +231,7 @@ class PlantEnd:
         self.count = {k: 0 for k in ("sensor_sent", "sensor_dropped", "cmd_accepted",
                                      "cmd_dropped", "cmd_invalid", "cmd_duplicate",
                                      "cmd_out_of_order", "rejected", "foreign", "unexpected",
-                                     "rebases")}
+                                     "rebases", "send_errors")}
         self._y = np.zeros((n, m.payload_size))
         self._u = np.zeros((n, m.mu))
         self._reason = np.zeros(n, dtype=np.int64)
@@ -262,8 +262,13 @@ class PlantEnd:
             self._reason[k] = 1
             self.count["sensor_dropped"] += 1
         else:
-            self._sent[k] = self._send(SENSOR, k, y)
-            self.count["sensor_sent"] += 1
+            try:
+                self._sent[k] = self._send(SENSOR, k, y)
+                self.count["sensor_sent"] += 1
+            except OSError:  # e.g. ENOBUFS: the sample is lost on the way
+                self._sent[k] = now_ns()
+                self._reason[k] = 1
+                self.count["send_errors"] += 1
         self._open = True
         deadline = max(t0 + (k + 1) * P, int(self._sent[k]) + P)
         got = wait_until(deadline, self.sock, self._drain, 0)  # select wakes on arrival

@@ -16,10 +16,13 @@ import numpy as np
 
 from .._validation import check_memory
 
-__all__ = ["MAX_BLOCK", "Config", "auto_block", "carry", "lift_bytes", "matrix_power", "resize"]
+__all__ = ["LIFT_TOL", "MAX_BLOCK", "Config", "auto_block", "carry", "lift_bytes", "matrix_power", "resize"]
 
 MAX_BLOCK = 256
 """Largest automatic block length (:func:`auto_block`)."""
+
+LIFT_TOL = 1e-10
+"""Accepted relative error of one automatic lifted block against the step recursion."""
 
 
 @dataclass
@@ -36,13 +39,47 @@ class Config:
     lifted: tuple | None = None
     block: int = 0  # the automatic block length, once chosen
 
+    lift_error: float = 0.0  # relative error of the lifted block against N steps (probe)
+
     def block_length(self, fixed: int | None) -> int:
-        """``fixed`` if given, else :func:`auto_block` of this configuration's sizes."""
+        """``fixed`` if given, else :func:`auto_block` of this configuration's sizes,
+        halved until one lifted block reproduces the step recursion to :data:`LIFT_TOL`
+        (:meth:`probe_error`): on a strongly non-normal loop (``|Phi^k|`` growing to 1e7
+        before it decays, e.g. an identified model with a mu-augmented filter) the powers
+        ``H Phi^i`` lose digits and a long block would be wrong."""
         if fixed:
             return int(fixed)
         if not self.block:
-            self.block = auto_block(self.Phi.shape[0], self.Gam.shape[1], self.H.shape[0])
+            N = auto_block(self.Phi.shape[0], self.Gam.shape[1], self.H.shape[0])
+            while N > 1:
+                self.lift(N)
+                self.lift_error = self.probe_error()
+                if self.lift_error <= LIFT_TOL:
+                    break
+                N //= 2
+            self.block = N
         return self.block
+
+    def probe_error(self, seed: int = 0) -> float:
+        """Relative difference of the lifted outputs and block-end state of one block
+        (the cached lift) against ``N`` explicit steps ``x <- Phi x + Gamma w`` from a
+        random state and input (fixed ``seed``: the choice is reproducible)."""
+        N, OT, Psi2, PhiN = self.lifted
+        n, nw = self.Gam.shape
+        rng = np.random.default_rng(seed)
+        x0 = rng.standard_normal(n)
+        W = rng.standard_normal((N, nw))
+        x = x0.copy()
+        Z = np.empty((N, self.H.shape[0]))
+        for k in range(N):
+            Z[k] = self.H @ x + self.J @ W[k]
+            x = self.Phi @ x + self.Gam @ W[k]
+        Zl = np.concatenate([x0, W.ravel()]) @ OT
+        xl = PhiN @ x0 + W.ravel() @ Psi2
+        tiny = np.finfo(float).tiny
+        ez = np.max(np.abs(Zl - Z.ravel())) / max(np.max(np.abs(Z)), tiny)
+        ex = np.max(np.abs(xl - x)) / max(np.max(np.abs(x)), tiny)
+        return float(max(ez, ex))
 
     def lift(self, N: int) -> tuple:
         """``(N, [O; T] stacked for [X_0 | W] @ ., Psi^T, Phi^N)`` (cached per ``N``).

@@ -90,16 +90,18 @@ class CampaignSpec:
 
 
 def spec_of(sc: Scenario, runs: int | None = None, seed: int | None = None,
-            calibration_runs: int | None = None) -> CampaignSpec:
-    """The campaign of scenario ``sc`` (``[campaign]``, defaults from ``[thresholds]``)."""
+            calibration_runs: int | None = None, variant: str | None = None) -> CampaignSpec:
+    """The campaign of scenario ``sc`` (``[campaign]``, defaults from ``[thresholds]``;
+    ``variant`` overrides ``[campaign] variant``)."""
     if sc.kind != "ftc":
         raise ScenarioError(f"ftavc campaign needs an ftc scenario; {sc.name!r} is "
                             f"kind {sc.kind!r}")
     c = sc.settings["campaign"]
     names = [v["name"] for v in sc.variants]
-    variant = c["variant"] or sc.primary["name"]
+    variant = variant or c["variant"] or sc.primary["name"]
     if variant not in names:
-        raise ScenarioError(f"[campaign] variant = {variant!r}: variants: {', '.join(names)}")
+        raise ScenarioError(f"campaign variant {variant!r} is not a variant of {sc.name!r}: "
+                            f"{', '.join(names)}")
     s = next(v["settings"] for v in sc.variants if v["name"] == variant)
     th = s.get("thresholds", {})
     for key, v in (("onset_shift", c["onset_shift"]), ("magnitude", c["magnitude"]),

@@ -21,17 +21,29 @@ def _verdict(checks: list[dict]) -> str:
 
 
 def write_outputs(path: Path, spec, d, state: dict, rows: list[dict],
-                  workers: int) -> tuple[dict, list[dict], str, list[Path]]:
-    """Write every campaign file into ``path``; returns (campaign, checks, verdict, files)."""
+                  workers: int, timing: dict | None = None
+                  ) -> tuple[dict, list[dict], str, list[Path]]:
+    """Write every campaign file into ``path``; returns (campaign, checks, verdict, files).
+
+    ``timing`` (optional) receives ``roc_metrics_s``: the wall time of the statistics
+    (``campaign.json``, the ROC table, the confusion matrix) apart from writing files and
+    drawing figures."""
+    import time
+
     from ..evaluation.campaign import check_campaign, confusion, roc_rows, summarise_rows
     from .campaign_runner import write_runs_csv
 
+    t0 = time.perf_counter()
     names = list(d.fault_names)
     thr = state["thresholds"]
     campaign = summarise_rows(rows, names, calibration_runs=spec.calibration_runs,
                               target=spec.target_per_hour, thresholds=thr, workers=workers,
                               seed=spec.seed)
     checks = check_campaign(spec.checks, campaign)
+    roc = roc_rows(rows, names, thr, spec.scales)
+    conf = confusion(rows, names)
+    if timing is not None:
+        timing["roc_metrics_s"] = time.perf_counter() - t0
     verdict = _verdict(checks)
     files = []
 
@@ -50,9 +62,7 @@ def write_outputs(path: Path, spec, d, state: dict, rows: list[dict],
     p = path / "runs.jsonl"
     p.write_text("".join(json.dumps(r) + "\n" for r in rows), encoding="utf-8")
     files.append(p)
-    roc = roc_rows(rows, names, thr, spec.scales)
     files.append(_csv(path / "roc.csv", roc))
-    conf = confusion(rows, names)
     files.append(_confusion_csv(path / "confusion.csv", conf))
     (path / "scenario.toml").write_text(spec.scenario.text, encoding="utf-8")
     figs = [_roc_figure(path / "roc.png", roc, names), _delay_figure(path / "delays.png",

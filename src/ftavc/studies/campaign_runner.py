@@ -109,7 +109,8 @@ def _calibrate(spec: CampaignSpec, d, jobs, scheduler, bar, timing) -> dict:
 def run_campaign(scenario: Any, out: str | Path, *, runs: int | None = None,
                  seed: int | None = None, jobs: int = 1, scheduler: Any = None,
                  resume: bool = False, force: bool = False, progress: bool = True,
-                 calibration_runs: int | None = None) -> CampaignResult:
+                 calibration_runs: int | None = None,
+                 variant: str | None = None) -> CampaignResult:
     """Run the campaign of ``scenario`` (name, path or Scenario) into ``out``."""
     from .._progress import progress_bar
     from .outputs import StagedOutput, check_output_dir
@@ -117,7 +118,8 @@ def run_campaign(scenario: Any, out: str | Path, *, runs: int | None = None,
     from .schema import Scenario
 
     sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
-    spec = spec_of(sc, runs=runs, seed=seed, calibration_runs=calibration_runs)
+    spec = spec_of(sc, runs=runs, seed=seed, calibration_runs=calibration_runs,
+                   variant=variant)
     out = Path(out)
     if not resume:
         check_output_dir(out, force=force)
@@ -174,7 +176,7 @@ def run_campaign(scenario: Any, out: str | Path, *, runs: int | None = None,
         t2 = time.perf_counter()
         final_rows = [rows[i] for i in range(spec.runs)]
         campaign, checks, verdict, files = write_outputs(staged.path, spec, d, state,
-                                                         final_rows, workers)
+                                                         final_rows, workers, timing)
         timing["outputs_s"] = time.perf_counter() - t2
         timing["total_s"] = time.perf_counter() - t_start
         timing["resumed_runs"] = resumed

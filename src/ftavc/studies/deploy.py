@@ -115,6 +115,30 @@ def _check_deployable(sc, s: dict) -> None:
                             "Beard-Jones filter or bank: use method = 'beard_jones'")
 
 
+def _check_stable(name: str, pd: control.StateSpace, lib: dict, converted: bool) -> None:
+    """Raise :class:`ScenarioError` unless every library controller stabilises the true
+    plant sampled at the control rate (before the calibration runs would overflow)."""
+    from ..models import input_indices
+    from . import build
+
+    pu = build.select_io(pd, [pd.input_labels[i] for i in input_indices(pd, "d")
+                              + input_indices(pd, "u")])
+    bad = {}
+    for m, K in lib.items():
+        cl = build.closed_loop(pu, K)
+        rho = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A, float)))))
+        if not rho < 1.0:
+            bad[m.name] = rho
+    if bad:
+        why = (" (the continuous study's loop, sampled: the design model misses the plant's "
+               "high modes that alias at this rate; add [controller] antialiasing_hz / "
+               "design_modes, or a dynamic controller)" if converted else "")
+        raise ScenarioError(
+            f"{name}: at {1 / float(pd.dt):g} Hz the controller(s) of mode(s) "
+            f"{', '.join(bad)} do not stabilise the true plant (closed-loop max |z| = "
+            f"{max(bad.values()):.3g}){why}: nothing deployable")
+
+
 def build_deployment(scenario: str | Path, *, seed: int = 0,
                      quick: bool = False) -> Deployment:
     """Design the deployable loop of ``scenario`` exactly as its study does.
@@ -156,13 +180,6 @@ def build_deployment(scenario: str | Path, *, seed: int = 0,
     lib, _ = build.controller_library(s, ctx, build.design_models(s, ctx, "controller"))
     fmodel = build.design_models(s, ctx, "fdi")
     mon, _ = build.residual_generator(s, ctx, fmodel, lib)
-    noise_rms = _noise_rms(s, plant, lib, mon, ctx)
-    cplant = cmon = None
-    if s["thresholds"]["calibrate_on"] == "design_model":
-        cplant = fmodel
-        cmon, _ = build.residual_generator(s, ctx, fmodel, lib)
-    thr, _ = _thresholds(s, plant, lib, mon, noise_rms, ctx, cplant, cmon)
-    sup = build.supervisor_of(s, thr)
     dt = float(mon.monitor.dt)
     if plant.isdtime(strict=True):
         if abs(float(plant.dt) - dt) > 1e-12 * dt:
@@ -171,6 +188,14 @@ def build_deployment(scenario: str | Path, *, seed: int = 0,
         pd = plant
     else:
         pd = discretize(plant, dt)
+    _check_stable(sc.name, pd, lib, converted)
+    noise_rms = _noise_rms(s, plant, lib, mon, ctx)
+    cplant = cmon = None
+    if s["thresholds"]["calibrate_on"] == "design_model":
+        cplant = fmodel
+        cmon, _ = build.residual_generator(s, ctx, fmodel, lib)
+    thr, _ = _thresholds(s, plant, lib, mon, noise_rms, ctx, cplant, cmon)
+    sup = build.supervisor_of(s, thr)
     guard = Guard()
     rt = FaultTolerantRuntime(lib, mon, sup, dt=dt, guard=guard)
     return Deployment(runtime=rt, plant=pd, dt=dt, settings=s,

@@ -23,6 +23,16 @@ KNOWN_METRICS: set[str] = {
     *(f"{w}_{k}" for w in ("direct", "c2d_zoh", "c2d_tustin", "c2d_euler")
       for k in ("spectral_radius", "nominal_leakage", "cross_ratio")),
     "continuous_filter_max_real_part", "sample_rate_hz",
+    # kind "parametric" extras (ftavc.studies.parametric_extras): W_m, alpha sweep, stiffness
+    *(f"wm_{k}" for k in ("modal_weight", "h2_ratio", "peak_reduction_db",
+                          "peak_reduction_db_max", "damping_with", "damping_without",
+                          "gain_ratio")),
+    *(f"alpha_sweep_{k}" for k in ("alphas", "convergence_s", "noise_pct", "tail_noise_pct",
+                                   "bias_pct", "converged", "noise_ratio", "noise_monotone",
+                                   "fastest_alpha", "speedup")),
+    *(f"ms_{k}" for k in ("mass_signature", "stiffness_signature", "rls_angle_deg", "rls_cos",
+                          "bj_output_angle_deg", "bj_output_cos")),
+    "rls_fault_error_max_pct", "true_frequencies_fault_hz",
     "alarm_delay", "arx_order", "arx_orders_tried", "attenuation_db", "bj_calibration",
     "bj_detection_delay", "bj_direction_max_cos", "bj_direction_singular_values",
     "bj_location_isolable", "bj_rank_all_positions", "bj_threshold", "bounded",

@@ -170,6 +170,7 @@ class _VarPro:
         self.comps = _components([rec[3] for rec in recs])
         self.p = 2 * self.k * nu + nu
         self._cache: tuple[bytes, Any] | None = None
+        self._resp: dict[tuple[int, int, complex], np.ndarray] = {}
 
     def full(self, xm: np.ndarray) -> np.ndarray:
         x = self.x.copy()
@@ -178,6 +179,17 @@ class _VarPro:
 
     def poles(self, x: np.ndarray) -> np.ndarray:
         return (x[0::2] + 1j * x[1::2]) * self.w0  # continuous, rad/s
+
+    def _responses(self, i: int, m: int, z: complex) -> np.ndarray:
+        """``u_j / (q - z)`` of experiment ``i``'s excited inputs (cached for fixed modes)."""
+        key = (i, m, z)
+        if key in self._resp:
+            return self._resp[key]
+        u, _, _, exc = self.recs[i]
+        xi = sig.lfilter([0.0, 1.0], [1.0, -z], u[:, exc].astype(complex), axis=0)
+        if m != self.m:
+            self._resp[key] = xi
+        return xi
 
     def _cols(self, js: np.ndarray, drop: int | None) -> np.ndarray:
         nu = self.nu
@@ -202,13 +214,13 @@ class _VarPro:
                 for m in range(self.k):
                     if m == drop:
                         continue
-                    for j in exc:
-                        xi = sig.lfilter([0.0, 1.0], [1.0, -z[m]], u[:, j].astype(complex))
-                        c = where[2 * (m * nu + j)]
-                        Phi[:, c] = xi.real
-                        Phi[:, c + 1] = xi.imag
-                        if m == m0:
-                            D[:, j] = sig.lfilter([0.0, 1.0], [1.0, -z[m]], xi) * self.Ts * z[m]
+                    xi = self._responses(i, m, z[m])  # (N, len(exc)) complex
+                    c = np.array([where[2 * (m * nu + j)] for j in exc])
+                    Phi[:, c] = xi.real
+                    Phi[:, c + 1] = xi.imag
+                    if m == m0:
+                        D[:, exc] = sig.lfilter([0.0, 1.0], [1.0, -z[m]], xi, axis=0) \
+                            * (self.Ts * z[m])
                 for j in exc:
                     Phi[:, where[2 * self.k * nu + j]] = u[:, j]
                 Phis.append(Phi[rows])
@@ -269,7 +281,7 @@ class _VarPro:
 
 def refine_low_poles(sys: control.StateSpace, data: Dataset, starts: Sequence[int] | None,
                      band: tuple[float, float] = (3.0, 70.0), lowpass_hz: float | None = None,
-                     prune: bool = True, prune_tol: float = PRUNE_TOL, max_nfev: int = 30
+                     prune: bool = True, prune_tol: float = PRUNE_TOL, max_nfev: int = 20
                      ) -> tuple[control.StateSpace, dict[str, Any]]:
     """Move the low-band poles of discrete ``sys`` to the output-error optimum (module doc).
 
@@ -342,7 +354,7 @@ def _refine_one(recs, sys, x: np.ndarray, m: int, w0: np.ndarray, lowpass_hz: fl
     xm0 = np.clip(x[2 * m:2 * m + 2], lb + 1e-9, ub - 1e-9)
     cost0 = float(np.sum(vp.fun(xm0) ** 2))
     sol = least_squares(vp.fun, xm0, jac=vp.jac, bounds=(lb, ub), method="trf",
-                        x_scale="jac", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10)
+                        x_scale="jac", max_nfev=max_nfev, xtol=1e-7, ftol=1e-9)
     xm = sol.x if 2 * sol.cost <= cost0 else xm0
     x[2 * m:2 * m + 2] = xm
     a = complex(x[2 * m], x[2 * m + 1]) * w0[m]
