@@ -15,7 +15,14 @@ import shutil
 import numpy as np
 import pytest
 
-from ftavc.export import CRuntime, closed_loop_record, compile_shared, generate, replay
+from ftavc.export import (
+    CRuntime,
+    closed_loop_record,
+    compile_shared,
+    footprint,
+    generate,
+    replay,
+)
 from ftavc.modes import FaultMode
 from ftavc.runtime import FaultTolerantRuntime
 from ftavc.supervisor import Conditioning, Guard, Probing, Supervisor
@@ -184,6 +191,8 @@ def test_single_precision_tolerance_and_modes(demo, demo_record, tmp_path):
     err = {k: _rel(got[k], rec[k]) for k in ("u", "residual")}
     assert err["u"] <= SINGLE_TOL["u"] and err["residual"] <= SINGLE_TOL["residual"], err
     assert err["residual"] > DOUBLE_TOL  # it is single: the check sees the rounding
+    fp = footprint(demo.runtime, "single")
+    assert (fp["state_bytes"], fp["const_bytes"]) == (c.state_bytes, c.const_bytes)
 
 
 def test_sabotage_one_coefficient_is_detected(demo, demo_record, tmp_path):
@@ -229,7 +238,9 @@ def test_reset_and_api(demo, tmp_path):
         c.step([1.0, 2.0])
     with pytest.raises(ModelError, match="no-fault"):
         c.reset(FaultMode((0,)))
-    assert c.state_bytes < 4096 and c.const_bytes > 0
+    fp = footprint(demo.runtime)  # what the exporter prints = what the C compiler lays out
+    assert (fp["state_bytes"], fp["const_bytes"]) == (c.state_bytes, c.const_bytes)
+    assert c.state_bytes < 4096
 
 
 @pytest.mark.slow

@@ -571,8 +571,8 @@ void ftavc_dims(int *ny, int *nd, int *nu, int *nz)
 const char *ftavc_name(void) { return FTAVC_NAME; }
 """
 
-SELFTEST_C = r"""/* Self-test of $name: replays vectors.txt (inputs and outputs of the Python runtime,
- * recorded at export time) and checks commands, residuals and mode sequence.
+SELFTEST_C = r"""/* Self-test of $name: replays vectors.txt (inputs and outputs of the Python
+ * runtime, recorded at export time) and checks commands, residuals and mode sequence.
  * Usage: ./ftavc_selftest [vectors.txt]. Exit 0: pass. */
 #include "ftavc_loop.h"
 #include <math.h>

@@ -438,9 +438,11 @@ class BlockRun:
         if pos < n:  # diverged: fill the rest with NaN
             for arr in (raw, self.cres, ymeas, ucmd):
                 arr[pos:] = np.nan
-        raw, ymeas, ucmd = (np.ascontiguousarray(a) for a in (raw, ymeas, ucmd))
-        uapp = tl.gains * ucmd + tl.p
-        y_rec = ymeas.copy()
+        # fresh copies out of the reused output buffer (the caller keeps them); no other
+        # temporaries of the run's length (each would be new pages: page faults)
+        raw, y_rec, ucmd = (np.ascontiguousarray(a) for a in (raw, ymeas, ucmd))
+        uapp = np.multiply(tl.gains, ucmd)
+        uapp += tl.p
         y_rec[tl.nanmask] = np.nan
         for (k, s), v in self.raw_y.items():
             y_rec[k, s] = v

@@ -342,8 +342,16 @@ def _resimulate(c: SimpleNamespace, method: str, k_det: int, target: str | None,
                final_mode=modes[-1], run=run)
     if method == "rls":
         det, est = rls_detect(run)
+        schedule = [(0.0, "nominal"), (t_sw, target)]
+        run, det, est, schedule = _close_the_loop(c, run, det, est, schedule, rls_detect)
+        if len(schedule) > 2:  # the automaton switched again on the reconfigured loop
+            modes = [run.mode_names[int(m)] for m in run.mode]
+            changes = [i for i in range(1, len(modes)) if modes[i] != modes[i - 1]]
+            rec.update(n_switches=len(changes), switch_times=[float(run.t[i]) for i in changes],
+                       final_mode=modes[-1], run=run)
         rec.update(detection=det, estimates=est, redetect_time=det.detection_time(),
-                   automaton_switches=det.n_switches, alarm_time=det.alarm_time())
+                   automaton_switches=det.n_switches, alarm_time=det.alarm_time(),
+                   schedule=schedule)
         rec["alarm_delay"] = rec["alarm_time"] - c.fault_time
     else:
         k2, c2 = bj_detect(run)
@@ -356,3 +364,32 @@ def _resimulate(c: SimpleNamespace, method: str, k_det: int, target: str | None,
             float(np.min(after / (c.sup.hysteresis * c.bj_threshold))) if after.size else
             float("nan"))
     return rec
+
+
+MAX_LOOP_PASSES = 6
+"""Re-simulations :func:`_close_the_loop` may add (one per further automaton switch)."""
+
+
+def _close_the_loop(c: SimpleNamespace, run: _Run, det, est, schedule: list, rls_detect):
+    """The automaton in the loop, exactly, for a causal detector: while the detector run
+    on the reconfigured record switches more often than the schedule holds, schedule its
+    next switch (one sample after it) and re-simulate. Nothing before a switch depends
+    on it, so the fixed point is the trajectory of an on-line supervisor; the earlier
+    switches are reproduced on every pass (checked: the detector's first switches must
+    name the scheduled cases, else :class:`ModelError`)."""
+    T = run.t.size
+    for _ in range(MAX_LOOP_PASSES):
+        sw = [(int(k), det.names[int(det.mode[min(k + 1, T - 1)])])
+              for k in det.switch_samples]
+        done = [name for _, name in schedule[1:]]
+        if [name for _, name in sw[: len(done)]] != done[: len(sw)]:
+            raise ModelError(f"RLS automaton on the reconfigured loop switched to "
+                             f"{[n for _, n in sw]}, not to the scheduled {done}")
+        if len(sw) <= len(done):
+            break
+        k, name = sw[len(done)]
+        schedule = schedule + [(float(run.t[min(k + 1, T - 1)]), name)]
+        run = _simulate(c.env.sim, c.duration, c.events, c.dist, c.noise, c.seed, schedule,
+                        c.env.nbj)
+        det, est = rls_detect(run)
+    return run, det, est, schedule
