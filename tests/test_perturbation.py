@@ -300,3 +300,73 @@ def test_ambiguous_rank_cf_is_reported_and_refused():
         design_beard_jones(sys, F)
     F[2, 1] = 0.3  # a clear gap
     assert analyze_detectability(sys, F).rank_CF == 2
+
+
+# ---------------------------------------------------------------- detection order > 1, banks
+@pytest.fixture(scope="module")
+def order_plants():
+    from ftavc.models import add_antialiasing
+    return {"strain20": preset("m1", n_modes=20, sensing="strain").statespace(),
+            "aa20": add_antialiasing(preset("m1", n_modes=20).statespace(), 600.0, 4)}
+
+
+@pytest.mark.parametrize("case,kind,tol", [
+    ("strain20", "orthogonal", 1e-9), ("strain20", "1e-12", 1e-9),
+    # the 52-state anti-aliased chain (order 5): its transfer is ill-conditioned (chain
+    # condition ~100, |A| ~ 1e4); measured 6e-6 relative, 9e-7 cross coupling
+    ("aa20", "1e-12", 1e-4),
+    pytest.param("aa20", "orthogonal", 1e-4, marks=pytest.mark.xfail(
+        strict=True, raises=DesignError,
+        reason="known limitation: in orthogonally mixed coordinates of the balanced 52-state "
+               "anti-aliased beam the observability rank decision of (A_f, C_f) finds 30 "
+               "unobservable modes against 2 invariant zeros and the design refuses")),
+])
+def test_detection_order_design_under_perturbation(case, kind, tol, order_plants):
+    """Order > 1 designs (strain sensing: order 2; anti-aliased sensors: order 5): same
+    detection orders, fault -> monitor map and decoupling on the perturbed plant."""
+    sys = order_plants[case]
+    ref = design_beard_jones(sys, [0, 1], higher_order=True)
+    orders = ref.info["detection_order"]["detection_orders"]
+    assert orders == ([2, 2] if case == "strain20" else [5, 5])
+    pts = _points(sys)
+    T_ref = np.stack([_fault_to_monitor(ref, x) for x in pts])
+    other = _orthogonal(sys, 1)[0] if kind == "orthogonal" else _perturbed(sys, 2)
+    bj = design_beard_jones(other, [0, 1], higher_order=True)
+    assert bj.info["detection_order"]["detection_orders"] == orders
+    assert bj.info["detection_order"]["invariance_full"] < 1e-12
+    T = np.stack([_fault_to_monitor(bj, x) for x in pts])
+    assert _rel(T, T_ref) < tol, _rel(T, T_ref)
+    offdiag = np.abs(T[:, 0, 1]).max() + np.abs(T[:, 1, 0]).max()
+    assert offdiag < tol * np.abs(T_ref).max(), offdiag
+
+
+@pytest.mark.parametrize("kind", ["orthogonal", "1e-12"])
+def test_filter_bank_under_perturbation(kind):
+    """The bank of the unknown-disturbance layout (one filter per fault, blind to the other
+    and to the disturbance): same decoupled fault -> output gains on the perturbed plant."""
+    from ftavc.fdi import design_filter_bank
+    from ftavc.models import frequency_response, input_indices
+
+    sys = preset("m1", n_modes=20).statespace()
+    freqs = np.geomspace(1.0, 1000.0, 12)
+
+    def gains(plant, bank):
+        A0, B0, C0 = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C))
+        mon = bank.monitor
+        yc = [list(mon.input_labels).index(lab) for lab in plant.output_labels]
+        By, Dy = np.asarray(mon.B, float)[:, yc], np.asarray(mon.D, float)[:, yc]
+        n0, nm = A0.shape[0], mon.nstates
+        A = np.block([[A0, np.zeros((n0, nm))], [By @ C0, np.asarray(mon.A, float)]])
+        iu = input_indices(plant, "u")
+        B = np.vstack([B0[:, iu[:2]], np.zeros((nm, 2))])
+        C = np.hstack([Dy @ C0, np.asarray(mon.C, float)])
+        return np.abs(frequency_response(control.ss(A, B, C, 0), freqs))
+
+    ref = design_filter_bank(sys, [0, 1], disturbance="fault")
+    R = gains(sys, ref)
+    other = _orthogonal(sys, 1)[0] if kind == "orthogonal" else _perturbed(sys, 2)
+    bank = design_filter_bank(other, [0, 1], disturbance="fault")
+    assert bank.scheme == ref.scheme == "dedicated"
+    Rk = gains(other, bank)
+    assert _rel(Rk, R) < 1e-7, _rel(Rk, R)  # measured 3e-9 / 9e-9
+    assert Rk[:, 0, 1].max() < 1e-8 * R.max() and Rk[:, 1, 0].max() < 1e-8 * R.max()
