@@ -10,9 +10,13 @@ Prints, measured in the same process:
     calibration runs, calibration fit, faulty runs, output files incl. ROC);
   * the per-step cost of the simulation inside the campaign (worker CPU seconds per
     step) against the single-run engine (one warm ``Simulator.run`` of the same length);
-  * the per-run evaluation (decision-level metrics + residual-level sweep over all ROC
-    scales) as a share of the workers' time, and the sweep against the obvious
-    alternative (re-evaluating every run once per threshold scale).
+  * the per-run evaluation (decision-level metrics on the run's change points +
+    residual-level sweep over all ROC scales) as a share of the workers' time, and the
+    sweep against the obvious alternative (re-evaluating every run once per threshold
+    scale);
+  * "ROC + metrics" = that per-run share + the aggregation in the main process
+    (``campaign.json``, the ROC table, the confusion matrix) as a share of the wall time;
+    the files, figures and report.html are printed separately ("all outputs").
 
 Targets (2-core machine): campaign <= 30 s with --jobs 2; per-step cost <= 1.3 x the
 single-run engine; ROC + metrics <= 10 % of the total.

@@ -218,7 +218,7 @@ def bench(label: str, rt, steps: int, repeats: int) -> dict:
                       ("C via ctypes", "ctypes"), ("Python runtime.step", "python")):
         line(name, res[key], nsw)
     a, b = res["python"], res["c_min"]
-    print("  Python / C: " + "  ".join(f"{k} {a[k] / b[k]:.0f}x" for k in a if k in b))
+    print("  Python / C: " + "  ".join(f"{k} {a[k] / b[k]:.1f}x" for k in a if k in b))
     return res
 
 

@@ -1,4 +1,4 @@
-"""Baseline of the designs at plate sizes (issue 18 item 4: measured, not yet improved).
+"""Designs at plate sizes (issue 18 item 4): seconds and ratios to the obvious alternative.
 
 Plant: the ``plate4`` preset (0.5 x 0.4 x 2 mm aluminium plate, four collocated PZT pairs,
 disturbance patch, strain-rate sensing), ``n`` modes -> ``2n`` states. Actuators u1, u2
@@ -8,16 +8,22 @@ monitored (four fault modes). Prints, with one BLAS thread:
   states, as seconds and as a ratio to one dense eigen-decomposition of the same ``A``
   (``scipy.linalg.eig``, the obvious O(n^3) unit);
 * the SOF library (4 Levine-Athans controllers, :class:`ftavc.controllers.ControllerLibrary`)
-  at 100 / 200 states, as seconds and as a ratio to one ``scipy.linalg.solve_continuous_
-  lyapunov`` of that size (the cost unit of one SOF iteration is two of them);
-* the H2 library (4 controllers) at 100 / 200 states, ratio to one ``scipy.linalg.solve_
-  continuous_are`` of that size;
+  at ``--sof-sizes`` (default 100 / 200), as seconds and as a ratio to one
+  ``scipy.linalg.solve_continuous_lyapunov`` of that size (one SOF iteration costs two of
+  them plus the Hessian), with the iterations per controller;
+* the H2 library (4 controllers) at ``--h2-sizes`` (default 100 / 200), ratio to one
+  ``scipy.linalg.solve_continuous_are`` of that size (the library needs five CAREs);
+* the triangular Lyapunov stage at ``--sylvester-sizes`` (default 100 / 200 / 400): the
+  recursive blocked solver :func:`ftavc.lti._sylvester.trlyap` against LAPACK ``dtrsyl``
+  (scipy's ``trsyl``) on the same Schur factor, and the whole Schur-based solve against
+  ``scipy.linalg.solve_continuous_lyapunov``, with the relative difference of the results;
 * the simulation engine (plant + Beard-Jones filter + static library + supervisor, exact
   ZOH at 5 kHz) in us/step, ratio to a plain numpy per-step loop ``x <- Phi x + Gamma w``
   of the same closed-loop size.
 
-Run: ``python benchmarks/scale.py`` (``--quick``: the smaller sizes only; ``--skip-sof``).
-Times on a shared machine vary by 2x; quote them with the load.
+Run: ``python benchmarks/scale.py`` (``--quick``: the smaller sizes only; ``--skip-sof``,
+``--skip-h2``, ``--skip-bj``, ``--skip-engine``; e.g. ``--skip-bj --skip-engine --sof-sizes
+100 200 400``). Times on a shared machine vary by 2x; quote them with the load.
 """
 
 from __future__ import annotations
@@ -75,16 +81,54 @@ def lib_rows(sizes, method: str) -> None:
         A = np.asarray(P.A)
         B = np.asarray(P.B)
         C = np.asarray(P.C)
+        rep = 2 if n <= 200 else 1
         if method == "sof":
-            t_u, _ = timed(lambda A=A, B=B: sla.solve_continuous_lyapunov(A, -B @ B.T), 2)
+            t_u, _ = timed(lambda A=A, B=B: sla.solve_continuous_lyapunov(A, -B @ B.T), rep)
         else:
             t_u, _ = timed(lambda A=A, B=B, C=C: sla.solve_continuous_are(
-                A, B[:, 1:], C.T @ C, np.eye(B.shape[1] - 1)), 2)
+                A, B[:, 1:], C.T @ C, np.eye(B.shape[1] - 1)), rep)
         t, lib = timed(lambda P=P: ControllerLibrary(P, (0, 1), method))
         recs = [lib.record(m) for m in lib.modes]
         info = [r.get("iterations", r.get("method", "")) for r in recs]
+        if method == "sof":
+            info = [f"{i} it/{r.get('function_evaluations')} ev/{r.get('time_s', 0):.1f} s"
+                    + ("" if r.get("converged") else f" ({r.get('stop_reason')})")
+                    for i, r in zip(info, recs)]
+        else:
+            info = [f"{r.get('time_s', 0):.1f} s" for r in recs]
         print(f"{'  ' + method + ' continuous':28s} {n:6d} {t:9.2f} {t_u:8.3f} "
               f"{t / t_u:7.1f}  {info}", flush=True)
+
+
+def sylvester_rows(sizes) -> None:
+    from scipy.linalg.lapack import dtrsyl
+
+    from ftavc.lti import balance
+    from ftavc.lti._schur_lyap import LyapunovPair
+    from ftavc.lti._sylvester import trlyap
+
+    print(f"{'triangular Lyapunov stage':28s} {'states':>6s} {'trlyap':>9s} {'dtrsyl':>8s} "
+          f"{'ratio':>7s}  full solve vs scipy (s), ratio, rel. diff")
+    for n in sizes:
+        P = plant(n)
+        A = np.asarray(P.A)
+        s = balance(A)
+        A = A * s[None, :] / s[:, None]
+        Bu = np.asarray(P.B)[:, 1:] / s[:, None]
+        Ac = A - Bu @ (0.01 * np.eye(Bu.shape[1])) @ (np.asarray(P.C) * s[None, :])
+        T, Z = sla.schur(Ac, output="real")
+        W = Z.T @ Bu
+        Cm = W @ W.T
+        t_rec, Y = timed(lambda T=T, Cm=Cm: trlyap(T, Cm), 3)
+        t_lap, (Y0, sc, _) = timed(lambda T=T, Cm=Cm: dtrsyl(T, T, Cm, trana="N", tranb="T"), 3)
+        Q = Bu @ Bu.T
+        t_pair, X = timed(lambda Ac=Ac, Q=Q: LyapunovPair(Ac, False).covariance(Q), 2)
+        t_sp, X0 = timed(lambda Ac=Ac, Q=Q: sla.solve_continuous_lyapunov(Ac, -Q), 2)
+        d_tri = np.linalg.norm(Y - Y0 / sc) / np.linalg.norm(Y0 / sc)
+        d_full = np.linalg.norm(X - X0) / np.linalg.norm(X0)
+        print(f"{'  T Y + Y T^T = C':28s} {n:6d} {t_rec:9.4f} {t_lap:8.4f} "
+              f"{t_rec / t_lap:7.2f}  {t_pair:.4f} vs {t_sp:.4f}, {t_pair / t_sp:.2f}, "
+              f"{d_tri:.1e} / {d_full:.1e}", flush=True)
 
 
 def engine_rows(sizes) -> None:
@@ -130,16 +174,30 @@ def main() -> None:
     ap.add_argument("--skip-sof", action="store_true", help="skip the SOF library rows")
     ap.add_argument("--skip-h2", action="store_true", help="skip the H2 library rows")
     ap.add_argument("--skip-bj", action="store_true", help="skip the Beard-Jones rows")
+    ap.add_argument("--skip-engine", action="store_true", help="skip the engine rows")
+    ap.add_argument("--skip-sylvester", action="store_true",
+                    help="skip the triangular Lyapunov rows")
+    ap.add_argument("--sof-sizes", type=int, nargs="+", default=None, metavar="N",
+                    help="state counts of the SOF library rows (default 100 200)")
+    ap.add_argument("--h2-sizes", type=int, nargs="+", default=None, metavar="N",
+                    help="state counts of the H2 library rows (default 100 200)")
+    ap.add_argument("--sylvester-sizes", type=int, nargs="+", default=None, metavar="N",
+                    help="state counts of the triangular Lyapunov rows (default 100 200 400)")
     args = ap.parse_args()
     print(f"plate4, strain-rate sensing; OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}"
           f"; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    small = args.quick
     if not args.skip_bj:
-        bj_rows((100, 200) if args.quick else (100, 200, 400))
+        bj_rows((100, 200) if small else (100, 200, 400))
+    if not args.skip_sylvester:
+        sylvester_rows(args.sylvester_sizes or ((100, 200) if small else (100, 200, 400)))
     if not args.skip_sof:
-        lib_rows((60,) if args.quick else (100, 200), "sof")
+        lib_rows(args.sof_sizes or ((60,) if small else (100, 200)), "sof")
     if not args.skip_h2:
-        lib_rows((60,) if args.quick else (100, 200), "h2")
-    engine_rows((40, 100) if args.quick else (100, 200))
+        lib_rows(args.h2_sizes or ((60,) if small else (100, 200)), "h2")
+    if not args.skip_engine:
+        engine_rows((40, 100) if small else (100, 200))
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

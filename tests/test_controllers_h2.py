@@ -116,3 +116,43 @@ def test_guards():
         generalized_plant(s, actuators=[5])
     with pytest.raises(DesignError, match="unstable"):
         h2_norm(control.ss(Au, Bu, Cu, D))
+
+
+def test_filter_riccati_cache_and_plate_library_against_h2syn():
+    """The library reuses the filter Riccati solution across modes (it does not depend
+    on the working actuators); every controller still equals control.h2syn's optimum
+    (independent SB10HD), and a cached solve gives the record of a fresh one."""
+    from ftavc.controllers import ControllerLibrary
+    from ftavc.models import plate_preset
+
+    plant = plate_preset("plate4", n_modes=12).statespace()
+    lib = ControllerLibrary(plant, (0, 1), "h2")
+    for mode in lib.modes:
+        working = mode.working(4)
+        P, nm, nc = generalized_plant(plant, R=1e-2, actuators=working)
+        Kref = control.h2syn(_balanced(P), nm, nc)
+        ref = h2_norm(closed_loop_lft(P, Kref, nm, nc))
+        assert abs(lib.record(mode)["norm"] - ref) <= 1e-6 * ref, mode.name
+    cache: dict = {}
+    P, nm, nc = generalized_plant(plant, R=1e-2, actuators=[1, 2, 3])
+    _, r1 = h2_design(P, nm, nc, cache=cache)
+    P2, _, nc2 = generalized_plant(plant, R=1e-2, actuators=[2, 3])
+    _, r2 = h2_design(P2, nm, nc2, cache=cache)
+    _, r3 = h2_design(P2, nm, nc2)
+    assert len(cache) == 1  # one filter equation shared
+    assert r2["riccati"]["Y"] == r1["riccati"]["Y"]
+    assert abs(r2["norm"] - r3["norm"]) <= 1e-10 * r3["norm"]
+    assert r2["riccati_residual"]["Y"] < 1e-12
+
+
+def test_solve_care_method_order_guard():
+    from ftavc.lti import solve_care
+
+    A = -np.eye(2)
+    B = np.ones((2, 1))
+    X1, i1 = solve_care(A, B, np.eye(2), np.eye(1), methods=("slycot.sb02md",))
+    X2, i2 = solve_care(A, B, np.eye(2), np.eye(1), methods=("scipy",))
+    assert i1.method.startswith("slycot.sb02md") and i2.method.startswith("scipy")
+    np.testing.assert_allclose(X1, X2, rtol=1e-12)
+    with pytest.raises(ModelError, match="methods"):
+        solve_care(A, B, np.eye(2), np.eye(1), methods=("lapack",))

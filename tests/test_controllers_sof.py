@@ -126,3 +126,61 @@ def test_bad_inputs():
         output_feedback(bad, np.eye(7), R=1.0)
     with pytest.raises(ModelError, match="feed-through"):
         output_feedback(control.ss(s.A, s.B, s.C, np.ones((3, 2))), Q, R=1.0)
+
+
+@pytest.mark.parametrize("discrete,structure", [(False, None), (False, "diagonal"),
+                                                (True, None)])
+def test_hessian_matches_finite_differences(discrete, structure):
+    """The exact Hessian (continuous: m p Lyapunov solves via the adjoint identity)
+    against central differences of the gradient, on the 8-mode beam."""
+    from ftavc.controllers._sof_problem import _Problem
+
+    plant = _plant(8, discrete)
+    iu = input_indices(plant, "u")
+    A, C = np.asarray(plant.A), np.asarray(plant.C)
+    B = np.asarray(plant.B)[:, iu]
+    free = None if structure is None else np.eye(3, dtype=bool)
+    prob = _Problem(A, B, C, state_weight(plant, 1.0), 1e-2 * np.eye(3), np.eye(A.shape[0]),
+                    discrete, free)
+    rng = np.random.default_rng(7)
+    K = 0.02 * np.eye(3) + (0 if free is not None else 0.004 * rng.standard_normal((3, 3)))
+    ev = prob.evaluate(K)
+    assert ev is not None
+    H = prob.hessian(ev)
+    idx = np.arange(9) if free is None else np.flatnonzero(free.ravel())
+    h = 1e-6 * max(1.0, float(np.abs(K).max()))
+    cols = []
+    for k in idx:
+        E = np.zeros(9)
+        E[k] = h
+        gp = prob.evaluate(K + E.reshape(3, 3)).G.ravel()[idx]
+        gm = prob.evaluate(K - E.reshape(3, 3)).G.ravel()[idx]
+        cols.append((gp - gm) / (2 * h))
+    Hfd = np.column_stack(cols)
+    assert np.linalg.norm(H - Hfd) <= 1e-5 * np.linalg.norm(Hfd)
+    assert np.allclose(H, H.T, rtol=0, atol=1e-12 * np.abs(H).max())
+
+
+def test_modified_newton_reaches_the_same_optimum_in_fewer_steps():
+    """60-state plate, u1 failed: the eigenvalue-modified Newton path with step memory
+    (default) and the path without them (Anderson-Moore whenever the Hessian is
+    indefinite, every line search from the full step) reach the same stationary point;
+    the default needs fewer iterations and function evaluations."""
+    from ftavc.models import plate_preset
+
+    P = plate_preset("plate4", n_modes=30).statespace()
+    iu, idist = input_indices(P, "u"), input_indices(P, "d")
+    sub = P[:, ["u2", "u3", "u4"]]
+    Bd = np.asarray(P.B)[:, idist]
+    Q = state_weight(P, 1.0)
+    new = output_feedback(sub, Q, 1e-2 * np.eye(3), X0=Bd @ Bd.T)
+    old = output_feedback(sub, Q, 1e-2 * np.eye(3), X0=Bd @ Bd.T, modified_newton=False,
+                          step_memory=False)
+    assert new.converged and old.converged
+    assert abs(new.cost - old.cost) <= 1e-9 * old.cost
+    assert new.record["iterations"] < old.record["iterations"]
+    assert new.record["function_evaluations"] < old.record["function_evaluations"]
+    A, B, C = np.asarray(P.A), np.asarray(P.B)[:, iu[1:]], np.asarray(P.C)
+    rel = _independent_rel_gradient(A, B, C, Q, 1e-2 * np.eye(3), Bd @ Bd.T, new.gain, False)
+    assert rel <= 1e-6
+    assert "modified-newton" in new.record["step_kinds"]

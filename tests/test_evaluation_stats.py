@@ -177,3 +177,28 @@ def test_sabotage_broken_detector_fails_the_isolation_claim():
     assert out["good"][1] is True
     assert out["broken"][1] is False
     assert out["broken"][0]["faults"]["u1"]["isolation_rate_ci"][1] < 0.8
+
+
+def test_maximum_likelihood_gev_against_scipy():
+    """Gumbel and fixed-shape GEV maximum likelihood against scipy.stats' own fits (an
+    independent optimiser of the same likelihood), and the profile-likelihood shape test
+    against its chi-square calibration: under c = 0 it rejects in about 5 % of samples,
+    and it rejects a clearly heavy tail (c = -0.2, 500 maxima) every time."""
+    from ftavc.evaluation.stats import gev_fit_mle, gev_shape_test, gumbel_fit_mle
+
+    x = stats.gumbel_r.rvs(3.0, 2.0, size=400, random_state=1)
+    _, loc, scale = gumbel_fit_mle(x)
+    ref = stats.gumbel_r.fit(x)
+    assert loc == pytest.approx(ref[0], rel=1e-8) and scale == pytest.approx(ref[1], rel=1e-8)
+    y = stats.genextreme.rvs(-0.2, 3.0, 2.0, size=400, random_state=2)
+    c, loc, scale, nll = gev_fit_mle(y, -0.2)
+    ref = stats.genextreme.fit(y, f0=-0.2)
+    assert nll <= stats.genextreme.nnlf(ref, y) + 1e-6
+    assert loc == pytest.approx(ref[1], rel=1e-4) and scale == pytest.approx(ref[2], rel=1e-4)
+    rng = np.random.default_rng(5)
+    rej = [gev_shape_test(stats.gumbel_r.rvs(size=200, random_state=rng),
+                          alternative="heavier")["rejected"] for _ in range(60)]
+    assert np.mean(rej) <= 0.15  # nominal 5 %; binomial(60, 0.05) exceeds 9 with p < 0.001
+    heavy = [gev_shape_test(stats.genextreme.rvs(-0.2, size=500, random_state=rng),
+                            alternative="heavier")["heavier"] for _ in range(5)]
+    assert all(heavy)

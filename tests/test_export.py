@@ -143,12 +143,7 @@ KERNELS = {
 }
 
 
-@pytest.mark.parametrize("policy", list(KERNELS))
-def test_kernel_branches_match_python(demo, policy, tmp_path):
-    """Custom supervisors on the demo library: every branch of the kernel (follow with
-    min-dwell and blanking, probe dither and lock-in release, latch), the hold guard,
-    actuator clipping and discarded steps (state bound), thousands of switches."""
-    n = 100_000 if policy == "follow" else 30_000
+def _kernel_loop(demo, policy: str, n: int):
     cond = Conditioning(dc_block_hz=2.0, lowpass_hz=400.0, rms_time=0.001)
     sup = Supervisor(threshold=0.05, conditioning=cond, fault_names=["u1", "u2"],
                      actuators=[0, 1], **KERNELS[policy])
@@ -159,6 +154,16 @@ def test_kernel_branches_match_python(demo, policy, tmp_path):
     y = _drive(n, rt.my, seed=7)
     d = 0.1 * np.random.default_rng(8).standard_normal((n, rt.nd))
     d[n // 2, 0] = np.nan
+    return rt, y, d
+
+
+@pytest.mark.parametrize("policy", list(KERNELS))
+def test_kernel_branches_match_python(demo, policy, tmp_path):
+    """Custom supervisors on the demo library: every branch of the kernel (follow with
+    min-dwell and blanking, probe dither and lock-in release, latch), the hold guard,
+    actuator clipping and discarded steps (state bound), thousands of switches."""
+    n = 100_000 if policy == "follow" else 30_000
+    rt, y, d = _kernel_loop(demo, policy, n)
     ref = replay(rt, y, d)
     assert ref["switched"].sum() >= {"follow": 1000, "probe": 50, "latch": 2}[policy]
     assert rt.output_guard_count > 0 and rt.clip_count > 0
@@ -166,6 +171,18 @@ def test_kernel_branches_match_python(demo, policy, tmp_path):
     got = replay(c, y, d)
     _compare(ref, got)
     _counters_equal(c, rt)
+
+
+def test_kernel_single_precision_same_modes(demo, tmp_path):
+    """float tables and state, 3e4 samples with hundreds of switches (follow): the same
+    mode sequence; measured errors ~2e-8 (commands), ~2e-7 (continuous residual)."""
+    rt, y, d = _kernel_loop(demo, "follow", 30_000)
+    ref = replay(rt, y, d)
+    got = replay(_c_runtime(rt, tmp_path / "f32", precision="single"), y, d)
+    assert ref["switched"].sum() > 300
+    assert np.array_equal(got["mode"], ref["mode"])
+    assert _rel(got["u"], ref["u"]) <= SINGLE_TOL["u"]
+    assert _rel(got["residual"], ref["residual"]) <= SINGLE_TOL["residual"]
 
 
 def test_dynamic_controllers_match_python(tmp_path):
@@ -255,3 +272,22 @@ def test_scenarios_1e5_steps_match_python(name, tmp_path):
     got = replay(c, rec["y"], rec["d"])
     _counters_equal(c, dep.runtime)
     _compare(rec, got, kappa=_cancellation(dep.runtime, rec))
+
+
+def test_loop_without_disturbance_inputs(demo, tmp_path):
+    """A filter with no disturbance input (FTAVC_ND = 0: dummy-sized arrays, d = NULL)
+    compiles under -Werror and matches."""
+    from ftavc.fdi.beard_jones import design_beard_jones
+    from ftavc.models import input_indices
+    from ftavc.studies import build
+
+    pd = demo.plant
+    sub = build.select_io(pd, [pd.input_labels[i] for i in input_indices(pd, "u")])
+    bj = design_beard_jones(sub, [0, 1], demo.settings["fdi"]["eigenvalues"])
+    rt = FaultTolerantRuntime(demo.library, bj, demo.supervisor)
+    assert rt.nd == 0
+    y = 0.1 * np.random.default_rng(0).standard_normal((3000, 3))
+    y[100, 0] = np.nan
+    ref = replay(rt, y)
+    assert ref["switched"].sum() >= 1
+    _compare(ref, replay(_c_runtime(rt, tmp_path / "nd0"), y))

@@ -475,6 +475,9 @@ def test_riccati_newton_refuses_an_unstable_start():
     A, B = _stable_pair(10, 2, False, 4)
     assert riccati_newton(A + 3.0 * np.eye(10), B, np.eye(10), np.eye(2), False,
                           equation="x") is None
+    # the residual check decides: an unreachable tolerance is refused, not passed through
+    assert riccati_newton(A, B, np.eye(10), np.eye(2), False, equation="x") is not None
+    assert riccati_newton(A, B, np.eye(10), np.eye(2), False, equation="x", tol=1e-30) is None
 
 
 @pytest.mark.parametrize("discrete", [False, True])

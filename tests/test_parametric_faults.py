@@ -232,3 +232,23 @@ def test_mass_location_cannot_be_isolated():
     assert np.max(r["actuator_cos"][2]) > 0.99  # midspan mass looks like an actuator fault
     # the midspan mass leaves mode 2 alone (node), as the dissertation observes
     assert abs(r["freq_signature"][2, 1]) < 1e-5
+
+
+def test_automaton_in_the_loop_switches_back_when_the_mass_is_removed():
+    """The RLS automaton in the loop (parametric_runner._close_the_loop): the mass is on
+    from 1.5 s to 4.5 s; the automaton switches to added_mass, then, on the
+    reconfigured loop, back to nominal -- both switches scheduled, one re-simulation
+    each; the Beard-Jones supervisor latches (one switch)."""
+    out = run_added_mass_scenario(beams()[0], controllers=controllers(), fault_time=1.5,
+                                  fault_clear=4.5, duration=8.0,
+                                  calibration_seeds=[101, 102, 103])
+    r = out["rls"]
+    assert [name for _, name in r["schedule"]] == ["nominal", "added_mass", "nominal"]
+    assert r["n_switches"] == 2 and r["final_mode"] == "nominal"
+    t_on, t_off = r["switch_times"]
+    assert 1.5 < t_on < 4.5 < t_off < 8.0
+    # the record's own mode sequence (independent of the schedule bookkeeping)
+    names = r["run"].mode_names
+    modes = [names[int(m)] for m in r["run"].mode]
+    assert modes[0] == "nominal" and modes[-1] == "nominal" and "added_mass" in modes
+    assert out["bj"]["n_switches"] == 1 and out["bj"]["final_mode"] == "added_mass"

@@ -187,3 +187,25 @@ def test_m1_figures_as_drawn_and_sabotage(tmp_path):
     for label, fn in {"no-faults": no_faults, "other": other_actuator}.items():
         v, _ = _verdict(_sabotaged(sc, fn), tmp_path / label)
         assert v == "FAIL", label
+
+
+def test_new_figures_have_units_legends_and_log_axes():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ftavc.studies.figures import alpha_sweep_fig, labelled_frf_fig
+
+    f = np.logspace(0, 2, 50)
+    fig = labelled_frf_fig(f, {"open loop": 1 / f, "W_m = 0 (eq. 3-6)": 0.5 / f}, "t",
+                           natural_hz=[6.5, 26.1])
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and "Hz" in ax.get_xlabel() and "dB" in ax.get_ylabel()
+    assert ax.get_legend() is not None
+    t = np.linspace(0, 4, 200)
+    sw = {"alphas": [1.0, 4.0], "convergence_s": [2.0, np.inf], "noise_pct": [0.1, 0.3],
+          "t": t, "rel_tol": 0.02, "frequencies_hz": [np.full((200, 3), 6.0)] * 2}
+    fig = alpha_sweep_fig(sw, 2.0, [6.0, 26.0, 58.0])
+    a0, a1 = fig.axes[0], fig.axes[1]
+    assert a0.get_xscale() == "log" and "1/s" in a0.get_xlabel() and "(s)" in a0.get_ylabel()
+    assert "(%)" in fig.axes[2].get_ylabel() and "(Hz)" in a1.get_ylabel()
+    assert a0.get_legend() is not None and a1.get_legend() is not None

@@ -84,6 +84,19 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError(f"--val-fraction = {args.val_fraction}: must lie in (0, 1)")
 
 
+def _check_orders(args: argparse.Namespace, n_outputs: int) -> None:
+    """Refuse before the fit an --order no candidate ARX realisation can reach (na x ny)."""
+    from ..exceptions import InputError
+
+    reach = max(args.arx_orders) * n_outputs
+    if args.order > reach:
+        need = -(-args.order // n_outputs)
+        raise InputError(f"--order = {args.order}: the ARX realisation of a dataset with "
+                         f"{n_outputs} output(s) has ARX order x {n_outputs} states, at most "
+                         f"{reach} with --arx-orders {' '.join(map(str, args.arx_orders))}; "
+                         f"give --order <= {reach} or an ARX order >= {need}")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..sysid import identify, load_dataset
 
@@ -92,8 +105,15 @@ def run(args: argparse.Namespace) -> int:
     staged = staged_output(args.out, command="identify", force=args.force)  # before the fit
     ds = load_dataset(args.dataset)
     print(ds.summary())
+    _check_orders(args, ds.n_outputs)
+    weighted = not args.unweighted
+    if weighted and ds.band_hz is None:  # a plain lab recording: no excitation band stored
+        weighted = False
+        print("note: the dataset has no band_hz (excitation band), so the reduction is not "
+              "weighted by the excitation spectrum (as --unweighted); store band_hz = "
+              "[f_lo, f_hi] in the file to weight it")
     res = identify(ds, order=args.order, arx_orders=args.arx_orders, select=args.select,
-                   val_fraction=args.val_fraction, weighted=not args.unweighted,
+                   val_fraction=args.val_fraction, weighted=weighted,
                    method=args.method, low_band=None if args.no_low_band else tuple(args.low_band),
                    progress=tty_progress(args), decimate=decimate,
                    feedthrough=args.feedthrough)

@@ -53,6 +53,7 @@ class _Problem:
         self.R = R
         self.discrete = discrete
         self.nev = 0
+        self.unstable_eigs: np.ndarray | None = None
 
     def closed(self, K: np.ndarray) -> np.ndarray:
         return self.A - self.B @ K @ self.C
@@ -72,6 +73,7 @@ class _Problem:
             return None
         pair = LyapunovPair(Ac, self.discrete)
         if not pair.stable():
+            self.unstable_eigs = pair.eigs  # lets the line search aim below the boundary
             return None
         CK = K @ self.C
         Qk = self.Q + CK.T @ self.R @ CK

@@ -149,6 +149,27 @@ def _newton_direction(prob: _Problem, ev: _Eval,
     return d.reshape(ev.K.shape), pd
 
 
+def _below_boundary(prob: _Problem, ev: _Eval, alpha: float) -> float:
+    """Next trial after an unstable one at ``alpha``: the crossing step of the most
+    unstable eigenvalue, interpolated linearly between its nearest current eigenvalue
+    and its trial value, times 0.8 (within ``[alpha / 64, alpha / 4]``)."""
+    eigs = prob.unstable_eigs
+    lo, hi = alpha / 64.0, alpha / 4.0
+    if eigs is None or eigs.size == 0 or ev.eigs.size == 0:
+        return hi
+    if prob.discrete:
+        k = int(np.argmax(np.abs(eigs)))
+        r1 = float(np.abs(eigs[k])) - 1.0
+        r0 = float(np.abs(ev.eigs[np.argmin(np.abs(ev.eigs - eigs[k]))])) - 1.0
+    else:
+        k = int(np.argmax(eigs.real))
+        r1 = float(eigs[k].real)
+        r0 = float(ev.eigs[np.argmin(np.abs(ev.eigs - eigs[k]))].real)
+    if not (r0 < 0.0 <= r1):
+        return hi
+    return float(np.clip(0.8 * alpha * (-r0) / (r1 - r0), lo, hi))
+
+
 def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand: bool,
                  newton: bool, alpha0: float = 1.0) -> tuple[_Eval | None, float]:
     """Backtracking Armijo search on the cost, unstable trials rejected.
@@ -172,7 +193,7 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
             first = trial
         if trial is not None and trial.J <= ev.J + c1 * alpha * slope:
             break
-        alpha *= 0.5 if trial is not None else 0.25
+        alpha = alpha * 0.5 if trial is not None else _below_boundary(prob, ev, alpha)
         if newton and alpha < 1e-3 * alpha0:
             trial = None
             break

@@ -292,6 +292,31 @@ def _shift_d22(K0: control.StateSpace, D22: np.ndarray, dt) -> control.StateSpac
     return control.ss(A, B, C, D, dt) if dt else control.ss(A, B, C, D)
 
 
+def _verify_loop(P: control.StateSpace, K: control.StateSpace, nmeas: int, ncon: int,
+                 record: dict[str, Any]) -> None:
+    """Closed-loop poles, stability record and H2 norm (one Schur form); raise if unstable."""
+    disc = is_discrete(P)
+    dt = P.dt if disc else None
+    cl = closed_loop_lft(P, K, nmeas, ncon)
+    try:
+        norm, poles = _h2_norm_poles(cl)
+    except DesignError:
+        norm, poles = float("nan"), np.linalg.eigvals(np.asarray(cl.A))
+    record["closed_loop_poles"] = poles
+    record["stability"] = stability(np.zeros((0, 0)), dt if disc else None, eigenvalues=poles)
+    if disc:
+        record["spectral_radius"] = float(np.max(np.abs(poles)))
+        stable = record["spectral_radius"] < 1
+    else:
+        record["max_real_part"] = float(np.max(poles.real))
+        stable = record["max_real_part"] < 0
+    if not stable:
+        raise DesignError("H2 design gave an unstable closed loop (numerical failure): "
+                          + (f"max |z| = {record['spectral_radius']:.6g}" if disc
+                             else f"max Re = {record['max_real_part']:.6g}"))
+    record["norm"] = norm
+
+
 def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
               method: str = "auto",
               cache: dict | None = None) -> tuple[control.StateSpace, dict[str, Any]]:
@@ -382,24 +407,7 @@ def h2_design(P: control.StateSpace, nmeas: int, ncon: int, *,
     }
     record["riccati"] = {"X": are_info["control (X)"].as_dict(),
                          "Y": are_info["filter (Y)"].as_dict()}
-    cl = closed_loop_lft(P, K, int(nmeas), int(ncon))
-    try:
-        norm, poles = _h2_norm_poles(cl)
-    except DesignError:
-        norm, poles = float("nan"), np.linalg.eigvals(np.asarray(cl.A))
-    record["closed_loop_poles"] = poles
-    record["stability"] = stability(np.zeros((0, 0)), dt if disc else None, eigenvalues=poles)
-    if disc:
-        record["spectral_radius"] = float(np.max(np.abs(poles)))
-        stable = record["spectral_radius"] < 1
-    else:
-        record["max_real_part"] = float(np.max(poles.real))
-        stable = record["max_real_part"] < 0
-    if not stable:
-        raise DesignError("H2 design gave an unstable closed loop (numerical failure): "
-                          + (f"max |z| = {record['spectral_radius']:.6g}" if disc
-                             else f"max Re = {record['max_real_part']:.6g}"))
-    record["norm"] = norm
+    _verify_loop(P, K, int(nmeas), int(ncon), record)
     record["optimal_norm"] = float(np.sqrt(max(opt2, 0.0)))
     record["nstates"] = int(K.nstates)
     kw = {"inputs": list(P.output_labels[-nmeas:]), "outputs": list(P.input_labels[-ncon:]),

@@ -22,14 +22,23 @@ discrete time (sum over samples, ``A, B`` the ZOH model)::
     A_c L A_c^T - L + X_0 = 0
     dJ/dK = 2 ((R + B^T P B) K C L C^T - B^T P A L C^T) = 0
 
-Step rule: the Anderson-Moore / Moerder-Calise direction ``D = Kbar - K`` with
-``Kbar = R_e^{-1} B^T P (A) L C^T (C L C^T)^{-1}`` (``R_e = R`` or ``R + B^T P B``) is a
-descent direction (``<dJ/dK, D> = -1/2 tr(G^T R_e^{-1} G M^{-1}) < 0``); it is scaled
-by a backtracking (Armijo) line search on the cost that rejects every step leaving
-the set of stabilising gains, with an expansion step when the full step is accepted.
+Step rule: Newton steps on the exact Hessian (continuous time: one Lyapunov solve per
+entry of ``K`` via the adjoint identity, :mod:`ftavc.controllers._sof_problem`); when the
+Hessian is indefinite, the eigenvalue-modified Newton step ``-V |Lambda|^{-1} V^T g``;
+as the fallback the Anderson-Moore / Moerder-Calise direction ``D = Kbar - K`` with
+``Kbar = R_e^{-1} B^T P (A) L C^T (C L C^T)^{-1}`` (``R_e = R`` or ``R + B^T P B``), a
+descent direction (``<dJ/dK, D> = -1/2 tr(G^T R_e^{-1} G M^{-1}) < 0``). Each is scaled
+by a backtracking (Armijo) line search on the cost that rejects every step leaving the
+set of stabilising gains (after an unstable trial the next one aims below the crossing
+of the most unstable eigenvalue) and starts from the last accepted step of its kind.
 The cost therefore never increases. All computations run in diagonally balanced
 state coordinates (exact powers of two, which leave ``K``, ``J`` and ``dJ/dK``
 unchanged), which matters on 20-mode beams where ``A`` spans eight decades.
+
+Measured (plate4, one BLAS thread, Dec 2026): the 4-controller library at 100 states
+went from 9.0 s (133 Hessians of ``2 m p`` LAPACK ``dtrsyl`` solves each, 95 of 148
+steps Anderson-Moore because the Hessian was indefinite) to 1.7 s; see
+``benchmarks/scale.py --sof-sizes``.
 """
 
 from __future__ import annotations
@@ -229,6 +238,31 @@ def _structure_mask(structure: object, E: np.ndarray | None, m: int,
     return (None, "full") if mask.all() else (mask, "mask")
 
 
+def _plant_matrices(sys: control.StateSpace, Q: object, R: object, X0: object | None):
+    """``(A, B, C, cols, Q, R, X0)`` of the actuator inputs, every argument checked."""
+    iu = input_indices(sys, "u")
+    cols = iu if iu and len(iu) < sys.ninputs else list(range(sys.ninputs))
+    A = np.asarray(sys.A, float)
+    B = np.asarray(sys.B, float)[:, cols]
+    C = np.asarray(sys.C, float)
+    D = np.asarray(sys.D, float)[:, cols]
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if m == 0 or p == 0:
+        raise ModelError(f"sys needs at least one actuator and one sensor, got m={m}, p={p}")
+    if np.max(np.abs(D), initial=0.0) > 0:
+        raise ModelError(
+            "output_feedback needs zero feed-through from the actuators to the sensors "
+            f"(max |D| = {np.max(np.abs(D)):.3g}); use h2_controller for such plants"
+        )
+    Qm = check_weight(Q, "Q", n)
+    Rm = check_weight(R, "R", m, positive=True)
+    X0m = np.eye(n) if X0 is None else check_weight(X0, "X0", n)
+    rank_c = gap_rank(np.linalg.svd(C, compute_uv=False), 1e-10, "C")
+    if rank_c < p:
+        raise ModelError(f"C has rank {rank_c} < {p} sensors: drop a redundant sensor")
+    return A, B, C, cols, Qm, Rm, X0m
+
+
 def output_feedback(
     sys: control.StateSpace,
     Q: object,
@@ -277,7 +311,11 @@ def output_feedback(
         (default) or ``"fixed"`` (plain Anderson-Moore fixed-point iteration
         ``K <- K + relax (Kbar - K)``, kept as the obvious alternative for benchmarks;
         its cost may rise and it stops if the loop goes unstable); ``relax`` (1.0);
-        ``c1`` (1e-4, Armijo constant).
+        ``c1`` (1e-4, Armijo constant); ``newton`` (True) and ``newton_switch`` (1.0:
+        Newton steps while the relative gradient is below it); ``modified_newton``
+        (True: eigenvalue-modified Newton for an indefinite Hessian, else the
+        Anderson-Moore step); ``step_memory`` (True: each line search starts at 4x the
+        last accepted step of its kind).
 
     Returns
     -------
@@ -314,26 +352,8 @@ def output_feedback(
     sys = check_statespace(sys)
     discrete = is_discrete(sys)
     labels_in = list(sys.input_labels)
-    iu = input_indices(sys, "u")
-    cols = iu if iu and len(iu) < sys.ninputs else list(range(sys.ninputs))
-    A = np.asarray(sys.A, float)
-    B = np.asarray(sys.B, float)[:, cols]
-    C = np.asarray(sys.C, float)
-    D = np.asarray(sys.D, float)[:, cols]
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    if m == 0 or p == 0:
-        raise ModelError(f"sys needs at least one actuator and one sensor, got m={m}, p={p}")
-    if np.max(np.abs(D), initial=0.0) > 0:
-        raise ModelError(
-            "output_feedback needs zero feed-through from the actuators to the sensors "
-            f"(max |D| = {np.max(np.abs(D)):.3g}); use h2_controller for such plants"
-        )
-    Qm = check_weight(Q, "Q", n)
-    Rm = check_weight(R, "R", m, positive=True)
-    X0m = np.eye(n) if X0 is None else check_weight(X0, "X0", n)
-    rank_c = gap_rank(np.linalg.svd(C, compute_uv=False), 1e-10, "C")
-    if rank_c < p:
-        raise ModelError(f"C has rank {rank_c} < {p} sensors: drop a redundant sensor")
+    A, B, C, cols, Qm, Rm, X0m = _plant_matrices(sys, Q, R, X0)
+    m, p = B.shape[1], C.shape[0]
     check_stabilisable(A, B, C, discrete)
     E = collocation_matrix([labels_in[i] for i in cols], list(sys.output_labels))
     free, struct_name = _structure_mask(structure, E, m, p)

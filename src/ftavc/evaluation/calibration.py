@@ -1,13 +1,17 @@
 """Thresholds from a false-alarm target, calibrated on fault-free runs.
 
 :func:`calibrate_thresholds` -- per-residual thresholds from fault-free runs for a
-false-alarm rate per hour (or a false-alarm probability over a horizon). The per-window
-maxima of ``|r_j|`` are fitted with an extreme-value law whose *shape is bounded* (the
-Gumbel law unless a profile-likelihood test rejects it, see :func:`calibrate_thresholds`);
-the threshold is its quantile for the per-window exceedance probability that the target
-implies. The empirical quantile of the maxima is reported as a check when the data resolve it, the
-observed alarm rate at the threshold with a Poisson upper confidence bound, and a
-bootstrap interval over runs of the threshold itself.
+false-alarm rate per hour (or a false-alarm probability over a horizon). Default
+(``method="rice"``): the alarm-onset rate of ``|r_j| > u`` follows the Rice form
+``nu(u) = exp(a - b u^2)`` of a Gaussian-driven residual (eq. R in
+:func:`calibrate_thresholds`), fitted by Poisson likelihood to the exact onset counts in
+the tail; the premise is checked by a one-sided profile-likelihood test of the Gumbel
+shape (``c = 0``, bounded shape prior) on the per-window maxima, and a rejection
+(heavier tail: a non-stationary residual) is reported and falls back to the
+bounded-shape GEV level. ``method="gev"`` fits the block maxima (shape rule ``shape``:
+profile / Gumbel / free). The empirical quantile of the maxima is reported as a check
+when the data resolve it, the observed alarm rate at the threshold with a Poisson upper
+confidence bound, and a bootstrap interval over runs of the threshold itself.
 
 The calibration needs of a run only its block maxima and its alarm onsets at a few
 levels in the tail: :class:`ResidualSummary` holds exactly that (a few hundred numbers

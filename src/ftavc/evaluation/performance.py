@@ -227,17 +227,35 @@ def threshold_sweep(run: Any, thresholds: Any, scales: Sequence[float] | np.ndar
     for j, s0, e0 in fault_intervals(fact):
         n_events[j] += 1
         e1 = e0 if max_delay is None else min(e0, s0 + int(round(max_delay / dt)) + 1)
-        M = np.maximum.accumulate(h[j, s0:e1])
-        hit = np.searchsorted(M, L[j], "right")  # first index with M > L (M is sorted)
-        det = hit < M.size
+        hit = _first_exceedance(h[j, s0:e1], L[j])
+        det = hit < e1 - s0
         stop = np.minimum(N, s0 + hit + n_iso_w + 1)  # the isolation window [s0, stop)
-        clean = ~np.any(_prefix_max_at(h, factT, s0, stop) > L, axis=0)
+        clean = np.zeros(sc.size, bool)  # only detected scales can be isolated
+        if det.any():
+            clean[det] = ~np.any(_prefix_max_at(h, factT, s0, stop[det]) > L[:, det], axis=0)
         n_det[j] += det
         n_iso[j] += det & clean
         delays[j].append(np.where(det, hit * dt, np.nan)[None, :])
     return SweepCounts(n_events, n_det, n_iso, fa, cross,
                        [np.vstack(d) if d else np.zeros((0, sc.size)) for d in delays],
                        int(free.sum()), dt)
+
+
+def _first_exceedance(x: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """For every level, the first index with ``x > level`` (``x.size`` if none).
+
+    The running maximum ``M`` of ``x`` is sorted, so the answer is ``searchsorted(M, L,
+    'right')``; ``M`` is only needed up to the first exceedance of the highest level that
+    ``x`` exceeds at all (found by one comparison pass), not over the whole interval."""
+    out = np.full(levels.shape, x.size, dtype=np.intp)
+    if x.size == 0:
+        return out
+    hit = levels < x.max()
+    if hit.any():
+        top = float(levels[hit].max())
+        n = int(np.argmax(x > top)) + 1
+        out[hit] = np.searchsorted(np.maximum.accumulate(x[:n]), levels[hit], "right")
+    return out
 
 
 def _prefix_max_at(h: np.ndarray, active: np.ndarray, s0: int,

@@ -23,7 +23,7 @@ import numpy as np
 from .. import __version__
 from ..exceptions import FtavcError, ModelError
 from ..modes import mode_from_code
-from . import ctemplate
+from . import ctemplate, ctemplate_build
 
 __all__ = ["CompileError", "ExportInfo", "PRECISIONS", "compile_shared", "footprint", "generate",
            "write_vectors"]
@@ -197,8 +197,8 @@ def generate(rt, out: str | Path, *, precision: str = "double", name: str = "fta
     fields = _fields(rt, _loop_data(rt), precision, name, scenario, seed, tol)
     texts = {"ftavc_loop.h": ctemplate.HEADER, "ftavc_data.h": ctemplate.DATA_H,
              "ftavc_data.c": ctemplate.DATA_C, "ftavc_loop.c": ctemplate.LOOP_C,
-             "selftest.c": ctemplate.SELFTEST_C, "Makefile": ctemplate.MAKEFILE,
-             "CMakeLists.txt": ctemplate.CMAKE}
+             "selftest.c": ctemplate_build.SELFTEST_C, "Makefile": ctemplate_build.MAKEFILE,
+             "CMakeLists.txt": ctemplate_build.CMAKE}
     files = []
     for fname, tpl in texts.items():
         p = out / fname

@@ -209,7 +209,7 @@ def _are_residual(A, B, Q, R, X, discrete: bool):
 
 def riccati_newton(
     A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, discrete: bool, *,
-    equation: str, tol: float = 1e-8, max_iter: int = 25, pair: LyapunovPair | None = None,
+    equation: str, tol: float = 1e-8, max_iter: int = 25,
 ) -> tuple[np.ndarray, RiccatiInfo, np.ndarray] | None:
     """Stabilising Riccati solution of eq. 3-20 / 4-13 by Newton's method from ``K_0 = 0``.
 
@@ -228,9 +228,8 @@ def riccati_newton(
     the iteration does not reach ``tol``: the caller then uses :func:`ftavc.lti.solve_care` /
     ``solve_dare``. Verified as there: relative residual (:func:`ftavc.lti.care_residual` /
     ``dare_residual``, an independent evaluation) ``<= tol`` and a stable ``A - B K``.
-    ``pair``: the Schur form of ``A`` if the caller has it.
     """
-    pair0 = LyapunovPair(A, discrete) if pair is None else pair
+    pair0 = LyapunovPair(A, discrete)
     if not pair0.stable():
         return None  # K_0 = 0 is not stabilising
     X = X_prev = np.zeros_like(A)
@@ -243,7 +242,8 @@ def riccati_newton(
             break  # converged, or on the rounding floor
         if n_solve > 1 and rel > 0.25 * rel_prev and solver is pair0:
             # chord steps too slow: undo the last one and go on with Newton steps on the
-            # closed loop's Schur form (the first step is Kleinman's, so K is stabilising).
+            # closed loop's Schur form (its stability is checked: after one step from
+            # K = 0, Kleinman's first iterate, it is guaranteed).
             # Not for the DARE: the Stein solve is a column recursion (level 2), so five
             # Schur forms cost more than SLICOT's one (measured 0.09 s against 0.03 s on
             # the 40-state 5 kHz beam)

@@ -259,6 +259,24 @@ class BeardJonesFilter:
         """Apply :attr:`projection` to residual samples (shape ``(..., p)``)."""
         return np.asarray(residual) @ self.projection.T
 
+    def internal_form(self, model: control.StateSpace | None = None, known: bool = False,
+                      output: str = "monitor") -> control.StateSpace:
+        """Fault-to-residual internal form (FaultDetectionTools' ``R``).
+
+        The filter driven by ``model`` (default :attr:`design_model`: the known inputs and
+        one input ``fault_<name>`` per design direction, :attr:`all_fault_names`), from
+        the fault inputs (after the known inputs with ``known=True``; that block is zero)
+        to the monitor's ``f1..fk`` (``output="monitor"``) or the residual ``r1..rp``
+        (``"residual"``, eq. 3-7): fault ``i``'s response stays in ``span C F_i``.
+        """
+        from .protocols import fault_to_residual
+
+        if output not in ("monitor", "residual"):
+            raise ValueError(f"output must be 'monitor' or 'residual', got {output!r}")
+        sys = self.monitor if output == "monitor" else self.filter
+        return fault_to_residual(sys, self.design_model if model is None else model,
+                                 known=known)
+
     def summary(self) -> dict[str, Any]:
         """JSON-safe description of the design."""
         return {
@@ -393,6 +411,21 @@ class FilterBank:
     @property
     def input_labels(self) -> list[str]:
         return list(self.monitor.input_labels)
+
+    def internal_form(self, model: control.StateSpace | None = None, known: bool = False
+                      ) -> control.StateSpace:
+        """Fault-to-residual internal form of the bank: :attr:`monitor` driven by ``model``
+        (known inputs plus one input per fault, :func:`ftavc.fdi.protocols.with_fault_inputs`);
+        ``model=None`` only for the ``"single"`` scheme (its filter's design model)."""
+        from ..exceptions import ModelError
+        from .protocols import fault_to_residual
+
+        if model is None:
+            if self.scheme != "single":
+                raise ModelError(f"FilterBank({self.scheme}).internal_form needs the plant "
+                                 "with fault inputs (model=...)")
+            model = self.filters[0].design_model
+        return fault_to_residual(self.monitor, model, known=known)
 
     @property
     def diagonal(self) -> bool:

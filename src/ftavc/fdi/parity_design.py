@@ -140,6 +140,32 @@ class ParityGenerator:
                 f"tau={self.time_constant.tolist()}, {state}, {self.monitor.nstates} states, "
                 f"|WS-Z|={self.info.get('property_error', float('nan')):.1e})")
 
+    def internal_form(self, model: control.StateSpace | None = None, known: bool = False
+                      ) -> control.StateSpace:
+        """Fault-to-residual internal form (FaultDetectionTools' ``R``).
+
+        Default: the design's ``W [S, S_dec]`` (eq. 2-7), inputs ``fault_<name>`` per
+        monitored fault then ``decoupled_<name>``, outputs ``f1..fk``: ``Z`` on the
+        fault block, zero on the decoupled one. With ``model`` (known inputs plus fault
+        inputs, e.g. :func:`ftavc.fdi.protocols.with_fault_inputs` of the plant):
+        :attr:`monitor` driven by it (:func:`ftavc.fdi.protocols.fault_to_residual`).
+        """
+        from .protocols import fault_to_residual
+
+        if model is not None:
+            return fault_to_residual(self.monitor, model, known=known)
+        if known:
+            raise ModelError("internal_form(known=True) needs the plant (model=...)")
+        S, Sd = self.fault_transfer, self.decoupled_transfer
+        if Sd is not None:  # S and S_dec share A and C (columns of one model, step 5)
+            S = control.ss(S.A, np.hstack([np.asarray(S.B), np.asarray(Sd.B)]), S.C,
+                           np.hstack([np.asarray(S.D), np.asarray(Sd.D)]), S.dt)
+        R = self.generator * S
+        ins = [f"fault_{n}" for n in self.fault_names] + [f"decoupled_{n}"
+                                                         for n in self.decoupled]
+        return control.ss(R.A, R.B, R.C, R.D, self.monitor.dt, inputs=ins,
+                          outputs=list(self.monitor.output_labels), name="internal_form")
+
     def simulate(
         self, t: np.ndarray, signals: Mapping[str, np.ndarray]
     ) -> np.ndarray:

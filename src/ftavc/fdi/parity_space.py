@@ -57,6 +57,30 @@ class ParitySpaceGenerator:
     fault_names: list[str]
     decoupled: list[str]
     info: dict[str, Any] = field(default_factory=dict)
+    plant: control.StateSpace | None = None  # the design plant (for the internal form)
+
+    def summary(self) -> dict[str, Any]:
+        """Plain-data description (JSON friendly)."""
+        return {"type": "parity_space", "faults": list(self.fault_names),
+                "decoupled": list(self.decoupled), "window": self.window, "dt": self.dt,
+                "null_dimension": list(self.null_dimension),
+                "isolation": np.asarray(self.isolation).tolist(),
+                "monitor_states": int(self.monitor.nstates),
+                "monitor_inputs": list(self.monitor.input_labels),
+                "monitor_outputs": list(self.monitor.output_labels)}
+
+    def internal_form(self, model: control.StateSpace | None = None, known: bool = False
+                      ) -> control.StateSpace:
+        """Fault-to-residual internal form (FaultDetectionTools' ``R``): :attr:`monitor`
+        driven by ``model`` (default: the design plant with an additive input
+        ``fault_<name>`` per monitored fault and decoupled input), outputs ``f1..fk``."""
+        from .protocols import fault_to_residual, with_fault_inputs
+
+        if model is None:
+            if self.plant is None:
+                raise ModelError("internal_form needs the plant (model=...)")
+            model = with_fault_inputs(self.plant, list(self.fault_names) + list(self.decoupled))
+        return fault_to_residual(self.monitor, model, known=known)
 
     @property
     def dt(self) -> float:
@@ -131,6 +155,7 @@ def design_parity_space(
         monitor=mon, vectors=vecs, isolation=iso, step_response=steps, null_dimension=dims,
         window=s, faults=faults_t, fault_names=fault_lab, decoupled=dec,
         info={"observability_rank": int(np.linalg.matrix_rank(O)), "known_inputs": known},
+        plant=sys,
     )
 
 

@@ -5,10 +5,11 @@
 
 (the controllability-Gramian convention; pass ``A.T`` for the observability form). The
 state is balanced by an exact power-of-two similarity first (:func:`ftavc.lti.balance`), the
-equation solved on one Schur form (:class:`ftavc.lti._schur_lyap.LyapunovPair`: LAPACK
-``dtrsyl`` Bartels-Stewart, or the complex-Schur column recursion for Stein, which is two
-orders more accurate than scipy's bilinear route near ``z = 1``), and the relative residual
-checked in the balanced coordinates.
+equation solved on one Schur form (:class:`ftavc.lti._schur_lyap.LyapunovPair`:
+Bartels-Stewart with the recursive blocked triangular stage of ``lti._sylvester``, or
+the complex-Schur column recursion for Stein, which is two orders more accurate than
+scipy's bilinear route near ``z = 1``), and the relative residual checked in the balanced
+coordinates.
 """
 
 from __future__ import annotations

@@ -16,7 +16,8 @@ the step, and ``z = [raw residual, y (measured), u_cmd, u_app]``.
   with the discrete filter and controller; ``delay=True`` adds a one-sample
   computation delay (``u_app_k = g * u_cmd_{k-1} + p_k``).
 
-Between switches the loop is evaluated in *lifted blocks* of ``N`` samples: block-end
+Between switches the loop is evaluated in *lifted blocks* of ``N`` samples (``N`` from
+the sizes, verified against the step recursion: :mod:`.lifting`): block-end
 states are carried sequentially (``x_{j+1} = Phi^N x_j + Psi w_j``, with ``Psi w`` of
 all blocks in one GEMM) and the outputs of every block follow from one more pair of
 GEMMs (``Z = O X_0 + T W``: free response ``O``, lower block-Toeplitz forced response

@@ -5,6 +5,11 @@ configuration and, for a block length ``N``, its lifted form: the block-end stat
 ``x_{j+1} = Phi^N x_j + Psi w_j`` and all outputs of a block ``Z = O x_j + T W_j``
 (free response ``O``, lower block-Toeplitz forced response ``T``), stacked so that one
 GEMM per chunk of blocks gives every output (see :mod:`ftavc.simulation.engine`).
+
+The block length comes from the sizes (:func:`auto_block`, ``~ n / sqrt(n_w n_z)``) and is
+verified per configuration against the step recursion (:meth:`Config.probe_error`,
+halved on strongly non-normal loops); the lifted matrices' memory is checked first
+(:func:`lift_bytes`, :func:`ftavc._validation.check_memory`).
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ import numpy as np
 
 from .._validation import check_memory
 
-__all__ = ["LIFT_TOL", "MAX_BLOCK", "Config", "auto_block", "carry", "lift_bytes", "matrix_power", "resize"]
+__all__ = ["LIFT_TOL", "MAX_BLOCK", "Config", "auto_block", "carry", "lift_bytes", "matrix_power",
+           "resize"]
 
 MAX_BLOCK = 256
 """Largest automatic block length (:func:`auto_block`)."""
@@ -108,10 +114,10 @@ class Config:
         Tt = OT[n:].reshape(N, nw, N, nz)  # Tt[j, :, i, :] = T[i, j]^T
         # markov[d] = H Phi^d Gamma for d = 0 .. N-2 (row blocks of O times Gamma)
         markov = (Gam.T @ OT[:n]).reshape(nw, N, nz).transpose(1, 0, 2)
-        for i in range(N):
-            Tt[i, :, i, :] = J.T
-            for j in range(i):
-                Tt[j, :, i, :] = markov[i - j - 1]
+        diag = np.arange(N)
+        Tt[diag, :, diag, :] = J.T
+        for d in range(N - 1):  # block diagonal d + 1 below the main one of T
+            Tt[diag[:N - 1 - d], :, diag[d + 1:], :] = markov[d]
         Psi = np.empty((n, N, nw))
         G = Gam.copy()
         for j in range(N - 1, -1, -1):

@@ -12,9 +12,10 @@ scenario whose loop is continuous in time (no ``[controller] sample_rate_hz``, a
 modal plant: the demo, ``m2-high-order``) is deployed as its **sampled-data version**:
 ``sample_rate_hz = 1 / [run] dt``, the controllers and the filter designed on the ZOH
 design model, continuous detection eigenvalues ``lambda`` mapped to ``exp(lambda dt)``,
-and the thresholds calibrated on that sampled-data loop (``Deployment.sampled_from
-_continuous`` says so). Scenarios without such a loop are refused with a
-:class:`~ftavc.exceptions.ScenarioError` saying why.
+and the thresholds calibrated on that sampled-data loop
+(``Deployment.sampled_from_continuous`` says so). Scenarios without such a loop (not
+``ftc``, a parity observer library, a library that does not stabilise the sampled true
+plant) are refused with a :class:`~ftavc.exceptions.ScenarioError` saying why.
 """
 
 from __future__ import annotations

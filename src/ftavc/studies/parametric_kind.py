@@ -56,7 +56,9 @@ def execute(sc, ctx: Context) -> StudyOutput:
         raise ScenarioError("[noise] in a 'parametric' study: give sensor_rms as a fraction "
                             "of each sensor's RMS with relative = true")
     kw: dict[str, Any] = {
-        "fault_time": p["onset"], "duration": s["run"]["duration"], "dt": s["run"]["dt"],
+        "fault_time": p["onset"],
+        "fault_clear": p["clear"] if math.isfinite(p["clear"]) else None,
+        "duration": s["run"]["duration"], "dt": s["run"]["dt"],
         "disturbance_rms": s["disturbance"]["rms"],
         "disturbance_band": tuple(max(b, 1.0) if i == 0 else b
                                   for i, b in enumerate(s["disturbance"]["band_hz"])),
@@ -96,31 +98,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
                        lambda: par.isolation_analysis(beam, positions, p["mass_fraction"]))
         bar.update()
         runs, metrics = _runs(out, kw, lib, p["fault"])
-        f_nom = lib["nominal"].natural_frequencies_hz
-        f_add = lib["added_mass"].natural_frequencies_hz
-        f_fault = lib[p["fault"]].natural_frequencies_hz
-        metrics["true_frequencies_nominal_hz"] = [float(x) for x in f_nom]
-        metrics["true_frequencies_added_mass_hz"] = [float(x) for x in f_add]
-        metrics["true_frequencies_fault_hz"] = [float(x) for x in f_fault]
-        est = out["rls"].get("estimates")
-        if est is not None:
-            fhat = np.asarray(est.frequencies_hz)
-            tail = est.t >= est.t[-1] - 0.25 * (est.t[-1] - p["onset"])
-            final = np.nanmedian(fhat[tail], axis=0)
-            metrics["rls_final_frequencies_hz"] = [float(x) for x in final]
-            rel_est = final / f_nom - 1
-            rel_true = f_add / f_nom - 1
-            metrics["rls_relative_change"] = [float(x) for x in rel_est]
-            metrics["true_relative_change"] = [float(x) for x in rel_true]
-            if f_nom.size >= 2:
-                metrics["rls_mode2_change_pct"] = float(100 * abs(rel_est[1]))
-            if f_nom.size >= 3:
-                metrics["rls_modes_1_3_error_pct"] = [
-                    float(100 * abs(final[i] / f_add[i] - 1)) for i in (0, 2)]
-                metrics["rls_modes_1_3_error_max_pct"] = max(metrics["rls_modes_1_3_error_pct"])
-            metrics["rls_signature_error_deg"] = _angle_deg(rel_est, rel_true)
-            metrics["rls_fault_error_max_pct"] = float(100 * np.max(np.abs(final / f_fault
-                                                                           - 1)))
+        metrics.update(_rls_metrics(out, lib, p["fault"], p["onset"]))
         metrics.update(_isolation(iso, metrics.get("rls_signature_error_deg")))
         ctx.stage("figures")
         figures = _frf_figure(lib, out["controllers"], ctx.out)
@@ -141,6 +119,38 @@ def execute(sc, ctx: Context) -> StudyOutput:
     if out.get("bj_calibration") is not None:
         notes.append(str(out["bj_calibration"].statement))
     return StudyOutput(runs=runs, metrics=metrics, figures=figures, notes=notes)
+
+
+def _rls_metrics(out: dict, lib, fault: str, onset: float) -> dict[str, Any]:
+    """True and estimated frequencies: the RLS median over the last quarter after the
+    onset against the nominal, the added-mass and the injected (``fault``) case."""
+    metrics: dict[str, Any] = {}
+    f_nom = lib["nominal"].natural_frequencies_hz
+    f_add = lib["added_mass"].natural_frequencies_hz
+    f_fault = lib[fault].natural_frequencies_hz
+    metrics["true_frequencies_nominal_hz"] = [float(x) for x in f_nom]
+    metrics["true_frequencies_added_mass_hz"] = [float(x) for x in f_add]
+    metrics["true_frequencies_fault_hz"] = [float(x) for x in f_fault]
+    est = out["rls"].get("estimates")
+    if est is not None:
+        fhat = np.asarray(est.frequencies_hz)
+        tail = est.t >= est.t[-1] - 0.25 * (est.t[-1] - onset)
+        final = np.nanmedian(fhat[tail], axis=0)
+        metrics["rls_final_frequencies_hz"] = [float(x) for x in final]
+        rel_est = final / f_nom - 1
+        rel_true = f_add / f_nom - 1
+        metrics["rls_relative_change"] = [float(x) for x in rel_est]
+        metrics["true_relative_change"] = [float(x) for x in rel_true]
+        if f_nom.size >= 2:
+            metrics["rls_mode2_change_pct"] = float(100 * abs(rel_est[1]))
+        if f_nom.size >= 3:
+            metrics["rls_modes_1_3_error_pct"] = [
+                float(100 * abs(final[i] / f_add[i] - 1)) for i in (0, 2)]
+            metrics["rls_modes_1_3_error_max_pct"] = max(metrics["rls_modes_1_3_error_pct"])
+        metrics["rls_signature_error_deg"] = _angle_deg(rel_est, rel_true)
+        metrics["rls_fault_error_max_pct"] = float(100 * np.max(np.abs(final / f_fault
+                                                                       - 1)))
+    return metrics
 
 
 def _library(beam, p: dict):
@@ -244,7 +254,8 @@ def _runs(out: dict, kw: dict, lib, fault: str) -> tuple[list[RunData], dict]:
         arrays = {
             "t": t, "mode": mode, "mode_codes": np.arange(len(lib.names)),
             "mode_names": list(lib.names), "residual": r, "threshold": thr,
-            "discrete": (r >= thr[None, :]), "fault_active": (t >= onset)[:, None],
+            "discrete": (r >= thr[None, :]),
+            "fault_active": ((t >= onset) & (t < (kw["fault_clear"] or math.inf)))[:, None],
             "fault_names": [fault], "fault_bits": [0], "y": np.asarray(run.y),
             "u_cmd": np.asarray(run.u), **extra,
         }

@@ -193,6 +193,7 @@ def run_parametric_scenario(
     fault: str = "added_mass",
     bj_case: str | None = None,
     fault_time: float = 2.0,
+    fault_clear: float | None = None,
     duration: float = 4.0,
     dt: float = 5e-4,
     disturbance_rms: float = 1.0,
@@ -229,7 +230,11 @@ def run_parametric_scenario(
     for each detector the loop is re-simulated with the switch scheduled one sample
     after its detection, the record before the switch is compared with the first one
     (``prefix_rel_diff``, ``prefix_consistent`` at :data:`PREFIX_RTOL`), and the
-    detector is re-run on the new record to confirm it.
+    detector is re-run on the new record to confirm it; (5) RLS: while the automaton
+    switches again on the reconfigured loop (e.g. back to nominal when the plant change
+    ends at ``fault_clear``), that switch is scheduled too and the loop re-simulated
+    (:func:`_close_the_loop`: the on-line automaton, exactly, for a causal detector);
+    ``schedule`` lists the switches.
 
     Returns a dict with ``library``, ``controllers``, ``bj_filter``, ``bj_threshold``,
     ``bj_calibration`` (ThresholdCalibration), ``calibration_seeds``, ``noise_rms``,
@@ -249,7 +254,7 @@ def run_parametric_scenario(
         raise ModelError(f"calibration seeds {list(calibration_seeds)} contain the run seed "
                          f"{seed}: the thresholds would be calibrated on the run's own noise")
     dist = Disturbance(rms=disturbance_rms, band=tuple(disturbance_band))
-    events = [PlantChange(plant=env.sys1, name=fault, start=fault_time)]
+    events = [PlantChange(plant=env.sys1, name=fault, start=fault_time, stop=fault_clear)]
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     clean = _simulate(env.sim, duration, (), dist, None, seed, [(0.0, "nominal")], env.nbj)

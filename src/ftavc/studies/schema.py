@@ -253,6 +253,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "position": Key("float", 0.5325, "position of the added mass (m; midspan 0.5325)",
                         min=0.0),
         "onset": Key("float", 2.0, "time the mass is added (s)", min=0.0),
+        "clear": Key("float", INF, "time the plant change ends (s; omit = never): the RLS "
+                     "automaton in the loop then switches back to nominal", min=0.0),
         "rls_alpha": Key("float", 0.0, "RLS alpha of eq. 6-8 (0 = default)", min=0.0),
         "threshold": Key("float", 0.0, "parameter-change threshold (0 = default)", min=0.0),
         "fault": Key("str", "added_mass", "which case the plant becomes at onset: the added "
@@ -415,13 +417,24 @@ def _coerce(where: str, v: Any, key: Key) -> Any:
     raise AssertionError(kind)  # pragma: no cover
 
 
+def _unknown(where: str, what: str, name: str, allowed: Any) -> str:
+    """The message for an unknown section / key: the close match first, then all allowed."""
+    import difflib
+
+    names = [str(a) for a in allowed]
+    close = difflib.get_close_matches(str(name), names, n=1, cutoff=0.6)
+    shown = f"[{name}]" if what == "section" else repr(name)
+    hint = (f"; did you mean {'[' + close[0] + ']' if what == 'section' else repr(close[0])}?"
+            if close else "")
+    return f"{where}: unknown {what} {shown}{hint} (allowed {what}s: {', '.join(names)})"
+
+
 def _table(where: str, data: Any, keys: Mapping[str, Key], required: tuple = ()) -> dict:
     if not isinstance(data, Mapping):
         raise ScenarioError(f"{where} must be a table, got {data!r}")
     for k in data:
         if k not in keys:
-            allowed = ", ".join(keys)
-            raise ScenarioError(f"{where}: unknown key {k!r}; allowed keys: {allowed}")
+            raise ScenarioError(_unknown(where, "key", k, keys))
     out = {}
     for k, spec in keys.items():
         if k in data:
@@ -466,8 +479,7 @@ def _validate_body(data: Mapping[str, Any], where: str) -> dict:
     out: dict[str, Any] = {}
     for sec in data:
         if sec not in TOP_LEVEL:
-            raise ScenarioError(f"{where}: unknown section [{sec}]; allowed sections: "
-                                + ", ".join(TOP_LEVEL))
+            raise ScenarioError(_unknown(where, "section", sec, TOP_LEVEL))
     for sec, keys in SCHEMA.items():
         raw = data.get(sec, {})
         if not isinstance(raw, Mapping):
@@ -475,8 +487,7 @@ def _validate_body(data: Mapping[str, Any], where: str) -> dict:
         plain = {k: s for k, s in keys.items() if s.kind not in ("events", "checks")}
         for k in raw:
             if k not in keys:
-                raise ScenarioError(f"[{sec}]: unknown key {k!r}; allowed keys: "
-                                    + ", ".join(keys))
+                raise ScenarioError(_unknown(f"[{sec}]", "key", k, keys))
         table = _table(f"[{sec}]", {k: v for k, v in raw.items() if k in plain}, plain)
         for k, s in keys.items():
             if s.kind == "events":
@@ -659,8 +670,7 @@ def parse_scenario(text: str, source: str = "<string>") -> Scenario:
                 raise ScenarioError(f"[[variant]] {i}: must be a table")
             for k in v:
                 if k not in VARIANT_KEYS:
-                    raise ScenarioError(f"[[variant]] {i}: unknown key {k!r}; allowed keys: "
-                                        + ", ".join(VARIANT_KEYS))
+                    raise ScenarioError(_unknown(f"[[variant]] {i}", "key", k, VARIANT_KEYS))
             name = v.get("name")
             if not isinstance(name, str) or not name or not all(
                 c.isalnum() or c in "-_" for c in name

@@ -24,10 +24,13 @@ Golub-Pereyra; Jacobian of Kaufman's form ``-(I - P) dPhi/dp theta``), and
 poles ``s_k = sigma_k + i omega_k`` (``z_k = exp(s_k T_slow)``). Each output is weighted
 by the inverse RMS of its low-passed record.
 
-**Pruning by validation** (``prune=True``): a low mode whose removal changes the
-weighted low-band error on the *held-out* data by less than ``prune_tol`` (relative)
-is reported as spurious (the caller drops it and gives its two states back to the main
-model). Only the poles are returned changed; ``B, C, D`` are refitted afterwards by
+**Pruning by validation** (``prune=True``): a low mode whose removal raises the
+weighted low-band error on the *held-out* data by less than ``prune_tol`` (relative,
+10 %; on the laboratory the true 6.5 Hz mode raises it by 36-77 %, the 26 and 58.6 Hz
+modes by 500-1100 %, a spurious 8.3 Hz mode by -0.2 %), or that ends with a damping
+ratio above ``ZETA_MAX``, is reported as spurious and keeps its starting pole (the
+caller drops an added one and gives its two states back to the main model). Only the
+poles are returned changed; ``B, C, D`` are refitted afterwards by
 :func:`ftavc.sysid.refine_io` on the full-rate data.
 """
 
@@ -49,7 +52,8 @@ from .simulate import real_modal_form, simulate
 
 __all__ = ["refine_low_poles"]
 
-PRUNE_TOL = 0.01  # relative held-out low-band error a mode must remove to be kept
+PRUNE_TOL = 0.1  # relative held-out low-band error a mode must remove to be kept
+ZETA_MAX = 0.25  # a refined mode damped more than this is not a resonance: spurious
 LOWPASS_RATIO = 1.6  # criterion of a mode at f: causal low-pass at this times f
 
 
@@ -324,9 +328,13 @@ def refine_low_poles(sys: control.StateSpace, data: Dataset, starts: Sequence[in
     s0 = np.log(form.lam[low]) / dt
     w0 = np.abs(s0)
     x = np.column_stack([s0.real / w0, s0.imag / w0]).ravel()
-    modes = []
+    modes = [{}] * len(low)
+    x_start = x.copy()
     for m in np.argsort(w0):  # from the lowest: each in its own low band
-        modes.append(_refine_one(recs, sys, x, int(m), w0, lowpass_hz, prune_tol, max_nfev))
+        modes[m] = _refine_one(recs, sys, x, int(m), w0, lowpass_hz, prune_tol, max_nfev)
+    for m, d in enumerate(modes):
+        if prune and d["spurious"]:
+            x[2 * m:2 * m + 2] = x_start[2 * m:2 * m + 2]
     s = (x[0::2] + 1j * x[1::2]) * w0
     info: dict[str, Any] = {"band_hz": list(band), "modes": sorted(modes,
                                                                    key=lambda d: d["f0_hz"])}
@@ -350,7 +358,7 @@ def _refine_one(recs, sys, x: np.ndarray, m: int, w0: np.ndarray, lowpass_hz: fl
     r = max(1, int(np.floor(1.0 / (dt * 8.0 * lp))))
     vp = _VarPro(_lowpassed(recs, 1.0 / dt, lp, r), sys.ninputs, sys.noutputs, x, m,
                  r * dt, w0)
-    lb, ub = np.array([-0.5, 0.8]), np.array([-1e-4, 1.2])
+    lb, ub = np.array([-0.35, 0.8]), np.array([-1e-4, 1.2])
     xm0 = np.clip(x[2 * m:2 * m + 2], lb + 1e-9, ub - 1e-9)
     cost0 = float(np.sum(vp.fun(xm0) ** 2))
     sol = least_squares(vp.fun, xm0, jac=vp.jac, bounds=(lb, ub), method="trf",
@@ -364,4 +372,4 @@ def _refine_one(recs, sys, x: np.ndarray, m: int, w0: np.ndarray, lowpass_hz: fl
             "f_hz": float(abs(a) / (2 * np.pi)), "zeta": float(-a.real / abs(a)),
             "lowpass_hz": lp, "decimation": r, "cost_start": cost0,
             "cost": float(2 * sol.cost), "nfev": int(sol.nfev), "held_out_gain": gain,
-            "spurious": bool(gain < prune_tol)}
+            "spurious": bool(gain < prune_tol or -a.real / abs(a) > ZETA_MAX)}
