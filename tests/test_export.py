@@ -31,7 +31,9 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
 
 DOUBLE_TOL = 1e-12
 #: single precision: measured ~5e-7 (commands) and ~1e-3 (continuous residual; the
-#: filter's marginal modes at z = 1 integrate float rounding) on the records below
+#: filter's marginal modes at z = 1 integrate float rounding) on the records below. Not
+#: a guarantee of the mode sequence in general: m2-high-order over 1e5 samples switches
+#: 3 samples early once (docs/deploy.md)
 SINGLE_TOL = {"u": 1e-4, "residual": 1e-2}
 
 

@@ -47,10 +47,10 @@ def test_mass_vs_stiffness_angles_from_independent_frequencies(lib3):
 def test_modal_weight_zero_has_no_effect_and_positive_damps_mode1(lib3):
     f = np.logspace(0, np.log10(200), 800)
     nat = lib3["nominal"].natural_frequencies_hz
-    m0, _ = ex.modal_weight_effect(lib3, 1.0, 0.0, 1.0, f, nat)
+    m0, _ = ex.modal_weight_effect(lib3, 1.0, 0.0, 0.0, 1.0, f, nat)
     assert m0["wm_h2_ratio"] == pytest.approx(1.0, abs=1e-12)
     assert max(abs(x) for x in m0["wm_peak_reduction_db"]) < 1e-9
-    m1, curves = ex.modal_weight_effect(lib3, 1.0, 1e11, 1.0, f, nat)
+    m1, curves = ex.modal_weight_effect(lib3, 1.0, 0.0, 1e11, 1.0, f, nat)
     assert m1["wm_damping_with"][0] > 2 * m1["wm_damping_without"][0]
     assert m1["wm_peak_reduction_db"][0] > 3.0
     assert len(curves) == 3
@@ -123,8 +123,8 @@ def test_m5_stiffness_study_and_sabotage(tmp_path):
 
 @pytest.mark.slow
 def test_m5_modal_weight_and_alpha_sweep_checks_can_fail(tmp_path):
-    def no_wm(st):
-        st["controller"]["modal_weight"] = 0.0
+    def no_wm(st):  # a W_m too small to matter (the q are ~1e-6 m)
+        st["parametric"]["compare_modal_weight"] = 1e2
 
     def reversed_sweep(st):
         st["parametric"]["rls_alpha_sweep"] = sorted(st["parametric"]["rls_alpha_sweep"],

@@ -17,6 +17,8 @@ from ._common import (
 
 MAX_SAMPLES = 50_000_000
 """Largest record per experiment (duration x rate) ``ftavc experiment`` accepts."""
+BAND_HZ = 600.0
+"""Excitation band edge of the virtual laboratory (``LabSetup.band_hz``)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,6 +59,10 @@ def validate(args: argparse.Namespace) -> None:
     check_number(args.duration, "--duration", low=0.0, low_open=True)
     check_number(args.noise, "--noise", low=0.0)
     check_int_range(args.modes, "--modes", 3, 200, "assumed modes of the laboratory beam")
+    if args.rate / 2 <= BAND_HZ:
+        raise_input(f"--rate = {args.rate:g} Hz: its Nyquist frequency {args.rate / 2:g} Hz "
+                    f"must exceed the {BAND_HZ:g} Hz excitation band; give --rate > "
+                    f"{2 * BAND_HZ:g}")
     n = args.duration * args.rate
     if n < 2:
         raise_input(f"--duration {args.duration:g} s at --rate {args.rate:g} Hz gives "

@@ -219,6 +219,18 @@ def _line_search(prob: _Problem, ev: _Eval, d: np.ndarray, c1: float, *, expand:
     return trial, alpha
 
 
+def _at_rounding_level(ev: _Eval, d: np.ndarray) -> bool:
+    """The Newton model's predicted decrease ``-<G, d> / 2`` (positive definite Hessian)
+    is below ``16 eps J``, the resolution of the cost itself: no step can lower the cost
+    by a representable amount any more, so the point is stationary to working precision
+    even if the relative gradient is above ``tol`` (seen on 400-state plates, where the
+    failed line searches of that end game cost ~40 solves each). The line search's
+    incremental cost resolves decreases far below the absolute consistency ``err`` of
+    ``J``, so ``err`` is not used here."""
+    dec = -0.5 * float(np.sum(ev.G * d))
+    return dec <= 16.0 * np.finfo(float).eps * abs(ev.J)
+
+
 def _iterate(prob: _Problem, ev: _Eval, opts: dict[str, Any], t0: float):
     """Levine-Athans descent from the stabilising start ``ev``: Anderson-Moore directions
     (Newton near the optimum) with an Armijo line search keeping the loop stable, or the
@@ -253,6 +265,21 @@ def _iterate(prob: _Problem, ev: _Eval, opts: dict[str, Any], t0: float):
             acc, alpha, kind = None, 0.0, "anderson-moore"
             if opts["newton"] and ev.rel <= opts["newton_switch"]:
                 dn, pd = _newton_direction(prob, ev, bool(opts["modified_newton"]))
+                if dn is not None and pd and _at_rounding_level(ev, dn):
+                    # last full Newton step (one evaluation) instead of a line search
+                    # that cannot resolve any decrease, then stop
+                    stop = "newton decrement at the cost's rounding level"
+                    last = prob.evaluate(ev.K + dn, ref=ev)
+                    tiny = 16.0 * np.finfo(float).eps * abs(ev.J)
+                    if last is not None and last.J <= ev.J + tiny and last.rel < ev.rel:
+                        ev = last
+                        alphas.append(1.0)
+                        kinds.append("newton")
+                        costs.append(ev.J)
+                        rels.append(ev.rel)
+                    else:
+                        it -= 1
+                    break
                 if dn is not None:
                     kind = "newton" if pd else "modified-newton"
                     acc, alpha = _line_search(prob, ev, dn, c1, expand=not pd, newton=pd,

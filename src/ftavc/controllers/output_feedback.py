@@ -181,7 +181,9 @@ class OutputFeedbackResult:
     record : dict
         Convergence record: ``iterations``, ``cost`` (final), ``cost_history`` (one per
         accepted iterate, non-increasing), ``rel_gradient`` and its history,
-        ``converged``, ``stop_reason``, ``closed_loop_poles``, ``max_real_part`` (ct) or
+        ``converged`` (relative gradient <= ``tol``, or a positive definite Hessian whose
+        Newton decrement is below the cost's numerical accuracy: stationary to working
+        precision), ``stop_reason``, ``closed_loop_poles``, ``max_real_part`` (ct) or
         ``spectral_radius`` (dt), ``start`` (how the stabilising start was found),
         ``lyapunov_residual``, ``function_evaluations``, ``time_s``, ``structure``
         (``"full"``, ``"diagonal"`` or ``"mask"``), ``structure_mask`` (free entries)
@@ -388,7 +390,7 @@ def output_feedback(
         "rel_gradient_history": [float(r) for r in rels],
         "step_lengths": alphas,
         "step_kinds": kinds,
-        "converged": bool(ev.rel <= opts["tol"]),
+        "converged": bool(ev.rel <= opts["tol"] or stop.startswith("newton decrement")),
         "stop_reason": stop,
         "closed_loop_poles": poles,
         "function_evaluations": int(prob.nev),

@@ -32,6 +32,9 @@ This module holds
   ``(A - L'C) W = W M`` with ``W`` the *full* detection space (every Krylov vector),
   relative to ``|A - L'C| |W|``, the same in eigenvector form ``(A - L'C) V = V Lambda``,
   and the accuracy of the computed eigenvalues of ``A - L'C`` against ``Delta``;
+* :func:`staircase_basis` - the working basis of such designs: the orthogonal observability
+  staircase of ``(A, C)`` followed by a diagonal balancing, a basis of the problem itself
+  (the chain ``f, A f, ..`` enters it block by block) instead of the caller's coordinates;
 * :func:`check_accuracy` - refuses (``DesignError``) a design whose detection eigenvalues
   carry fewer than ~6 digits (basis condition above ``MAX_CONDITION``).
 """
@@ -43,6 +46,8 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import DesignError
+from ..lti import balance
+from ._linalg import observable_split
 
 KEEP_CONDITION = 200.0
 """The previous default ``Delta`` is kept for a chain whose basis condition is below this."""
@@ -217,6 +222,47 @@ def check_accuracy(rec: dict[str, Any], names: list[str]) -> None:
             "time scale (leave eigenvalues=None for the default that minimises this "
             "condition number)"
         )
+
+
+def staircase_basis(work: dict[str, Any]) -> None:
+    """Move the design of a detection order > 1 into the observability staircase basis.
+
+    ``work`` holds the balanced design matrices (``As, Cs, Fs`` with ``x = diag(s) x_s``).
+    They are replaced by ``Z^T As Z`` etc. with ``Z`` the orthogonal observability
+    staircase of ``(As, Cs)`` (:func:`ftavc.fdi._linalg.observable_split`), followed by a
+    diagonal (power-of-two) balancing ``t`` of the transformed ``(A, F, C)``; ``work["T"]``
+    (``x = T x_w``, ``T = diag(s) Z diag(t)``) and ``work["Tinv"]`` record the basis.
+
+    Why: with ``C f = .. = C A^(nu-2) f = 0`` the invariant-zero gain (eq. 3-17) is
+    ``|L C| ~ |A| / cos(C, A^(nu-1) f)`` and ``A - L C`` is strongly non-normal. In the
+    plant's own (sparse) coordinates a diagonal scaling still grades it, but after an
+    orthogonal mix of the same model (another basis, or another CPU's rounding of a dense
+    one) none does: the observability rank decision of ``(A_f, C_f)`` found 30
+    unobservable modes against 2 invariant zeros and the completion CARE had no
+    stabilising solution (52-state anti-aliased beam, order 5). The staircase basis is
+    defined by ``(A, C)`` alone (up to signs and rotations inside a block), so every
+    caller's coordinates give the same working problem; the chain ``f, A f, ..`` crosses
+    it block by block, and a diagonal balancing grades it again.
+    """
+    As, Cs, Fs, s = work["As"], work["Cs"], work["Fs"], work["s"]
+    _, Z = observable_split(As, Cs)
+    Aw, Fw, Cw = Z.T @ As @ Z, Z.T @ Fs, Cs @ Z
+    t = balance(Aw, Fw, Cw)
+    work["As"] = Aw * t[None, :] / t[:, None]
+    work["Fs"] = Fw / t[:, None]
+    work["Cs"] = Cw * t[None, :]
+    work["T"] = s[:, None] * Z * t[None, :]
+    work["Tinv"] = (Z.T / s[None, :]) / t[:, None]
+    if work.get("dc") is not None:
+        G0, X0 = work["dc"]
+        work["dc"] = (G0, (Z.T @ X0) / t[:, None])
+
+
+def to_model(work: dict[str, Any], X: np.ndarray) -> np.ndarray:
+    """Vectors / gains ``X`` of the working basis in the model's state coordinates."""
+    if "T" in work:
+        return work["T"] @ X
+    return work["s"][:, None] * X
 
 
 def finish(job: Any, bj: Any, choice: dict | None) -> None:

@@ -26,7 +26,8 @@ KNOWN_METRICS: set[str] = {
     # kind "parametric" extras (ftavc.studies.parametric_extras): W_m, alpha sweep, stiffness
     *(f"wm_{k}" for k in ("modal_weight", "h2_ratio", "peak_reduction_db",
                           "peak_reduction_db_max", "damping_with", "damping_without",
-                          "gain_ratio")),
+                          "gain_ratio", "y_rms_ratio", "rls_delay_s", "bj_delay_s",
+                          "rls_final_mode", "bj_final_mode")),
     *(f"alpha_sweep_{k}" for k in ("alphas", "convergence_s", "noise_pct", "tail_noise_pct",
                                    "bias_pct", "converged", "noise_ratio", "noise_monotone",
                                    "fastest_alpha", "speedup")),

@@ -1,9 +1,10 @@
 """Extra measurements of the parametric study (Chapter VI): W_m, the alpha sweep, mass vs stiffness.
 
 * :func:`modal_weight_effect` -- the modal weight ``W_m`` of eq. 2-5 / 6-13: the nominal
-  controller designed with the scenario's ``W_m`` against the same design with
-  ``W_m = 0`` (eq. 3-6), compared by the closed-loop H2 norm disturbance -> sensors,
-  the resonance peaks of ``d -> y1`` and the closed-loop damping ratios.
+  controller designed with ``[parametric] compare_modal_weight`` against the study's
+  (``[controller] modal_weight``, 0 = eq. 3-6), compared by the closed-loop H2 norm
+  disturbance -> sensors, the resonance peaks of ``d -> y1`` and the damping ratios;
+  :func:`loop_comparison` -- the same faults and detectors run in both loops.
 * :func:`alpha_sweep` -- the forgetting rate ``alpha`` of eq. 6-8 (written ``alpha`` in
   eq. 3-15 too): continuous RLS re-run on the study's record for several ``alpha``;
   per ``alpha`` the convergence time to the faulty model's frequencies (1 % band) and
@@ -27,7 +28,7 @@ import scipy.linalg as sla
 from ..models import frequency_response, input_indices
 from . import build
 
-__all__ = ["alpha_sweep", "mass_vs_stiffness", "modal_weight_effect"]
+__all__ = ["alpha_sweep", "loop_comparison", "mass_vs_stiffness", "modal_weight_effect"]
 
 
 def _closed_loop_d(sys, K):
@@ -51,24 +52,25 @@ def _damping(cl) -> np.ndarray:
     return -ev.real / np.abs(ev)
 
 
-def modal_weight_effect(lib, Ws: float, Wm: float, R: float, f: np.ndarray,
+def modal_weight_effect(lib, Ws: float, Wm_ref: float, Wm: float, R: float, f: np.ndarray,
                         natural_hz: Sequence[float]) -> tuple[dict[str, Any], dict]:
-    """Nominal controller with ``W_m`` (eq. 2-5 / 6-13) against ``W_m = 0`` (eq. 3-6).
+    """Nominal controller with ``W_m = Wm`` (eq. 2-5 / 6-13) against ``W_m = Wm_ref``
+    (0: eq. 3-6), both Levine-Athans designs with the same ``W_s``, ``R``.
 
-    Returns ``(metrics, curves)``: ``wm_modal_weight``, ``wm_h2_ratio`` (closed-loop H2
-    norm ``d -> y`` with ``W_m`` over without; < 1: ``W_m`` adds attenuation),
+    Returns ``(metrics, curves)``: ``wm_modal_weight`` (``Wm``), ``wm_h2_ratio``
+    (closed-loop H2 norm ``d -> y`` with ``Wm`` over ``Wm_ref``; < 1: more attenuation),
     ``wm_peak_reduction_db`` (per mode: peak of ``|d -> y1|`` within +-20 % of the
-    natural frequency, without minus with, dB), ``wm_peak_reduction_db_max``,
+    natural frequency, reference minus ``Wm``, dB), ``wm_peak_reduction_db_max``,
     ``wm_damping_with`` / ``wm_damping_without`` (closed-loop damping ratios, modes in
-    order), ``wm_gain_ratio`` (``||K||`` with over without: the price in control
-    effort). ``curves`` maps a label to ``d -> y1`` on ``f`` (open loop, both loops).
+    order), ``wm_gain_ratio`` (``||K||`` ratio: the price in control effort).
+    ``curves`` maps a label to ``d -> y1`` on ``f`` (open loop, both loops).
     """
     from ..controllers.parametric_library import design_controller_library
     from ..fdi.parametric import SystemLibrary
 
     nominal = SystemLibrary([lib.nominal])
     with_wm, _ = design_controller_library(nominal, Ws=Ws, Wm=Wm or None, R=R)
-    without, _ = design_controller_library(nominal, Ws=Ws, Wm=None, R=R)
+    without, _ = design_controller_library(nominal, Ws=Ws, Wm=Wm_ref or None, R=R)
     sys = lib.statespace("nominal")
     cl1 = _closed_loop_d(sys, with_wm["nominal"])
     cl0 = _closed_loop_d(sys, without["nominal"])
@@ -93,8 +95,26 @@ def modal_weight_effect(lib, Ws: float, Wm: float, R: float, f: np.ndarray,
         "wm_damping_without": [float(x) for x in _damping(cl0)],
         "wm_gain_ratio": float(np.linalg.norm(K1, 2) / max(np.linalg.norm(K0, 2), 1e-300)),
     }
-    curves = {"open loop": Hol, "W_m = 0 (eq. 3-6)": H0, f"W_m = {Wm:g} (eq. 2-5)": H1}
+    ref = "W_m = 0 (eq. 3-6)" if not Wm_ref else f"W_m = {Wm_ref:g} (eq. 2-5)"
+    curves = {"open loop": Hol, ref: H0, f"W_m = {Wm:g} (eq. 2-5)": H1}
     return metrics, curves
+
+
+def loop_comparison(ref: dict, other: dict, onset: float) -> dict[str, Any]:
+    """The same faults and detectors on two loops (``run_parametric_scenario`` outputs):
+    ``wm_y_rms_ratio`` (sensor RMS over ``[0.5, onset]``, fault-free, ``other`` over
+    ``ref``; the time-domain face of the attenuation), ``wm_rls_delay_s`` /
+    ``wm_bj_delay_s`` / ``wm_rls_final_mode`` / ``wm_bj_final_mode`` of ``other``."""
+    def rms(out):
+        run = out["base_run"]
+        sel = (run.t >= 0.5) & (run.t < onset)
+        return float(np.sqrt(np.mean(run.y[sel] ** 2)))
+
+    return {"wm_y_rms_ratio": rms(other) / rms(ref),
+            "wm_rls_delay_s": float(other["rls"]["delay"]),
+            "wm_bj_delay_s": float(other["bj"]["delay"]),
+            "wm_rls_final_mode": other["rls"]["final_mode"],
+            "wm_bj_final_mode": other["bj"]["final_mode"]}
 
 
 def _entry_time(t: np.ndarray, inside: np.ndarray, start: float, dwell: float) -> float:

@@ -35,7 +35,6 @@ __all__ = ["execute"]
 def execute(sc, ctx: Context) -> StudyOutput:
     s = sc.primary["settings"]
     from ..fdi import parametric as par
-    from . import parametric_runner
     from .runner import derive_seed
     p = s["parametric"]
     if p["mass_fraction"] <= 0:
@@ -85,9 +84,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
         c = s["controller"]
         weights = (c["sensor_weight"], c["modal_weight"], c["control_weight"])
         key = build.design_key("parametric", s["plant"], kw, p, weights)
-        out = ctx.memo(key, lambda: parametric_runner.run_parametric_scenario(
-            lib, fault=p["fault"], controllers=design_controller_library(
-                lib, Ws=weights[0], Wm=weights[1] or None, R=weights[2])[0], **kw))
+        out = ctx.memo(key, lambda: _both_loops(lib, p, weights, kw))
         bar.update()
         ctx.stage("isolation analysis")
         L = beam.beam.length
@@ -153,6 +150,23 @@ def _rls_metrics(out: dict, lib, fault: str, onset: float) -> dict[str, Any]:
     return metrics
 
 
+def _both_loops(lib, p: dict, weights: tuple, kw: dict) -> dict:
+    """The study's loop (``[controller]`` weights) and, if ``[parametric]
+    compare_modal_weight`` > 0, the same faults and detectors in the loop whose
+    controllers use that W_m (``out["compare_loop"]``)."""
+    from . import parametric_runner
+
+    def loop(Wm: float) -> dict:
+        ctrl = design_controller_library(lib, Ws=weights[0], Wm=Wm or None, R=weights[2])[0]
+        return parametric_runner.run_parametric_scenario(lib, fault=p["fault"],
+                                                         controllers=ctrl, **kw)
+
+    out = loop(weights[1])
+    if p["compare_modal_weight"] > 0:
+        out["compare_loop"] = loop(p["compare_modal_weight"])
+    return out
+
+
 def _library(beam, p: dict):
     """The system library of Figure 6-3: nominal and added mass, plus the stiffness
     change when it is the fault (so that RLS has to tell the two apart)."""
@@ -183,16 +197,19 @@ def _extras(ctx: Context, s: dict, lib, out: dict, metrics: dict) -> list:
     figures = []
     f = freq_grid(1.0, 200.0, 2000)
     nat = lib["nominal"].natural_frequencies_hz
-    wm, curves = ex.modal_weight_effect(lib, c["sensor_weight"], c["modal_weight"],
-                                        c["control_weight"], f, nat)
-    metrics.update(wm)
-    if c["modal_weight"] > 0:
+    if p["compare_modal_weight"] > 0:
+        wm, curves = ex.modal_weight_effect(lib, c["sensor_weight"], c["modal_weight"],
+                                            p["compare_modal_weight"], c["control_weight"],
+                                            f, nat)
+        metrics.update(wm)
+        if "compare_loop" in out:
+            metrics.update(ex.loop_comparison(out, out["compare_loop"], p["onset"]))
         paths = labelled_frf_figure(
             f, curves, "Modal weight W_m (eq. 2-5): nominal controller with and without",
             ctx.out / "frf_modal_weight", natural_hz=nat)
-        figures += [(q, "disturbance -> sensor 1, nominal beam: open loop, controller "
-                        "designed with W_m = 0 (eq. 3-6) and with the scenario's W_m "
-                        "(eq. 2-5 / 6-13)") for q in paths]
+        figures += [(q, "disturbance -> sensor 1, nominal beam: open loop, the study's "
+                        "nominal controller and the one designed with [parametric] "
+                        "compare_modal_weight (eq. 2-5 / 6-13)") for q in paths]
     if p["fault"] == "stiffness":
         metrics.update(ex.mass_vs_stiffness(lib, "added_mass", "stiffness"))
     if p["rls_alpha_sweep"]:

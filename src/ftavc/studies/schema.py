@@ -265,6 +265,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                 min_exclusive=True),
         "stiffness_span": Key("floats", [0.2, 0.35], "fault = 'stiffness': [x1, x2] (m) of "
                               "the changed section"),
+        "compare_modal_weight": Key("float", 0.0, "W_m of eq. 6-13 for a second loop: the "
+                                    "controllers designed with it instead of [controller] "
+                                    "modal_weight, the same faults and detectors re-run; "
+                                    "its effect on attenuation and detection is measured "
+                                    "(0 = no second loop)", min=0.0),
         "rls_alpha_sweep": Key("floats", [], "forgetting rates alpha (1/s) of eq. 6-8 to "
                                "re-run RLS with on the record (convergence time, estimate "
                                "noise); empty = none"),
