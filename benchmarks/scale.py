@@ -21,7 +21,9 @@ monitored (four fault modes). Prints, with one BLAS thread:
   ZOH at 5 kHz) in us/step, ratio to a plain numpy per-step loop ``x <- Phi x + Gamma w``
   of the same closed-loop size.
 
-Run: ``python benchmarks/scale.py`` (``--quick``: the smaller sizes only; ``--skip-sof``,
+The library rows also print the process CPU seconds (one BLAS thread, so about the
+unloaded wall time on a shared machine). Run: ``python benchmarks/scale.py`` (``--quick``:
+the smaller sizes only; ``--skip-sof``,
 ``--skip-h2``, ``--skip-bj``, ``--skip-engine``; e.g. ``--skip-bj --skip-engine --sof-sizes
 100 200 400``). Times on a shared machine vary by 2x; quote them with the load.
 """
@@ -75,7 +77,7 @@ def lib_rows(sizes, method: str) -> None:
 
     unit = "lyap" if method == "sof" else "care"
     print(f"{method.upper() + ' library (4 controllers)':28s} {'states':>6s} {'time (s)':>9s} "
-          f"{unit + ' (s)':>8s} {'ratio':>7s}  record")
+          f"{unit + ' (s)':>8s} {'ratio':>7s} {'cpu (s)':>8s}  record")
     for n in sizes:
         P = plant(n)
         A = np.asarray(P.A)
@@ -87,7 +89,9 @@ def lib_rows(sizes, method: str) -> None:
         else:
             t_u, _ = timed(lambda A=A, B=B, C=C: sla.solve_continuous_are(
                 A, B[:, 1:], C.T @ C, np.eye(B.shape[1] - 1)), rep)
+        c0 = time.process_time()
         t, lib = timed(lambda P=P: ControllerLibrary(P, (0, 1), method))
+        cpu = time.process_time() - c0  # one BLAS thread: ~ the unloaded wall time
         recs = [lib.record(m) for m in lib.modes]
         info = [r.get("iterations", r.get("method", "")) for r in recs]
         if method == "sof":
@@ -97,7 +101,7 @@ def lib_rows(sizes, method: str) -> None:
         else:
             info = [f"{r.get('time_s', 0):.1f} s" for r in recs]
         print(f"{'  ' + method + ' continuous':28s} {n:6d} {t:9.2f} {t_u:8.3f} "
-              f"{t / t_u:7.1f}  {info}", flush=True)
+              f"{t / t_u:7.1f} {cpu:8.2f}  {info}", flush=True)
 
 
 def sylvester_rows(sizes) -> None:

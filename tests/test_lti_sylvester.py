@@ -85,3 +85,25 @@ def test_bad_arguments_raise():
         trsyl(T, T, np.ones((3, 2)))
     with pytest.raises(ValueError, match="shapes"):
         trlyap(T, np.ones((2, 2)))
+
+
+def test_scaled_leaf_falls_back_to_lapack(monkeypatch):
+    """A leaf that dtrsyl has to scale (near overflow) sends the whole problem to dtrsyl,
+    whose scale is divided out: the answer is still the solution."""
+    import ftavc.lti._sylvester as syl
+
+    calls = {"n": 0}
+    real = syl.dtrsyl
+
+    def scaled(A, B, C, trana="N", tranb="N"):
+        X, scale, info = real(A, B, C, trana=trana, tranb=tranb)
+        calls["n"] += 1
+        return X * 0.5, 0.5 * scale, info  # what LAPACK returns when it must scale
+
+    monkeypatch.setattr(syl, "dtrsyl", scaled)
+    T = _schur(90, 5, 12.0)
+    C = np.random.default_rng(9).standard_normal((90, 90))
+    C = C + C.T
+    Y = trlyap(T, C, leaf=16)
+    assert calls["n"] >= 2  # one leaf, then the whole problem
+    assert np.linalg.norm(T @ Y + Y @ T.T - C) <= 1e-12 * np.linalg.norm(C)

@@ -7,6 +7,7 @@ numba, dask) is imported inside :func:`run`.
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 from ._common import add_output_flags, check_int_range, progress_enabled, report_written
@@ -62,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         check_int_range(args.calibration_runs, "--calibration-runs", 3, 10_000_000)
     if args.seed is not None:
         check_int_range(args.seed, "--seed", 0, 2**63 - 1)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
     out = args.out or Path("results") / f"{name}-campaign"
     res = run_campaign(args.scenario, out, runs=args.runs, seed=args.seed, jobs=args.jobs,
@@ -87,6 +90,21 @@ def run(args: argparse.Namespace) -> int:
               f"{_short(chk['measured'])} {chk['op']} {_short(chk['required'])}")
     report_written([res.out / "report.html"], quiet=args.quiet)
     return 1 if res.verdict == "FAIL" else 0
+
+
+def check_scheduler(address: str) -> str:
+    """Refuse a malformed ``--scheduler`` before any run: ``[tcp|tls|ws|wss|ucx://]HOST:PORT``
+    (``inproc://...`` is passed through)."""
+    from ..exceptions import InputError
+
+    if address.startswith("inproc://"):
+        return address
+    m = re.fullmatch(r"(?:(tcp|tls|ws|wss|ucx)://)?(\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):(\d{1,5})",
+                     address)
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise InputError(f"--scheduler {address!r}: not a scheduler address; give "
+                         "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786")
+    return address
 
 
 def _ms(v) -> str:

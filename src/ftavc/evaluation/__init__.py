@@ -28,7 +28,10 @@ from .runs import Run, monte_carlo
 from .stats import (
     ar1_upcrossing_probability,
     gev_fit_lmoments,
+    gev_fit_mle,
     gev_isf,
+    gev_shape_test,
+    gumbel_fit_mle,
     poisson_interval,
     poisson_upper,
     wilson_interval,
@@ -37,7 +40,8 @@ from .stats import (
 __all__ = [
     "DetectionPerformance", "ROCCurve", "ResidualSummary", "Run", "SweepCounts",
     "ThresholdCalibration", "alarm_onsets", "ar1_upcrossing_probability",
-    "calibrate_thresholds", "detection_performance", "gev_fit_lmoments", "gev_isf",
+    "calibrate_thresholds", "detection_performance", "gev_fit_lmoments", "gev_fit_mle",
+    "gev_isf", "gev_shape_test", "gumbel_fit_mle",
     "monte_carlo", "plot_roc", "poisson_interval", "poisson_upper", "roc_curve",
     "roc_from_counts", "threshold_sweep", "wilson_interval",
 ]

@@ -12,6 +12,7 @@ import control
 import numpy as np
 
 from ._linalg import stability_margin
+from .bj_order import to_model
 from .bj_records import BeardJonesFilter
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -40,7 +41,7 @@ def _monitor_rows(job: _Job, P_res: np.ndarray, Cfilt: np.ndarray, Dfilt: np.nda
 
 def _assemble(job: _Job) -> BeardJonesFilter:
     """Step 6: the residual filter (eq. 3-7 / 4-3), the monitor and the design model."""
-    mdl, lay, p, k, s = job.mdl, job.lay, job.p, job.k, job.work["s"]
+    mdl, lay, p, k = job.mdl, job.lay, job.p, job.k
     G, Lp = job.checks["G"], job.checks["Lp"]
     names_all = job.rep.fault_names
     P_res = np.diag(1.0 / job.steady) @ job.CFp  # in balanced coords CF is coordinate-free
@@ -67,7 +68,8 @@ def _assemble(job: _Job) -> BeardJonesFilter:
         outputs=list(lay.output_labels), states=list(mdl.state_labels), name="bj_design_model",
     )
     return BeardJonesFilter(
-        gain=Lp, invariant_zero_gain=s[:, None] * job.L_s, completion_gain=s[:, None] * job.E_s,
+        gain=Lp, invariant_zero_gain=to_model(job.work, job.L_s),
+        completion_gain=to_model(job.work, job.E_s),
         fault_directions=mdl.F, fault_names=[names_all[i] for i in mon_idx],
         all_fault_names=list(names_all), detection_eigenvalues=job.delta,
         fixed_eigenvalues=job.fixed_actual, fixed_classification=job.fixed_cls,

@@ -207,6 +207,8 @@ def design_beard_jones(
                work=work)
     _check_conditions(job, higher_order, allow_unstable_fixed)          # step 1
     default_ev, order_choice = eigenvalues is None, None
+    if max(rep.detection_orders) > 1:  # work in the staircase basis of (A, C) (bj_order)
+        bj_order.staircase_basis(work, rep.detection_orders)
     if default_ev and max(rep.detection_orders) > 1:  # order > 1: conditioned default (bj_order)
         eigenvalues, order_choice = bj_order.default_eigenvalues(
             work["As"], work["Fs"], rep.detection_orders, discrete, dt, detection_hz)
@@ -516,16 +518,18 @@ def _deflate_weak_modes(job: _Job) -> None:
 def _weights(job: _Job, Q: Any, R: Any, q: float, r: float) -> None:
     """LQR weights of eq. 3-20 / 4-13 (``N = 0``), in the balanced and model coordinates."""
     n, p, s, Cs = job.n, job.p, job.work["s"], job.work["Cs"]
+    T, Tinv = job.work.get("T"), job.work.get("Tinv")
     if Q is None:
         job.Qs = float(q) * np.eye(n)
-        job.Q_model = (float(q) * np.diag(s**2))
+        job.Q_model = float(q) * (np.diag(s**2) if T is None else T @ T.T)
     else:
         Q_model = as_matrix(Q, "Q", (n, n))
         Q_model = 0.5 * (Q_model + Q_model.T)
         if np.min(np.linalg.eigvalsh(Q_model)) < -1e-12 * max(1.0, np.abs(Q_model).max()):
             raise ModelError("Q must be positive semi-definite")
         job.Q_model = Q_model
-        job.Qs = Q_model / s[:, None] / s[None, :]
+        job.Qs = (Q_model / s[:, None] / s[None, :] if Tinv is None
+                  else Tinv @ Q_model @ Tinv.T)
     if R is None:
         # dimensionless default: r times the squared output scale of the balanced model
         job.R_model = float(r) * float(np.linalg.norm(Cs, 2)) ** 2 * np.eye(p)
@@ -612,10 +616,10 @@ def _classify_fixed(job: _Job, eig_all: np.ndarray) -> None:
 def _verify(job: _Job) -> None:
     """Step 5: the defining property ``(A - L'C) W = W Delta`` in model and balanced
     coordinates, eigenvalue bookkeeping, strictly stable movable eigenvalues."""
-    discrete, rep, s = job.discrete, job.rep, job.work["s"]
+    discrete, rep = job.discrete, job.rep
     As, Cs, Wt, M = job.work["As"], job.work["Cs"], job.Wt, job.M
-    Lp = s[:, None] * job.Lp_s
-    W_model = s[:, None] * Wt
+    Lp = bj_order.to_model(job.work, job.Lp_s)
+    W_model = bj_order.to_model(job.work, Wt)
     G = job.mdl.A - Lp @ job.mdl.C
     Gs = As - job.Lp_s @ Cs
     eig_all = np.linalg.eigvals(Gs)

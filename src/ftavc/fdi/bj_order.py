@@ -44,6 +44,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import slycot
 
 from ..exceptions import DesignError
 from ..lti import balance
@@ -224,35 +225,77 @@ def check_accuracy(rec: dict[str, Any], names: list[str]) -> None:
         )
 
 
-def staircase_basis(work: dict[str, Any]) -> None:
+def _staircase(As: np.ndarray, Cs: np.ndarray):
+    """Orthogonal observability staircase ``(Z^T A Z, C Z, Z, block sizes)`` of ``(A, C)``
+    with its structural zeros exact: ``C Z`` is zero beyond the first block and ``Z^T A Z``
+    block lower Hessenberg (the dual of SLICOT AB01ND's controllability staircase; one
+    output: the Hessenberg path of :func:`ftavc.fdi._linalg.observable_split`)."""
+    n, p = As.shape[0], Cs.shape[0]
+    if p == 1:
+        n_obs, Z = observable_split(As, Cs)
+        blocks = [1] * n_obs
+    else:
+        nA, nC = np.linalg.norm(As, 1), np.linalg.norm(Cs, 1)
+        out = slycot.ab01nd(n, p, np.array(As.T, order="F"),
+                            np.array((Cs * (nA / nC)).T, order="F"), jobz="I", tol=0.0)
+        Z = np.asarray(out[5])
+        blocks = [int(b) for b in np.asarray(out[4]).ravel()[: int(out[3])]]
+    Aw, Cw = Z.T @ As @ Z, Cs @ Z
+    edges = np.cumsum([0] + blocks)
+    mask = np.zeros((n, n), bool)  # structural zeros: block (I, J) with J > I + 1
+    for i in range(len(blocks)):
+        mask[edges[i]: edges[i + 1], edges[min(i + 2, len(blocks))]: edges[-1]] = True
+    mask[edges[-1]:, : edges[-1]] = True  # the unobservable part does not reach the outputs
+    Cmask = np.zeros(n, bool)
+    Cmask[blocks[0] if blocks else 0:] = True
+    nA = np.linalg.norm(As, 1)
+    noise = max(np.abs(Aw[mask]).max(initial=0.0) / nA,
+                np.abs(Cw[:, Cmask]).max(initial=0.0) / np.linalg.norm(Cs, 1))
+    if noise <= 1e-12:  # round-off of the orthogonal transformation (measured ~1e-16)
+        Aw[mask] = 0.0
+        Cw[:, Cmask] = 0.0
+    return Aw, Cw, Z, blocks
+
+
+def staircase_basis(work: dict[str, Any], orders: list[int]) -> None:
     """Move the design of a detection order > 1 into the observability staircase basis.
 
     ``work`` holds the balanced design matrices (``As, Cs, Fs`` with ``x = diag(s) x_s``).
-    They are replaced by ``Z^T As Z`` etc. with ``Z`` the orthogonal observability
-    staircase of ``(As, Cs)`` (:func:`ftavc.fdi._linalg.observable_split`), followed by a
-    diagonal (power-of-two) balancing ``t`` of the transformed ``(A, F, C)``; ``work["T"]``
-    (``x = T x_w``, ``T = diag(s) Z diag(t)``) and ``work["Tinv"]`` record the basis.
+    They are replaced by ``Z^T As Z``, ``Cs Z``, ``Z^T Fs`` with ``Z`` the orthogonal
+    observability staircase of ``(As, Cs)`` (:func:`_staircase`), followed by a diagonal
+    (power-of-two) balancing ``t``; ``work["T"]`` (``x = T x_w``,
+    ``T = diag(s) Z diag(t)``) and ``work["Tinv"]`` record the basis. In this basis the
+    detection-order structure is exact: the first ``nu - 1`` staircase blocks span the rows
+    of ``C, C A, .., C A^(nu-2)``, which the analysis found orthogonal to ``f`` (gap
+    decision), so ``f``'s components there are round-off and are set to zero, and
+    ``C A^j f = 0`` (``j < nu - 1``) holds exactly.
 
     Why: with ``C f = .. = C A^(nu-2) f = 0`` the invariant-zero gain (eq. 3-17) is
-    ``|L C| ~ |A| / cos(C, A^(nu-1) f)`` and ``A - L C`` is strongly non-normal. In the
-    plant's own (sparse) coordinates a diagonal scaling still grades it, but after an
-    orthogonal mix of the same model (another basis, or another CPU's rounding of a dense
-    one) none does: the observability rank decision of ``(A_f, C_f)`` found 30
+    ``|L C| ~ |A| / cos(C, A^(nu-1) f)`` (3e13 against ``|A| = 6e4`` for the 52-state
+    anti-aliased beam, order 5), so round-off in ``C A^j f`` is amplified ~1e11 and
+    ``A - L C`` is strongly non-normal. In the plant's own sparse coordinates the zeros are
+    exact and a diagonal scaling grades the matrix; after an orthogonal mix of the same
+    model neither holds: the observability rank decision of ``(A_f, C_f)`` found 30
     unobservable modes against 2 invariant zeros and the completion CARE had no
-    stabilising solution (52-state anti-aliased beam, order 5). The staircase basis is
-    defined by ``(A, C)`` alone (up to signs and rotations inside a block), so every
-    caller's coordinates give the same working problem; the chain ``f, A f, ..`` crosses
-    it block by block, and a diagonal balancing grades it again.
+    stabilising solution. The staircase basis is defined by ``(A, C)`` alone (up to signs
+    and rotations inside a block), so every caller's coordinates give the same working
+    problem.
     """
     As, Cs, Fs, s = work["As"], work["Cs"], work["Fs"], work["s"]
-    _, Z = observable_split(As, Cs)
-    Aw, Fw, Cw = Z.T @ As @ Z, Z.T @ Fs, Cs @ Z
+    Aw, Cw, Z, blocks = _staircase(As, Cs)
+    Fw = Z.T @ Fs
+    edges = np.cumsum([0] + blocks)
+    for i, o in enumerate(orders):
+        m = int(edges[min(o - 1, len(blocks))])
+        if m and np.linalg.norm(Fw[:m, i]) <= 1e-12 * np.linalg.norm(Fw[:, i]):
+            Fw[:m, i] = 0.0
     t = balance(Aw, Fw, Cw)
     work["As"] = Aw * t[None, :] / t[:, None]
     work["Fs"] = Fw / t[:, None]
     work["Cs"] = Cw * t[None, :]
     work["T"] = s[:, None] * Z * t[None, :]
     work["Tinv"] = (Z.T / s[None, :]) / t[:, None]
+    work["staircase_blocks"] = blocks
     if work.get("dc") is not None:
         G0, X0 = work["dc"]
         work["dc"] = (G0, (Z.T @ X0) / t[:, None])

@@ -90,7 +90,7 @@ def _thresholds(s: dict, plant, lib, mon, noise_rms, ctx: Context, calib_plant=N
     "design_model"``, on the residual generator's design model), each with a seed
     derived from ``[run] seed`` (:func:`~ftavc.studies.runner.derive_seed`, never the
     run's own), give the thresholds of :func:`ftavc.evaluation.calibrate_thresholds` for
-    ``false_alarm_per_hour`` (GEV of the ``window``-second block maxima), never below
+    ``false_alarm_per_hour`` (Rice tail of the onset counts, premise-tested), never below
     ``floor``. ``rule = "fixed"``: ``[supervisor] threshold``.
 
     Returns ``(thresholds, calibration facts or None)``.

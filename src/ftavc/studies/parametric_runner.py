@@ -224,7 +224,7 @@ def run_parametric_scenario(
     Steps: (1) a noise-free nominal run sets the sensor-noise RMS to ``noise_fraction``
     of each sensor's RMS; (2) fault-free runs with ``calibration_seeds`` (default: 8
     seeds derived from ``seed``, never equal to it) set the BJ threshold for
-    ``false_alarm_per_hour`` (GEV of the block maxima of the conditioned residual after
+    ``false_alarm_per_hour`` (Rice tail of the onset counts of the conditioned residual after
     0.5 s, never below ``threshold_floor``); (3) the plant changes at ``fault_time``
     with the controller left nominal; both detectors run causally on the record; (4)
     for each detector the loop is re-simulated with the switch scheduled one sample

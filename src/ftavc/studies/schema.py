@@ -136,7 +136,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
                        "(docs/sysid.md)"),
     },
     "controller": {
-        "type": Key("str", "sof", "controller family", choices=("sof", "h2", "h2-decentralised", "none")),
+        "type": Key("str", "sof", "controller family",
+                    choices=("sof", "h2", "h2-decentralised", "none")),
         "design_modes": Key("int", 0, "modes of the design model (0 = the plant's)", min=0),
         "sensor_weight": Key("float", 1.0, "W_s of eq. 2-5 / W of eq. 3-6", min=0.0),
         "modal_weight": Key("float", 0.0, "W_m of eq. 2-5", min=0.0),
@@ -303,8 +304,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "campaign": {  # ftavc campaign (docs/campaign.md)
         "variant": Key("str", "", "the variant a campaign runs (empty = the primary one)"),
-        "runs": Key("int", 200, "faulty runs (--runs overrides)", min=1),
-        "calibration_runs": Key("int", 50, "fault-free calibration runs (own seeds)", min=3),
+        "runs": Key("int", 200, "faulty runs (--runs overrides)", min=1,
+                    max=10_000_000),
+        "calibration_runs": Key("int", 50, "fault-free calibration runs (own seeds)", min=3,
+                                max=10_000_000),
         "false_alarm_per_hour": Key("float", 0.0, "false-alarm target of the frozen "
                                     "thresholds (0 = [thresholds] false_alarm_per_hour)",
                                     min=0.0),
