@@ -69,6 +69,16 @@ def _foreign_dir(tmp: Path) -> Path:
     return d
 
 
+def _siso(tmp: Path) -> Path:
+    """A plain single-input single-output lab recording (u, y, fs; no band_hz)."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    p = tmp / "siso.npz"
+    np.savez(p, u=rng.standard_normal(4000), y=rng.standard_normal(4000), fs=1000.0)
+    return p
+
+
 Prep = Callable[[Path], list[str]]
 
 CASES: list[tuple[str, Prep, int, str]] = [
@@ -201,6 +211,49 @@ CASES: list[tuple[str, Prep, int, str]] = [
     ("run-out-foreign-dir",
      lambda t: ["run", str(_write(t, "ok.toml", _scenario())), "--out", str(_foreign_dir(t))],
      2, r"not an ftavc result"),
+    # --- misspelled keys / sections: named, with the close match suggested (H-user)
+    ("run-key-typo-suggests",
+     lambda t: ["run", str(_write(t, "k.toml", _scenario(k=(r"^n_modes = 20", "n_mode = 20")))),
+                "--out", str(t / "o")], 2,
+     r"\[plant\]: unknown key 'n_mode'; did you mean 'n_modes'\?"),
+    ("run-section-typo-suggests",
+     lambda t: ["run", str(_write(t, "s.toml", _scenario(s=(r"^\[supervisor\]",
+                                                            "[supervisr]")))),
+                "--out", str(t / "o")], 2,
+     r"unknown section \[supervisr\]; did you mean \[supervisor\]\?"),
+    ("run-event-key-typo-suggests",
+     lambda t: ["run", str(_write(t, "e.toml", _scenario(e=(r"\{ actuator = 1,",
+                                                            "{ actuatr = 1,")))),
+                "--out", str(t / "o")], 2,
+     r"events\[0\]: unknown key 'actuatr'; did you mean 'actuator'\?"),
+    ("run-variant-key-typo-suggests",
+     lambda t: ["run", str(_write(t, "v.toml", _scenario() + '\n[[variant]]\nname = "a"\n'
+                                                            "sett = {}\n")),
+                "--out", str(t / "o")], 2, r"unknown key 'sett'; did you mean 'set'\?"),
+    ("run-unknown-key-no-false-hint",
+     lambda t: ["run", str(_write(t, "z.toml", _scenario(k=(r"^n_modes = 20", "zzz = 20")))),
+                "--out", str(t / "o")], 2, r"unknown key 'zzz' \(allowed keys: source,"),
+    ("run-study-seed-named-as-option",
+     lambda t: ["study", "demo", "--seed", "-1", "--out", str(t / "o")], 2,
+     r"--seed = -1: must be an integer >= 0"),
+    ("demo-seed-named-as-option", lambda t: ["demo", "--seed", "-7", "--out", str(t / "o")], 2,
+     r"--seed = -7: must be an integer >= 0"),
+    # --- absurd campaign sizes in the file, malformed scheduler (H-user)
+    ("campaign-runs-absurd-in-toml",
+     lambda t: ["campaign", str(_write(t, "c.toml", _scenario(r=(r"^runs = 200",
+                                                                 "runs = 1000000000000")))),
+                "--out", str(t / "o")], 2, r"\[campaign\] runs = 1000000000000: must be"),
+    ("campaign-scheduler-malformed",
+     lambda t: ["campaign", "demo", "--runs", "2", "--scheduler", "notanaddress", "--out",
+                str(t / "o")], 2, r"--scheduler 'notanaddress': not a scheduler address"),
+    # --- experiment: a sample rate whose Nyquist frequency is below the excitation band
+    ("experiment-rate-below-band",
+     lambda t: ["experiment", "--rate", "100", "--duration", "1", "--out", str(t / "d.npz")],
+     2, r"--rate = 100 Hz: its Nyquist frequency 50 Hz must exceed the 600 Hz excitation"),
+    # --- identify: an --order no ARX realisation of this dataset can reach (before the fit)
+    ("identify-order-unreachable",
+     lambda t: ["identify", str(_siso(t)), "--out", str(t / "o")], 2,
+     r"--order = 36: the ARX realisation of a dataset with 1 output\(s\) .*at most 20"),
     # --- ftavc study / demo: outputs
     ("study-unknown", lambda t: ["study", "nope", "--out", str(t / "o")], 2, r"unknown study"),
     ("study-no-name", lambda t: ["study"], 2, r"give a study name"),
@@ -340,3 +393,45 @@ def test_ctrl_c_during_demo_is_exit_130_and_leaves_nothing(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_disk_full_names_the_output_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """An OSError without a file name (ENOSPC from a write) still names --out; exit 2."""
+    import errno
+
+    from ftavc.sysid.dataset import Dataset
+
+    def full(self, path):
+        Path(path).write_bytes(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Dataset, "save", full)
+    out = tmp_path / "d.npz"
+    rc = main(["experiment", "--duration", "0.2", "--modes", "3", "--out", str(out),
+               "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.strip() == (f"ftavc experiment: error: No space left on device "
+                           f"(while writing --out {out})")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_identify_accepts_a_plain_recording_without_band(tmp_path, capsys):
+    """A lab file with only u, y, fs (no band_hz) is identified (unweighted), not refused."""
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal((6000, 1))
+    y = np.zeros((6000, 1))
+    for k in range(2, 6000):  # a lightly damped resonance, y[k] = 1.6 y[k-1] - 0.9 y[k-2] + u
+        y[k] = 1.6 * y[k - 1] - 0.9 * y[k - 2] + u[k - 1]
+    y += 0.01 * y.std() * rng.standard_normal(y.shape)  # sensor noise: a real recording
+    np.savez(tmp_path / "lab.npz", u=u, y=y, fs=1000.0)
+    rc = main(["identify", str(tmp_path / "lab.npz"), "--order", "2", "--arx-orders", "4",
+               "--no-figures", "--no-low-band", "--out", str(tmp_path / "o"), "--quiet"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "no band_hz" in cap.out and "not weighted" in cap.out
+    assert (tmp_path / "o" / "model.npz").is_file()
+    fit = __import__("json").loads((tmp_path / "o" / "fit.json").read_text())
+    assert min(fit["validation"][0]["fit_pct"].values()) > 90  # the resonance is recovered

@@ -237,3 +237,17 @@ def test_compressed_decision_evaluation_equals_the_full_one():
         full = evaluate_run(t, mode, fa, *args, settle=0.05)
         comp = evaluate_run(t[k], mode[k], fa[k], *args, settle=0.05)
         assert comp == full
+
+
+def test_variant_override_and_its_error():
+    """``--variant`` picks another variant of the scenario; an unknown one is a named
+    ScenarioError listing the variants (before any design work)."""
+    from ftavc.exceptions import ScenarioError
+    from ftavc.studies.runner import get_scenario
+
+    sc = get_scenario("m3-discrete")
+    assert spec_of(sc).variant == "sim-noise"
+    assert spec_of(sc, variant="lab").variant == "lab"
+    assert spec_of(sc, variant="lab").digest() != spec_of(sc).digest()
+    with pytest.raises(ScenarioError, match="not a variant of 'm3-discrete'.*lab"):
+        spec_of(sc, variant="nope")

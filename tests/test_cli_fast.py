@@ -81,3 +81,41 @@ def test_debug_flag_before_and_after_the_command():
     assert p.parse_args(["--debug", "model"]).debug is True
     assert p.parse_args(["model", "--debug"]).debug is True
     assert p.parse_args(["model"]).debug is False
+
+
+_NOT_YET_WRAPPED = {"export", "hil"}  # their owners' files: RawDescriptionHelpFormatter
+
+
+@pytest.mark.parametrize("name", [
+    pytest.param(n, marks=pytest.mark.xfail(reason="cli/export.py, cli/hil.py: use "
+                                            "ftavc.cli._common.HelpFormatter", strict=False))
+    if n in _NOT_YET_WRAPPED else n for n in sorted(_subparsers(build_parser()))])
+def test_help_description_is_wrapped_and_examples_kept(name, monkeypatch):
+    """No help line runs past the terminal width (80 columns) except a verbatim command
+    example; example lines keep their indentation and line breaks."""
+    monkeypatch.setenv("COLUMNS", "80")
+    sub = _subparsers(build_parser())[name]
+    text = sub.format_help()
+    long = [ln for ln in text.splitlines() if len(ln) > 80 and not ln.startswith("  ftavc ")]
+    assert not long, f"ftavc {name} --help: unwrapped lines {long}"
+    for ln in (sub.epilog or "").splitlines():
+        if ln.startswith("  ftavc "):
+            assert f"\n{ln}\n" in f"\n{text}\n", f"example reflowed: {ln!r}"
+
+
+@pytest.mark.parametrize("address", ["tcp://10.0.0.5:8786", "localhost:8786", "tls://h:1",
+                                     "tcp://[::1]:8786", "inproc://10.0.0.5/1234/1"])
+def test_scheduler_addresses_dask_accepts_pass(address):
+    from ftavc.cli.campaign import check_scheduler
+
+    assert check_scheduler(address) == address
+
+
+@pytest.mark.parametrize("address", ["notanaddress", "tcp://h", "tcp://h:0", "h:99999",
+                                     "http://h:80", "h:80/x", ""])
+def test_malformed_scheduler_addresses_are_refused(address):
+    from ftavc.cli.campaign import check_scheduler
+    from ftavc.exceptions import InputError
+
+    with pytest.raises(InputError, match="not a scheduler address"):
+        check_scheduler(address)

@@ -213,3 +213,72 @@ def test_discrete_order_two_direction():
     assert rec["invariance_full"] < 1e-10 and rec["eigenvalue_error"] < 1e-9
     assert rec["default_choice"]["previous_default_condition"][0] > 1e3
     assert rec["chain_condition"][0] < 10.0
+
+
+def _orthogonal_mix(sys, seed):
+    """The exactly balanced model under a random orthogonal similarity (another basis)."""
+    import control
+
+    from ftavc.lti import balance as lti_balance
+    from ftavc.lti import scale_state
+
+    A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
+    As, Bs, Cs = scale_state(lti_balance(A, B, C), A, B, C)
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal(A.shape))
+    return control.ss(Q.T @ As @ Q, Q.T @ Bs, Cs @ Q, D, inputs=list(sys.input_labels),
+                      outputs=list(sys.output_labels))
+
+
+def _fault_monitor_error(plant, bj, mon_A=None):
+    """Fault -> monitor transfer of bj.monitor on ``plant`` (series balanced) against the
+    chain reference prod lambda / (lambda - s) computed here from Delta."""
+    from ftavc.lti import balance as lti_balance
+
+    mon = bj.monitor
+    iu = input_indices(plant, "u")[:2]
+    A, C = np.asarray(plant.A, float), np.asarray(plant.C, float)
+    F = np.asarray(plant.B, float)[:, iu]
+    yc = [mon.input_labels.index(lab) for lab in plant.output_labels]
+    G = np.asarray(mon.A, float) if mon_A is None else mon_A
+    Ly, Cm = np.asarray(mon.B, float)[:, yc], np.asarray(mon.C, float)
+    Dy = np.asarray(mon.D, float)[:, yc]
+    n, m = A.shape[0], G.shape[0]
+    Ab = np.block([[A, np.zeros((n, m))], [Ly @ C, G]])
+    Bb = np.vstack([F, np.zeros((m, 2))])
+    Cb = np.hstack([Dy @ C, Cm])
+    t = lti_balance(Ab, Bb, Cb)
+    Ab, Bb, Cb = Ab * t[None, :] / t[:, None], Bb / t[:, None], Cb * t[None, :]
+    d = bj.detection_eigenvalues
+    num = den = 0.0
+    for x in 2j * np.pi * np.array([3.0, 17.0, 60.0]):
+        T = Cb @ np.linalg.solve(x * np.eye(n + m) - Ab, Bb)
+        ref = np.diag([np.prod(d[:5] / (d[:5] - x)), np.prod(d[5:] / (d[5:] - x))])
+        num += np.linalg.norm(T - ref) ** 2
+        den += np.linalg.norm(ref) ** 2
+    return float(np.sqrt(num / den))
+
+
+def test_order_five_in_orthogonal_coordinates(models):
+    """The 52-state order-5 design in orthogonally mixed coordinates (refused before: the
+    rank decision of (A_f, C_f) found 30 unobservable modes against 2 zeros): designed in
+    the staircase basis of (A, C), realised there because the mixed coordinates cannot
+    carry A - L'C (|L'C| / |A| ~ 5e8), and the monitor on the raw plant is the chain."""
+    raw = models["aa20"]
+    bj_raw = design_beard_jones(raw, [0, 1], higher_order=True)
+    rec_raw = bj_raw.info["detection_order"]
+    assert rec_raw["realization"] == "model" and rec_raw["realization_error"]["model"] < 1e-8
+    assert _fault_monitor_error(raw, bj_raw) < 1e-8  # measured 2e-10
+    bj = design_beard_jones(_orthogonal_mix(raw, 1), [0, 1], higher_order=True)
+    rec = bj.info["detection_order"]
+    assert rec["detection_orders"] == [5, 5] and rec["invariance_full"] < 1e-12
+    assert rec["realization"] == "staircase"
+    assert rec["realization_error"]["model"] > 1e-2  # the mixed coordinates: O(1) wrong
+    assert rec["realization_error"]["staircase"] < 1e-3  # measured 1.6e-4 (the mixed plant)
+    np.testing.assert_allclose(bj.detection_eigenvalues, bj_raw.detection_eigenvalues,
+                               rtol=1e-9)
+    err = _fault_monitor_error(raw, bj)  # coordinate free: the monitor sees only (u, y)
+    assert err < 1e-5, err  # measured 1e-6
+    # sabotage: a 1e-9 relative error in the realised filter matrix is seen
+    G = np.asarray(bj.monitor.A, float)
+    bad = G + 1e-9 * np.linalg.norm(G) * np.random.default_rng(0).standard_normal(G.shape) / 52
+    assert _fault_monitor_error(raw, bj, bad) > 10 * err

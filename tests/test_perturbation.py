@@ -310,16 +310,51 @@ def order_plants():
             "aa20": add_antialiasing(preset("m1", n_modes=20).statespace(), 600.0, 4)}
 
 
+def _monitor_on(plant, bj, pts):
+    """Fault -> monitor map of ``bj.monitor`` in series with ``plant`` (faults u1, u2),
+    the series balanced (exact powers of two) before each solve. The monitor's map from
+    (u, y) is coordinate free, so monitors designed in different coordinates are compared
+    on the same plant; in the raw coordinates the unbalanced series alone loses ~4e-6."""
+    mon = bj.monitor
+    iu = [list(plant.input_labels).index(lab) for lab in ("u1", "u2")]
+    A, C = np.asarray(plant.A, float), np.asarray(plant.C, float)
+    F = np.asarray(plant.B, float)[:, iu]
+    ycols = [mon.input_labels.index(lab) for lab in plant.output_labels]
+    G, Ly = np.asarray(mon.A, float), np.asarray(mon.B, float)[:, ycols]
+    Cm, Dy = np.asarray(mon.C, float), np.asarray(mon.D, float)[:, ycols]
+    n, m = A.shape[0], G.shape[0]
+    Ab = np.block([[A, np.zeros((n, m))], [Ly @ C, G]])
+    Bb = np.vstack([F, np.zeros((m, 2))])
+    Cb = np.hstack([Dy @ C, Cm])
+    t = balance(Ab, Bb, Cb)
+    Ab, Bb, Cb = Ab * t[None, :] / t[:, None], Bb / t[:, None], Cb * t[None, :]
+    return np.stack([Cb @ np.linalg.solve(x * np.eye(n + m) - Ab, Bb) for x in pts])
+
+
+def _chain_reference(bj, pts):
+    """Independent reference: fault i -> monitor i is prod_j lambda_j / (lambda_j - s) over
+    its detection eigenvalues (companion block, unit steady gain), zero off the diagonal."""
+    orders = bj.info["detection_order"]["detection_orders"]
+    out = np.zeros((len(pts), len(orders), len(orders)), complex)
+    pos = 0
+    for i, o in enumerate(orders):
+        d = bj.detection_eigenvalues[pos: pos + o]
+        out[:, i, i] = [np.prod(d / (d - x)) for x in pts]
+        pos += o
+    return out
+
+
 @pytest.mark.parametrize("case,kind,tol", [
+    # measured (fault -> monitor against the unperturbed design, both on the reference
+    # plant; seeds 1, 3, 5 / 2, 4): strain20 1.9e-11 / 2.8e-12; aa20 1e-12: 4e-11 .. 2.5e-10
+    # (6e-6 before, most of it the unbalanced raw series); aa20 orthogonal: 1.0e-6 .. 1.3e-6
+    # (refused before)
     ("strain20", "orthogonal", 1e-9), ("strain20", "1e-12", 1e-9),
-    # the 52-state anti-aliased chain (order 5): its transfer is ill-conditioned (chain
-    # condition ~100, |A| ~ 1e4); measured 6e-6 relative, 9e-7 cross coupling
-    ("aa20", "1e-12", 1e-4),
-    pytest.param("aa20", "orthogonal", 1e-4, marks=pytest.mark.xfail(
-        strict=True, raises=DesignError,
-        reason="known limitation: in orthogonally mixed coordinates of the balanced 52-state "
-               "anti-aliased beam the observability rank decision of (A_f, C_f) finds 30 "
-               "unobservable modes against 2 invariant zeros and the design refuses")),
+    ("aa20", "1e-12", 1e-9),
+    # the orthogonal mix rounds the 52-state model densely (eps |A|); the order-5 chain is
+    # only weakly visible in C, so that rounding alone moves the fault transfer of the exact
+    # design by 3e-4 .. 2e-3 on the mixed plant (the "floor" below)
+    ("aa20", "orthogonal", 1e-5),
 ])
 def test_detection_order_design_under_perturbation(case, kind, tol, order_plants):
     """Order > 1 designs (strain sensing: order 2; anti-aliased sensors: order 5): same
@@ -329,15 +364,22 @@ def test_detection_order_design_under_perturbation(case, kind, tol, order_plants
     orders = ref.info["detection_order"]["detection_orders"]
     assert orders == ([2, 2] if case == "strain20" else [5, 5])
     pts = _points(sys)
-    T_ref = np.stack([_fault_to_monitor(ref, x) for x in pts])
+    T_ref = _monitor_on(sys, ref, pts)
+    assert _rel(T_ref, _chain_reference(ref, pts)) < 1e-9  # measured 2e-10 (aa20)
     other = _orthogonal(sys, 1)[0] if kind == "orthogonal" else _perturbed(sys, 2)
     bj = design_beard_jones(other, [0, 1], higher_order=True)
     assert bj.info["detection_order"]["detection_orders"] == orders
     assert bj.info["detection_order"]["invariance_full"] < 1e-12
-    T = np.stack([_fault_to_monitor(bj, x) for x in pts])
+    np.testing.assert_allclose(bj.detection_eigenvalues, ref.detection_eigenvalues, rtol=1e-9)
+    T = _monitor_on(sys, bj, pts)
     assert _rel(T, T_ref) < tol, _rel(T, T_ref)
+    assert _rel(T, _chain_reference(bj, pts)) < tol
     offdiag = np.abs(T[:, 0, 1]).max() + np.abs(T[:, 1, 0]).max()
     assert offdiag < tol * np.abs(T_ref).max(), offdiag
+    # on its own plant the design is as good as the exact design is there
+    own = _rel(_monitor_on(other, bj, pts), T_ref)
+    floor = _rel(_monitor_on(other, ref, pts), T_ref)
+    assert own < 2 * floor + tol, (own, floor)
 
 
 @pytest.mark.parametrize("kind", ["orthogonal", "1e-12"])

@@ -143,3 +143,29 @@ def test_5khz_simultaneous_first_mode_within_2_percent_on_the_seeds_that_missed(
     err = np.array([r["error_pct"] for r in compare_resonances(res.model, f_true, fmax=600.0)])
     assert np.all(np.abs(err) < 1.0), err
     assert res.info["oe"]["modes"], res.info["oe"]
+
+
+@pytest.mark.slow
+def test_fixed_poles_miss_the_first_mode_sabotage():
+    """Sabotage of the test above: with ``oe=False`` seed 1 misses the 2 % bound."""
+    setup = LabSetup(rate_hz=5000.0)
+    ds = run_experiment(seed=1, duration=60.0, setup=setup, simultaneous=True)
+    res = identify(ds, order=36, oe=False)
+    f_true, _ = resonances(true_plant(setup), fmax=600.0)
+    err = compare_resonances(res.model, f_true, fmax=600.0)[0]["error_pct"]
+    assert abs(err) > 2.0, err
+
+
+@pytest.mark.slow
+def test_spurious_low_mode_is_dropped_by_held_out_fit():
+    """The study's derived seed at 2.5 kHz (one input at a time): the H1 search finds a
+    spurious 8.3 Hz mode, the held-out low band drops it, all nine peaks within 1 %."""
+    setup = LabSetup(rate_hz=2500.0)
+    ds = run_experiment(seed=86795627, duration=60.0, setup=setup)
+    res = identify(ds, order=36, feedthrough="free")
+    assert any(abs(f - 8.3) < 0.3 for f in res.info["oe"].get("dropped_hz", [])), res.info["oe"]
+    f_true, _ = resonances(true_plant(setup), fmax=600.0)
+    err = np.array([r["error_pct"] for r in compare_resonances(res.model, f_true, fmax=600.0)])
+    assert np.all(np.abs(err) < 1.0), err
+    f_id, _ = resonances(res.model, fmax=600.0)
+    assert not np.any(np.abs(f_id - 8.3) < 0.3)  # the spurious mode is not in the model

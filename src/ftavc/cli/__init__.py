@@ -74,11 +74,14 @@ def _prefix(args: argparse.Namespace | None) -> str:
     return f"ftavc {cmd}" if cmd else "ftavc"
 
 
-def _os_error_text(exc: OSError) -> str:
+def _os_error_text(exc: OSError, args: argparse.Namespace | None = None) -> str:
     reason = exc.strerror or str(exc) or type(exc).__name__
     paths = [p for p in (exc.filename, getattr(exc, "filename2", None)) if p]
     if paths:
         return f"{' -> '.join(str(p) for p in paths)}: {reason}"
+    out = getattr(args, "out", None)
+    if out is not None:  # e.g. ENOSPC from a write: name what was being written
+        return f"{reason} (while writing --out {out})"
     return reason
 
 
@@ -121,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         if debug:
             traceback.print_exc()
-        print(f"{_prefix(args)}: error: {_os_error_text(exc)}", file=sys.stderr)
+        print(f"{_prefix(args)}: error: {_os_error_text(exc, args)}", file=sys.stderr)
         return EXIT_INVALID
     except SystemExit:
         raise

@@ -17,6 +17,8 @@ from ..exceptions import InputError
 
 __all__ = [
     "InputError",
+    "HelpFormatter",
+    "check_seed",
     "add_output_flags",
     "check_int_range",
     "check_number",
@@ -28,6 +30,30 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
 ]
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """Wraps the description and epilog to the terminal like the default formatter, but
+    keeps indented lines (command examples) and line breaks as written."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        import textwrap
+
+        lines = []
+        for line in text.splitlines():
+            if not line.strip() or line[0].isspace():
+                lines.append(indent + line)
+            else:
+                lines.append(textwrap.fill(line, width, initial_indent=indent,
+                                           subsequent_indent=indent))
+        return "\n".join(lines)
+
+
+def check_seed(seed: int | None, option: str = "--seed") -> int | None:
+    """Raise :class:`InputError` unless ``seed`` is None or an integer in [0, 2**63)."""
+    if seed is not None and not 0 <= seed < 2**63:
+        raise InputError(f"{option} = {seed}: must be an integer >= 0 (and < 2**63)")
+    return seed
 
 
 def add_output_flags(p: argparse.ArgumentParser, what: str = "the output directory") -> None:

@@ -10,7 +10,13 @@ import argparse
 import re
 from pathlib import Path
 
-from ._common import add_output_flags, check_int_range, progress_enabled, report_written
+from ._common import (
+    HelpFormatter,
+    add_output_flags,
+    check_int_range,
+    progress_enabled,
+    report_written,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--jobs 2\n  ftavc campaign m1-parity-vs-bj --runs 200 --out results/m1c\n"
         "  ftavc campaign demo --runs 1000 --out results/big --scheduler "
         "tcp://10.0.0.5:8786",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("scenario", help="shipped study name or scenario file (.toml)")
     p.add_argument("--runs", type=int, default=None,

@@ -2,8 +2,9 @@
 
 The 20-mode three-pair beam (40 states), one Beard-Jones filter for actuators 1 and 2
 (invariant-zero gain with LQR completion), a library of four Levine-Athans static
-output-feedback controllers, actuator 1 failing at 0.2 s and actuator 2 at 0.4 s
-(the dissertation's Figure 3-5). Writes figures, summary and report.html.
+output-feedback controllers, actuator 1 unplugged at 0.3 s and actuator 2 at 0.6 s
+(``--quick``: 0.18 s and 0.36 s; the dissertation's Figure 3-5). The scenario is the
+shipped ``demo.toml``. Writes figures, summary and report.html.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._common import add_output_flags, progress_enabled
+from ._common import add_output_flags, check_seed, progress_enabled
 from .study import print_result
 
 
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..studies import run_study
 
+    check_seed(args.seed)
     res = run_study("demo", args.out, seed=args.seed, quick=args.quick,
                     progress=progress_enabled(args), force=args.force)
     return print_result(res, args.quiet)

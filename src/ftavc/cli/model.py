@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="print a beam model's natural frequencies; write its FRFs",
         description="Build a dissertation beam preset (Rayleigh-Ritz piezo beam) and print "
         "its natural frequencies; with --out, write the disturbance -> sensor frequency "
-        "responses as a figure.",
+        "responses as a figure (PNG, SVG) and as data (frf_disturbance.csv).",
     )
     p.add_argument("--preset", default="m1", choices=PRESET_NAMES, help="layout (default m1)")
     p.add_argument("--modes", type=int, default=20,
@@ -44,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sensor read-out: strain rate (patch current into a transimpedance "
                    "amplifier; default) or strain (charge amplifier)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p.add_argument("--out", type=Path, help="directory for the FRF figure (PNG and SVG)")
+    p.add_argument("--out", type=Path, help="directory for the FRF figure (PNG and SVG) and "
+                   "its data (frf_disturbance.csv: f_hz, then dB and degrees per sensor)")
     p.add_argument("--fmax", type=float, default=2000.0,
                    help="FRF upper frequency, Hz (finite, > 1; default 2000)")
     p.add_argument("--plate", nargs="?", const="plate4", default=None, choices=PLATE_NAMES,
@@ -97,6 +98,8 @@ def _plate(args: argparse.Namespace, staged) -> list[Path]:
         fig.axes[0].set_title(f"{plate.n_modes}-mode piezo plate: disturbance -> sensors "
                               f"({plate.sensing.replace('_', '-')} sensing)", pad=18)
         paths = save(fig, staged.path / "frf_disturbance", ("png", "svg"))
+        paths.append(frf_csv(plate.statespace(), staged.path / "frf_disturbance.csv",
+                             args.fmax))
         for mode in sorted({1, min(6, plate.n_modes)}):
             paths += plot_plate(plate, mode, staged.path / f"plate_mode{mode}", ("png",))
     return [staged.final_path(p) for p in paths]
@@ -109,6 +112,30 @@ def frf_figure(beam, out: Path, fmax: float = 2000.0, stem: str = "frf_disturban
     from ..studies.figures import beam_frf_figure
 
     return beam_frf_figure(beam, out, fmax=fmax, stem=stem)
+
+
+def frf_csv(system, path: Path, fmax: float = 2000.0, fmin: float = 1.0,
+            n: int = 3000) -> Path:
+    """The disturbance -> sensor frequency responses as a plain CSV (the figure's data).
+
+    Columns ``f_hz`` and, per sensor ``yk``, ``d->yk_db`` (magnitude, dB re 1 V/V) and
+    ``d->yk_deg`` (phase, degrees, unwrapped), on the figure's log-spaced grid.
+    """
+    import numpy as np
+
+    from ..models import frequency_response, input_indices
+    from ..plotting import freq_grid
+
+    f = freq_grid(fmin, fmax, n)
+    H = frequency_response(system, f, inputs=input_indices(system, "d")[:1])[:, :, 0]
+    cols, names = [f], ["f_hz"]
+    for k, lab in enumerate(system.output_labels):
+        cols += [20 * np.log10(np.maximum(np.abs(H[:, k]), 1e-300)),
+                 np.degrees(np.unwrap(np.angle(H[:, k])))]
+        names += [f"d->{lab}_db", f"d->{lab}_deg"]
+    np.savetxt(path, np.column_stack(cols), delimiter=",", header=",".join(names),
+               comments="", fmt="%.8g")
+    return path
 
 
 def _beam(args: argparse.Namespace, staged) -> list[Path]:
@@ -132,6 +159,8 @@ def _beam(args: argparse.Namespace, staged) -> list[Path]:
         return []
     with staged:
         written = frf_figure(beam, staged.path, args.fmax)
+        written.append(frf_csv(beam.statespace(), staged.path / "frf_disturbance.csv",
+                               args.fmax))
     return [staged.final_path(p) for p in written]
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._common import add_output_flags, progress_enabled
+from ._common import HelpFormatter, add_output_flags, check_seed, progress_enabled
 from .study import print_result
 
 
@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog="example:\n  ftavc study m2-high-order --print > beam.toml\n"
         "  (edit e.g. [plant] n_modes or [faults] events)\n"
         "  ftavc run beam.toml --out results/beam",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("scenario", type=Path, help="scenario file (.toml)")
     p.add_argument("--out", type=Path, help="output directory (default results/<file stem>)")
@@ -35,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..studies import load_scenario, run_scenario
 
+    check_seed(args.seed)
     sc = load_scenario(args.scenario)
     out = args.out or Path("results") / args.scenario.stem
     res = run_scenario(sc, out, seed=args.seed, quick=args.quick,

@@ -7,7 +7,13 @@ import sys
 from pathlib import Path
 
 from ..exceptions import ScenarioError
-from ._common import add_output_flags, progress_enabled, report_written
+from ._common import (
+    HelpFormatter,
+    add_output_flags,
+    check_seed,
+    progress_enabled,
+    report_written,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "with --print, edit it, and use 'ftavc run'.",
         epilog="examples:\n  ftavc study --list\n  ftavc study m2-high-order --out "
         "results/m2 --quick\n  ftavc study m4-h2-ftc --print > my.toml",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("name", nargs="?", help="study name (see --list)")
     p.add_argument("--list", action="store_true", help="list the studies and exit")
@@ -84,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     if args.print_scenario:
         sys.stdout.write(scenario_text(args.name))
         return 0
+    check_seed(args.seed)
     out = args.out or Path("results") / args.name
     res = run_study(args.name, out, seed=args.seed, quick=args.quick,
                     progress=progress_enabled(args), force=args.force)

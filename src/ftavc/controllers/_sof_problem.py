@@ -79,10 +79,16 @@ class _Problem:
         Qk = self.Q + CK.T @ self.R @ CK
         try:
             if ref is not None and ref.P is not None:
-                E = self.B @ (K - ref.K) @ self.C  # Ac = Ac_ref - E
+                dK = K - ref.K  # exact (Sterbenz) for nearby gains
+                E = self.B @ dK @ self.C  # Ac = Ac_ref - E
                 P0 = ref.P
                 CK0 = ref.K @ self.C
-                dQ = CK.T @ self.R @ CK - CK0.T @ self.R @ CK0
+                # dQ = CK' R CK - CK0' R CK0 written proportional to dK: the plain
+                # difference of the two products leaves an eps*|Q_K| error that does not
+                # shrink with the step and showed up as spurious "decreases" of J at
+                # 400 states (steps of 1e-9 accepted while the gradient stalled)
+                CdK = dK @ self.C
+                dQ = CdK.T @ self.R @ CK + CK0.T @ self.R @ CdK
                 if self.discrete:
                     Ac0 = Ac + E
                     X = E.T @ P0 @ Ac0

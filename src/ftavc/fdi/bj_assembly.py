@@ -12,14 +12,22 @@ import control
 import numpy as np
 
 from ._linalg import stability_margin
-from .bj_order import to_model
+from .bj_order import realization_error, to_model, working_realization
 from .bj_records import BeardJonesFilter
+
+REALIZATION_TOL = 1e-6
+"""Detection order > 1: the filter is realised in the model's state coordinates when its
+fault -> monitor transfer verifies to this relative error (raw and balanced models: ~2e-10),
+otherwise in the design's staircase basis if that verifies better (an orthogonally mixed
+52-state anti-aliased beam: 1.0 in its coordinates, 1.6e-4 in the staircase basis). A clear
+gap, so the choice does not flip with rounding."""
 
 if TYPE_CHECKING:  # pragma: no cover
     from .bj_design import _Job
 
 
-def _monitor_rows(job: _Job, P_res: np.ndarray, Cfilt: np.ndarray, Dfilt: np.ndarray):
+def _monitor_rows(job: _Job, P_res: np.ndarray, Cfilt: np.ndarray, Dfilt: np.ndarray,
+                  T_r: np.ndarray | None = None):
     """Monitored signals: projected residual in fault units (eq. 3-13), or the fault-state
     estimate ``mu_hat`` scaled to fault units for appended faults (eq. 3-16)."""
     mon_idx = [i for i, f in enumerate(job.flist) if f.monitored]
@@ -32,11 +40,27 @@ def _monitor_rows(job: _Job, P_res: np.ndarray, Cfilt: np.ndarray, Dfilt: np.nda
             d_i = job.delta[int(sum(orders[:i]))]
             a = f.alpha
             c = (1.0 - d_i) / (a - d_i) if job.discrete else d_i / (d_i - a)
-            Cm[row, f.mu_state] = c
+            if T_r is None:
+                Cm[row, f.mu_state] = c
+            else:  # mu_hat = e_mu^T x_hat = e_mu^T T_r x_r
+                Cm[row] = c * T_r[f.mu_state]
         else:
             Cm[row] = P_res[i] @ Cfilt
             Dm[row] = P_res[i] @ Dfilt
     return mon_idx, Cm, Dm
+
+
+def _realization(job: _Job, G: np.ndarray, Lp: np.ndarray, basis: str):
+    """``(G, B_u, B_y, C, state labels, T_r)`` of the residual filter in the model's state
+    coordinates (``T_r = None``) or in the design's staircase basis (detection order > 1,
+    :func:`ftavc.fdi.bj_order.working_realization`, ``x_hat = T_r x_r``)."""
+    mdl = job.mdl
+    if basis == "model":
+        return (G, mdl.Bk - Lp @ mdl.Dk, Lp, -mdl.C,
+                [f"xhat_{lab}" for lab in mdl.state_labels], None)
+    G_r, L_r, C_r, T_r, Ti_r = working_realization(job)
+    return (G_r, Ti_r @ mdl.Bk - L_r @ mdl.Dk, L_r, -C_r,
+            [f"xhat_w{j + 1}" for j in range(job.n)], T_r)
 
 
 def _assemble(job: _Job) -> BeardJonesFilter:
@@ -45,18 +69,28 @@ def _assemble(job: _Job) -> BeardJonesFilter:
     G, Lp = job.checks["G"], job.checks["Lp"]
     names_all = job.rep.fault_names
     P_res = np.diag(1.0 / job.steady) @ job.CFp  # in balanced coords CF is coordinate-free
-    Bf = mdl.Bk - Lp @ mdl.Dk
-    in_labels = [lay.input_labels[i] for i in lay.known] + list(lay.output_labels)
-    Bfilt = np.hstack([Bf, Lp])
-    Cfilt = -mdl.C
     Dfilt = np.hstack([-mdl.Dk, np.eye(p)])
-    states = [f"xhat_{lab}" for lab in mdl.state_labels]
+    G, Bf, Bfilt_y, Cfilt, states, T_r = _realization(job, G, Lp, "model")
+    mon_idx, Cm, Dm = _monitor_rows(job, P_res, Cfilt, Dfilt, T_r)
+    if "T" in job.work:  # detection order > 1: the model's coordinates unless they fail
+        err_m = realization_error(job, G, Bfilt_y, Cm, Dm)
+        err_s = None
+        if not err_m <= REALIZATION_TOL:
+            alt = _realization(job, G, Lp, "staircase")
+            alt_rows = _monitor_rows(job, P_res, alt[3], Dfilt, alt[5])
+            err_s = realization_error(job, alt[0], alt[2], alt_rows[1], alt_rows[2])
+        job.checks["realization_error"] = {"model": err_m, "staircase": err_s}
+        if err_s is not None and not err_m <= err_s:
+            G, Bf, Bfilt_y, Cfilt, states, T_r = alt
+            mon_idx, Cm, Dm = alt_rows
+        job.checks["realization"] = "model" if T_r is None else "staircase"
+    in_labels = [lay.input_labels[i] for i in lay.known] + list(lay.output_labels)
+    Bfilt = np.hstack([Bf, Bfilt_y])
     dtarg = job.sys.dt if job.discrete else 0
     filt = control.ss(
         G, Bfilt, Cfilt, Dfilt, dtarg, inputs=in_labels,
         outputs=[f"r{j + 1}" for j in range(p)], states=states, name="beard_jones_residual",
     )
-    mon_idx, Cm, Dm = _monitor_rows(job, P_res, Cfilt, Dfilt)
     mon = control.ss(
         G, Bfilt, Cm, Dm, dtarg, inputs=in_labels,
         outputs=[f"f{j + 1}" for j in range(len(mon_idx))], states=states,

@@ -616,10 +616,12 @@ def _classify_fixed(job: _Job, eig_all: np.ndarray) -> None:
 def _verify(job: _Job) -> None:
     """Step 5: the defining property ``(A - L'C) W = W Delta`` in model and balanced
     coordinates, eigenvalue bookkeeping, strictly stable movable eigenvalues."""
-    discrete, rep = job.discrete, job.rep
+    discrete, rep, s = job.discrete, job.rep, job.work["s"]
     As, Cs, Wt, M = job.work["As"], job.work["Cs"], job.Wt, job.M
-    Lp = bj_order.to_model(job.work, job.Lp_s)
-    W_model = bj_order.to_model(job.work, Wt)
+    if "T" in job.work:  # staircase basis (order > 1): L', W, M in the model's coordinates
+        Lp, W_model, M_model = bj_order.model_gain(job)
+    else:
+        Lp, W_model, M_model = s[:, None] * job.Lp_s, s[:, None] * Wt, M
     G = job.mdl.A - Lp @ job.mdl.C
     Gs = As - job.Lp_s @ Cs
     eig_all = np.linalg.eigvals(Gs)
@@ -637,7 +639,7 @@ def _verify(job: _Job) -> None:
     job.checks = {
         "G": G, "Lp": Lp,
         "invariance_residual": float(
-            np.linalg.norm(G @ W_model - W_model @ M) / np.linalg.norm(W_model)),
+            np.linalg.norm(G @ W_model - W_model @ M_model) / np.linalg.norm(W_model)),
         "invariance_residual_balanced": float(
             np.linalg.norm(Gs @ Wt - Wt @ M) / np.linalg.norm(Wt)),
         "invariance_residual_normalized": float(

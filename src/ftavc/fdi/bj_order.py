@@ -282,6 +282,7 @@ def staircase_basis(work: dict[str, Any], orders: list[int]) -> None:
     problem.
     """
     As, Cs, Fs, s = work["As"], work["Cs"], work["Fs"], work["s"]
+    work["As0"], work["Cs0"], work["Fs0"] = As, Cs, Fs
     Aw, Cw, Z, blocks = _staircase(As, Cs)
     Fw = Z.T @ Fs
     edges = np.cumsum([0] + blocks)
@@ -301,6 +302,120 @@ def staircase_basis(work: dict[str, Any], orders: list[int]) -> None:
         work["dc"] = (G0, (Z.T @ X0) / t[:, None])
 
 
+def model_gain(job: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The gain ``L'`` of a staircase-basis design in the model's state coordinates, with
+    the detection space ``W`` (model coordinates) and its block ``M`` computed there.
+
+    The invariant-zero part ``L`` (eq. 3-17) is recomputed in the model's own balanced
+    coordinates (``x = diag(s) x_s``), where the zeros ``C A^j f = 0`` of the model are
+    as exact as the model has them; the completion ``E`` (which acts only on the residual
+    complement of ``C F``, so does not touch the fault transfer) is mapped from the
+    staircase basis; one refinement step of the invariance on the last chain vectors
+    follows, as in the design. Mapping the whole of ``L'`` through the dense orthogonal
+    ``Z`` instead costs the graded structure of a raw model: 2e-6 relative in the fault
+    -> monitor transfer of the anti-aliased beam in its raw coordinates, against 2e-10.
+    """
+    from .bj_design import _detection_block
+
+    w, rep = job.work, job.rep
+    As, Cs, Fs, s = w["As0"], w["Cs0"], w["Fs0"], w["s"]
+    n, k = As.shape[0], Fs.shape[1]
+    cols, targets, Fstar = [], np.zeros((n, k)), np.zeros((n, k))
+    M = np.zeros_like(job.M)
+    pos = 0
+    for i, o in enumerate(rep.detection_orders):
+        chain, M[pos: pos + o, pos: pos + o], targets[:, i], _ = _detection_block(
+            As, Fs[:, i], job.delta[pos: pos + o], o, job.discrete)
+        Fstar[:, i] = chain[-1]
+        cols += chain
+        pos += o
+    U, sv, Vt = np.linalg.svd(Cs @ Fstar)
+    CFp = Vt.T @ np.diag(1.0 / sv) @ U[:, :k].T
+    E0 = (w["T"] @ job.E_s) / s[:, None]
+    Lp0 = targets @ CFp + E0
+    Wt0 = np.column_stack(cols)
+    last = np.cumsum(rep.detection_orders) - 1
+    inv = (As - Lp0 @ Cs) @ Wt0 - Wt0 @ M
+    return s[:, None] * (Lp0 + inv[:, last] @ CFp), s[:, None] * Wt0, M
+
+
+def working_realization(job: Any):
+    """The filter in the staircase basis, balanced once more for ``A - L'C``.
+
+    Returns ``(G_r, L_r, C_r, T_r, Tinv_r)`` with ``x_hat = T_r x_r``: the filter matrix,
+    gain and output matrix in that basis and the basis itself. ``A - L'C`` of a detection
+    order > 1 design cannot be formed accurately in arbitrary coordinates (``|L'C| / |A|``
+    ~ 5e8 for the anti-aliased beam: in an orthogonally mixed basis the round-off of the
+    product alone moved the fault -> monitor transfer by O(1)); in this basis it is the
+    design's own matrix (relative transfer error ~1e-10 in every caller's coordinates).
+    """
+    w = job.work
+    Gw = w["As"] - job.Lp_s @ w["Cs"]
+    d = balance(Gw)
+    G_r = Gw * d[None, :] / d[:, None]
+    return (G_r, job.Lp_s / d[:, None], w["Cs"] * d[None, :], w["T"] * d[None, :],
+            w["Tinv"] / d[:, None])
+
+
+def analytic_transfer(delta: np.ndarray, orders: list[int], x: complex,
+                      discrete: bool) -> np.ndarray:
+    """Fault -> monitor transfer the design defines (eq. 3-13 with the steady gain one):
+    ``diag(prod_j lambda_j / (lambda_j - s))`` (discrete ``prod_j (1 - z_j) / (z - z_j)``)
+    over each fault's ``nu`` detection eigenvalues; zero off the diagonal."""
+    T = np.zeros((len(orders), len(orders)), complex)
+    pos = 0
+    for i, o in enumerate(orders):
+        d = np.asarray(delta[pos: pos + o], complex)
+        T[i, i] = np.prod((1.0 - d) / (x - d)) if discrete else np.prod(d / (d - x))
+        pos += o
+    return T
+
+
+def realization_error(job: Any, G: np.ndarray, Ly: np.ndarray, Cm: np.ndarray,
+                      Dm: np.ndarray) -> float:
+    """Relative error of the fault -> monitor transfer of one filter realisation on the
+    design model against :func:`analytic_transfer`, at ``s = i w`` with ``w = (0.3, 1, 3,
+    10, 30) |lambda_min|`` (the monitor's band: above the fast chain eigenvalues the fault
+    output is tiny and every realisation loses digits), discrete ``z = exp(i w dt)``.
+
+    The plant and the filter in series are balanced (exact powers of two) before each
+    solve. Infinite (not checked) when a monitored fault has an appended fault state: its
+    monitor is ``mu_hat``, not the projected residual.
+    """
+    mdl = job.mdl
+    mon = [i for i, f in enumerate(job.flist) if f.monitored]
+    if any(job.flist[i].augmented for i in mon):
+        return float("inf")
+    A, F, C = mdl.A, mdl.F[:, mon], mdl.C
+    p = C.shape[0]
+    Dy = Dm[:, Dm.shape[1] - p:]
+    n, m = A.shape[0], G.shape[0]
+    Ab = np.block([[A, np.zeros((n, m))], [Ly @ C, G]])
+    Bb = np.vstack([F, np.zeros((m, F.shape[1]))])
+    Cb = np.hstack([Dy @ C, Cm])
+    t = balance(Ab, Bb, Cb)
+    Ab, Bb, Cb = Ab * t[None, :] / t[:, None], Bb / t[:, None], Cb * t[None, :]
+    orders = [job.rep.detection_orders[i] for i in mon]
+    starts = np.cumsum([0] + list(job.rep.detection_orders))
+    delta = np.concatenate([job.delta[starts[i]: starts[i + 1]] for i in mon])
+    num = den = 0.0
+    rates = np.abs(np.log(delta.astype(complex)) / job.dt) if job.discrete else np.abs(delta)
+    rates = rates[np.isfinite(rates) & (rates > 0)]
+    if rates.size == 0:
+        return float("inf")
+    w0 = float(np.min(rates))
+    for w in w0 * np.array([0.3, 1.0, 3.0, 10.0, 30.0]):
+        x = np.exp(1j * w * job.dt) if job.discrete else 1j * w
+        try:
+            T = Cb @ np.linalg.solve(x * np.eye(n + m) - Ab, Bb)
+        except np.linalg.LinAlgError:
+            return float("inf")
+        ref = analytic_transfer(delta, orders, x, job.discrete)
+        num += float(np.linalg.norm(T - ref) ** 2)
+        den += float(np.linalg.norm(ref) ** 2)
+    return float(np.sqrt(num / den)) if np.isfinite(num) else float("inf")
+
+
 def to_model(work: dict[str, Any], X: np.ndarray) -> np.ndarray:
     """Vectors / gains ``X`` of the working basis in the model's state coordinates."""
     if "T" in work:
@@ -318,6 +433,9 @@ def finish(job: Any, bj: Any, choice: dict | None) -> None:
                        list(job.rep.detection_orders), job.discrete)
     if choice is not None:
         rec["default_choice"] = choice
+    if "realization" in job.checks:
+        rec["realization"] = job.checks["realization"]
+        rec["realization_error"] = job.checks["realization_error"]
     bj.info["detection_order"] = rec
     check_accuracy(rec, list(job.rep.fault_names))
 

@@ -19,6 +19,7 @@ from ..models import discretize, frequency_response, input_indices
 from ..modes import FaultMode, all_modes
 from ..plotting import freq_grid, natural_frequencies_of
 from . import build
+from . import extra_figures as xf
 from .figures import frf_modes_figure
 from .runner import Context, RunData, StudyOutput
 
@@ -196,10 +197,11 @@ def execute(sc, ctx: Context) -> StudyOutput:
     figures: list = []
     notes: list[str] = []
     steps = 5
+    xf.check_run_names(sc)
     bar = ctx.bar(total=steps * len(sc.variants), desc=sc.name)
     try:
         for v in sc.variants:
-            s = v["settings"]
+            s, reconfigure = _design_view(v["settings"])
             bar.set_description(f"{sc.name} [{v['name']}]")
             ctx.stage("plant")
             plant, pinfo = build.simulated_plant(s, ctx)
@@ -223,8 +225,8 @@ def execute(sc, ctx: Context) -> StudyOutput:
             faults = build.fault_events(s)
             bar.update()
             ctx.stage("simulation")
-            res = _simulate(s, plant, lib, mon, sup, faults, seed=s["run"]["seed"],
-                            noise_rms=noise_rms)
+            res = _simulate(s, plant, lib if reconfigure else _frozen(lib), mon, sup, faults,
+                            seed=s["run"]["seed"], noise_rms=noise_rms)
             bar.update()
             mode = np.asarray(res.mode, np.int64)
             codes = sorted({m.code for m in all_modes(res.actuators)}
@@ -268,9 +270,31 @@ def execute(sc, ctx: Context) -> StudyOutput:
                 study_metrics.update(m)
                 figures += figs
                 figures.append(_automaton_figure(sup, res, ctx.out, sc.name, v["name"]))
+                m, figs = xf.frf_sensor_figures(s, ctx, sc.settings["study"]["frf_sensors"])
+                study_metrics.update(m)
+                figures += figs
+            figures += xf.draw_run_figures(sc.settings["study"], runs[-1], ctx.out)
     finally:
         bar.close()
     return StudyOutput(runs=runs, metrics=study_metrics, figures=figures, notes=notes)
+
+
+def _design_view(settings: dict) -> tuple[dict, bool]:
+    """The settings the designs and calibrations are keyed on (without ``[controller]
+    reconfigure``, which changes only the simulated loop), and that flag."""
+    c = settings["controller"]
+    if "reconfigure" not in c:
+        return settings, True
+    s = dict(settings)
+    s["controller"] = {k: v for k, v in c.items() if k != "reconfigure"}
+    return s, bool(c["reconfigure"])
+
+
+def _frozen(lib: dict) -> dict:
+    """``[controller] reconfigure = false``: every fault mode runs the nominal controller
+    (the supervisor declares faults, the loop is not reconfigured: Chapter IV)."""
+    K0 = lib[FaultMode()]
+    return {m: K0 for m in lib}
 
 
 def _automaton_figure(sup, res, out_dir, study: str, run: str) -> tuple:

@@ -34,6 +34,11 @@ KNOWN_METRICS: set[str] = {
     *(f"ms_{k}" for k in ("mass_signature", "stiffness_signature", "rls_angle_deg", "rls_cos",
                           "bj_output_angle_deg", "bj_output_cos")),
     "rls_fault_error_max_pct", "true_frequencies_fault_hz",
+    # ftc extra figures (ftavc.studies.extra_figures): Figure 4-6 cross residual, Fig 5-4 fit
+    *(f"cross_residual_{k}" for k in ("gain", "gain_ci", "gain_lo", "gain_hi", "gain_max",
+                                      "gain_upper95", "gain_abs_max", "negative")),
+    "fit_d_to_sensor_pct", "fit_d_to_sensor_min_pct", "sensor_rms_ratio",
+    "sensor_rms_ratio_max",
     "alarm_delay", "arx_order", "arx_orders_tried", "attenuation_db", "bj_calibration",
     "bj_detection_delay", "bj_direction_max_cos", "bj_direction_singular_values",
     "bj_location_isolable", "bj_rank_all_positions", "bj_threshold", "bounded",

@@ -72,6 +72,16 @@ SCHEMA: dict[str, dict[str, Key]] = {
                     choices=("ftc", "sysid", "parametric", "c2d")),
         "figures": Key("strs", [], "dissertation figures this study reproduces"),
         "chapter": Key("str", "", "dissertation chapter / manuscript"),
+        "signed_residual_runs": Key("strs", [], "ftc: runs drawn with their signed residuals "
+                                    "and cross-residual gains (Figure 4-6)"),
+        "fsm_figure_runs": Key("strs", [], "ftc: runs drawn with continuous / discrete "
+                               "residuals, finite state and one sensor (Figure 5-7)"),
+        "fsm_figure_sensor": Key("int", 1, "the sensor (1-based) of those figures", min=1),
+        "sensor_figure_runs": Key("strs", [], "ftc: runs drawn with every sensor signal "
+                                  "(Figure 5-10)"),
+        "frf_sensors": Key("ints", [], "ftc on an identified model: sensors (1-based) whose "
+                           "measured and identified disturbance FRFs are drawn (Figs 5-3 / "
+                           "5-4)"),
     },
     "plant": {
         "source": Key("str", "beam", "simulated plant: the Rayleigh-Ritz beam, the identified "
@@ -157,6 +167,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "structure": Key("str", "full", "SOF gain structure: full, or diagonal (u_k from "
                          "y_k only; collocated pairs stay stable when an actuator fails "
                          "before it is detected)", choices=("full", "diagonal")),
+        "reconfigure": Key("bool", True, "switch the controller to the declared fault mode's "
+                           "(false: detection only, the nominal controller stays, as in "
+                           "Chapter IV's experiments)"),
     },
     "fdi": {
         "method": Key("str", "beard_jones", "residual generator",

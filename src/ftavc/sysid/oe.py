@@ -95,8 +95,12 @@ def _records(sys, rest, data: Dataset, starts):
 def _lowpassed(recs, fs: float, lowpass_hz: float, r: int):
     """The records causally low-passed at ``lowpass_hz`` and decimated by ``r``."""
     sos = sig.butter(4, lowpass_hz, fs=fs, output="sos")
-    return [(sig.sosfilt(sos, u, axis=0)[::r], sig.sosfilt(sos, err, axis=0)[::r], n // r, exc)
-            for u, err, n, exc in recs]
+    out = []
+    for u, err, n, exc in recs:
+        ul = np.zeros((u.shape[0] // r + (u.shape[0] % r > 0), u.shape[1]))
+        ul[:, exc] = sig.sosfilt(sos, u[:, exc], axis=0)[::r]  # excited columns only
+        out.append((ul, sig.sosfilt(sos, err, axis=0)[::r], n // r, exc))
+    return out
 
 
 class _LeastSquares:
@@ -214,7 +218,7 @@ class _VarPro:
                 u, err, n_est, exc = self.recs[i]
                 rows = slice(0, n_est) if self.part == "est" else slice(n_est, u.shape[0])
                 Phi = np.zeros((u.shape[0], cols.size))
-                D = np.zeros((u.shape[0], nu), complex)
+                D = np.zeros((u.shape[0], js.size), complex)  # columns: the inputs js
                 for m in range(self.k):
                     if m == drop:
                         continue
@@ -223,14 +227,14 @@ class _VarPro:
                     Phi[:, c] = xi.real
                     Phi[:, c + 1] = xi.imag
                     if m == m0:
-                        D[:, exc] = sig.lfilter([0.0, 1.0], [1.0, -z[m]], xi, axis=0) \
-                            * (self.Ts * z[m])
+                        D[:, np.searchsorted(js, exc)] = sig.lfilter(
+                            [0.0, 1.0], [1.0, -z[m]], xi, axis=0) * (self.Ts * z[m])
                 for j in exc:
                     Phi[:, where[2 * self.k * nu + j]] = u[:, j]
                 Phis.append(Phi[rows])
                 Ds.append(D[rows])
                 Es.append(err[rows] * self.weight)
-            out.append((np.vstack(Phis), cols, np.vstack(Ds), np.vstack(Es)))
+            out.append((np.vstack(Phis), cols, js, np.vstack(Ds), np.vstack(Es)))
         return out
 
     def solve(self, x: np.ndarray, drop: int | None = None):
@@ -239,10 +243,10 @@ class _VarPro:
             return self._cache[1]
         th = np.zeros((self.p, self.ny))
         parts = []
-        for Phi, cols, D, E in self.regressors(x, drop):
+        for Phi, cols, js, D, E in self.regressors(x, drop):
             ls = _LeastSquares(Phi)
             th[cols] = ls.coef(E)
-            parts.append((ls, Phi, cols, D, E - Phi @ th[cols]))
+            parts.append((ls, Phi, cols, js, D, E - Phi @ th[cols]))
         out = (th, parts)
         self._cache = (key, out)
         return out
@@ -254,19 +258,17 @@ class _VarPro:
         """Golub-Pereyra Jacobian ``-(P_perp dPhi theta + Phi^+T dPhi^T r)`` (exact)."""
         th, parts = self.solve(self.full(xm))
         nu, m = self.nu, self.m
-        cre, cim = 2 * (m * nu + np.arange(nu)), 2 * (m * nu + np.arange(nu)) + 1
         blocks = []
-        for ls, _, cols, D, res in parts:
-            where = {int(c): i for i, c in enumerate(cols)}
+        for ls, _, cols, js, D, res in parts:
+            cre = 2 * (m * nu + js)
+            pos = np.searchsorted(cols, cre)  # cols ascending: mode m's (Re, Im) columns
             Jc = np.empty((res.size, 2))
             for q, unit in ((0, 1.0), (1, 1j)):  # d/d sigma, d/d omega (scaled by w0)
                 Dq = D * (unit * self.w0[m])
-                dy = Dq.real @ th[cre] + Dq.imag @ th[cim]
+                dy = Dq.real @ th[cre] + Dq.imag @ th[cre + 1]
                 g = np.zeros((cols.size, self.ny))  # dPhi^T r on this component's columns
-                for j in range(nu):
-                    if 2 * (m * nu + j) in where:
-                        g[where[2 * (m * nu + j)]] = Dq[:, j].real @ res
-                        g[where[2 * (m * nu + j) + 1]] = Dq[:, j].imag @ res
+                g[pos] = Dq.real.T @ res
+                g[pos + 1] = Dq.imag.T @ res
                 Jc[:, q] = -(dy - ls.project(dy) + ls.pinv_t(g)).ravel()
             blocks.append(Jc)
         return np.vstack(blocks)
@@ -279,7 +281,7 @@ class _VarPro:
         for drop in (None, self.m):
             th = self.solve(x, drop)[0]
             errs.append(sum(float(np.sum((E - Phi @ th[cols]) ** 2))
-                            for Phi, cols, _, E in val.regressors(x, drop)))
+                            for Phi, cols, _, _, E in val.regressors(x, drop)))
         return (errs[1] - errs[0]) / errs[0]
 
 
@@ -362,7 +364,8 @@ def _refine_one(recs, sys, x: np.ndarray, m: int, w0: np.ndarray, lowpass_hz: fl
     xm0 = np.clip(x[2 * m:2 * m + 2], lb + 1e-9, ub - 1e-9)
     cost0 = float(np.sum(vp.fun(xm0) ** 2))
     sol = least_squares(vp.fun, xm0, jac=vp.jac, bounds=(lb, ub), method="trf",
-                        x_scale="jac", max_nfev=max_nfev, xtol=1e-7, ftol=1e-9)
+                        x_scale="jac", max_nfev=max_nfev, xtol=1e-7, ftol=1e-9,
+                        tr_solver="lsmr")
     xm = sol.x if 2 * sol.cost <= cost0 else xm0
     x[2 * m:2 * m + 2] = xm
     a = complex(x[2 * m], x[2 * m + 1]) * w0[m]
