@@ -435,3 +435,23 @@ def test_identify_accepts_a_plain_recording_without_band(tmp_path, capsys):
     assert (tmp_path / "o" / "model.npz").is_file()
     fit = __import__("json").loads((tmp_path / "o" / "fit.json").read_text())
     assert min(fit["validation"][0]["fit_pct"].values()) > 90  # the resonance is recovered
+
+
+def test_ctrl_c_in_a_campaign_says_how_to_resume(tmp_path, monkeypatch, capsys):
+    """Ctrl-C in ``ftavc campaign``: exit 130, no output, and the kept runs are named."""
+    import ftavc.studies.campaign_runner as cr
+
+    def interrupted(scenario, out, **kw):
+        part = cr._partial_dir(Path(out))
+        part.mkdir()
+        (part / "runs.jsonl").write_text('{"i": 0}\n{"i": 1}\n{"i": 2}\n')
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cr, "run_campaign", interrupted)
+    out = tmp_path / "c"
+    rc = main(["campaign", "demo", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 130, err
+    assert f"3 finished run(s) kept in {tmp_path / '.c.campaign-partial'}" in err
+    assert "--resume" in err and "interrupted; no output was completed" in err
+    assert not out.exists() and "Traceback" not in err

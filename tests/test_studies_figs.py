@@ -127,7 +127,7 @@ def test_figure_keys_are_checked_before_any_work():
     base = get_scenario("m4-h2-ftc").text
     bad = base.replace('fsm_figure_runs = ["fig-5-7"]', 'fsm_figure_runs = ["fig-5-8"]')
     with pytest.raises(ScenarioError, match="no variant 'fig-5-8'"):
-        xf.check_run_names(parse_scenario(bad))
+        parse_scenario(bad)
     bad = base.replace("frf_sensors = [2]", "frf_sensors = [4]")
     with pytest.raises(ScenarioError, match="sensor 4 must be 1..3"):
         xf.check_run_names(parse_scenario(bad))
@@ -207,6 +207,19 @@ def test_fig_4_6_cross_residual_checks_can_fail(tmp_path):
     assert (tmp_path / "shipped" / "signed_residuals_fig-4-6.png").stat().st_size > 10_000
     g = s["runs"]["fig-4-6"]["metrics"]["cross_residual_gain"]["u1->u2"]
     assert g < 0
+    # recomputed from the file: least squares of r2 on r1 over u1's window minus the
+    # fault-free cross moment (0.1 s after each fault edge left out)
+    with np.load(tmp_path / "shipped" / "timeseries.npz") as z:
+        t, r, fa = z["t"], z["residual_raw"], z["fault_active"].astype(bool)
+    edge = t[np.flatnonzero(np.any(np.diff(fa, axis=0), axis=1)) + 1]
+    near = np.any((t[:, None] >= edge) & (t[:, None] < edge + 0.1), axis=1)
+    settle = sc.variants[0]["settings"]["run"]["settle"] * 3.6 / 18.0  # --quick scales it
+    ok = (t >= settle) & ~near
+    w1, w0 = ok & fa[:, 0] & ~fa[:, 1], ok & ~fa.any(axis=1)
+    a1, a0 = r[w1] - r[w1].mean(0), r[w0] - r[w0].mean(0)
+    want = ((a1[:, 1] @ a1[:, 0]) / w1.sum() - (a0[:, 1] @ a0[:, 0]) / w0.sum()) / (
+        (a1[:, 0] @ a1[:, 0]) / w1.sum() - (a0[:, 0] @ a0[:, 0]) / w0.sum())
+    assert g == pytest.approx(want, rel=1e-9)
 
     def exact_plant(st):  # the lab replaced by the filters' own model: no cross residual
         st["plant"]["source"] = "identified"
@@ -232,6 +245,9 @@ def test_fig_5_4_5_7_5_10_checks_can_fail(tmp_path):
         assert (tmp_path / "shipped" / f).stat().st_size > 10_000, f
     m = s["runs"]["fig-5-7"]["metrics"]
     assert len(m["sensor_rms_ratio"]) == 3
+    with np.load(tmp_path / "shipped" / "timeseries.npz") as z:  # finite state 1 -> 3
+        assert list(np.unique(xf.finite_state(z["mode"]))) == [1, 3]
+        assert z["discrete"][-1].tolist() == [False, True]
 
     def moved(st):  # actuator 1 fails instead: finite state 1 -> 2
         st["faults"]["events"][0]["actuator"] = 1

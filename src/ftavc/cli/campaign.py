@@ -73,10 +73,14 @@ def run(args: argparse.Namespace) -> int:
         check_scheduler(args.scheduler)
     name = Path(args.scenario).stem if args.scenario.endswith(".toml") else args.scenario
     out = args.out or Path("results") / f"{name}-campaign"
-    res = run_campaign(args.scenario, out, runs=args.runs, seed=args.seed, jobs=args.jobs,
-                       scheduler=args.scheduler, resume=args.resume, force=args.force,
-                       calibration_runs=args.calibration_runs, variant=args.variant,
-                       progress=progress_enabled(args))
+    try:
+        res = run_campaign(args.scenario, out, runs=args.runs, seed=args.seed, jobs=args.jobs,
+                           scheduler=args.scheduler, resume=args.resume, force=args.force,
+                           calibration_runs=args.calibration_runs, variant=args.variant,
+                           progress=progress_enabled(args))
+    except KeyboardInterrupt:
+        _resume_hint(out)
+        raise
     c = res.campaign
     print(f"campaign {name}: {c['runs']} runs, {c['calibration_runs']} calibration runs, "
           f"{res.timing['total_s']:.1f} s; claim {res.verdict}"
@@ -111,6 +115,21 @@ def check_scheduler(address: str) -> str:
         raise InputError(f"--scheduler {address!r}: not a scheduler address; give "
                          "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786")
     return address
+
+
+def _resume_hint(out: Path) -> None:
+    """After Ctrl-C: say where the finished runs are kept and how to continue."""
+    import sys
+
+    from ..studies.campaign_runner import _partial_dir
+
+    part = _partial_dir(out)
+    if part.is_dir():
+        runs = part / "runs.jsonl"
+        n = sum(1 for _ in runs.open()) if runs.is_file() else 0
+        lead = "\n" if sys.stderr.isatty() else ""  # off the progress bar's line
+        print(f"{lead}ftavc campaign: {n} finished run(s) kept in {part}; continue with the "
+              "same command and --resume", file=sys.stderr)
 
 
 def _ms(v) -> str:

@@ -14,7 +14,13 @@ import argparse
 import json
 from pathlib import Path
 
-from ._common import add_output_flags, check_int_range, check_number, report_written
+from ._common import (
+    add_output_flags,
+    check_int_range,
+    check_number,
+    progress_enabled,
+    report_written,
+)
 
 PRESET_NAMES = ("m1", "m4", "sysid6")
 """``sorted(ftavc.models.PRESETS)``, spelled out so that ``--help`` imports nothing heavy
@@ -164,8 +170,18 @@ def _beam(args: argparse.Namespace, staged) -> list[Path]:
     return [staged.final_path(p) for p in written]
 
 
+SLOW_MODES = 500
+"""From this many modes on, ``ftavc model`` says on stderr that it is working (the
+eigenvalue problem gives no intermediate progress: ~10-40 s at 2000 modes)."""
+
+
 def run(args: argparse.Namespace) -> int:
     validate(args)
+    if args.modes >= SLOW_MODES and progress_enabled(args):
+        import sys
+
+        print(f"ftavc model: building the {args.modes}-mode model (the {args.modes} x "
+              f"{args.modes} eigenvalue problem takes a while) ...", file=sys.stderr, flush=True)
     staged = None
     if args.out is not None:  # validated (and refused) before the model is built
         from ._common import staged_output

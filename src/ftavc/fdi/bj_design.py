@@ -232,7 +232,9 @@ def design_beard_jones(
 class _Job:
     """Working record of one :func:`design_beard_jones` run; each step fills its part.
 
-    Balanced coordinates (``x = diag(s) x_s``) throughout, as in the analysis.
+    Balanced coordinates (``x = diag(s) x_s``) throughout, as in the analysis; with a
+    detection order > 1 the staircase basis of :func:`ftavc.fdi.bj_order.staircase_basis`
+    (``x = T x_w``, ``work["T"]``).
     """
 
     sys: control.StateSpace

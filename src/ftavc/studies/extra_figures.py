@@ -31,15 +31,11 @@ _BLOCKS = 20
 
 
 def check_run_names(sc) -> None:
-    """Every run named by a figure key is a variant of the scenario, and ``frf_sensors``
-    names sensors of an identified model (checked before any work)."""
-    names = [v["name"] for v in sc.variants]
+    """``frf_sensors`` names sensors of an identified model (checked before any work;
+    the figure keys' run names are checked when the scenario is parsed,
+    :func:`ftavc.studies.metric_names.check_metric_names`, and a run left out of a
+    reduced scenario is simply not drawn)."""
     st = sc.settings["study"]
-    for key in ("signed_residual_runs", "fsm_figure_runs", "sensor_figure_runs"):
-        for r in st.get(key, []):
-            if r not in names:
-                raise ScenarioError(f"[study] {key}: no variant {r!r} (variants: "
-                                    f"{', '.join(names)})")
     for v in sc.variants if st.get("frf_sensors") else []:
         vs = v["settings"]
         if v is sc.primary and vs["plant"]["source"] not in ("identified", "lab"):

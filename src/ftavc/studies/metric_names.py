@@ -112,6 +112,11 @@ def check_metric_names(settings: Mapping[str, Any], run_names: set[str]) -> None
 
     kind = settings["study"]["kind"]
     runs = set(KIND_RUNS.get(kind, ())) | set(run_names)
+    for key in ("signed_residual_runs", "fsm_figure_runs", "sensor_figure_runs"):
+        for r in settings["study"].get(key, []):  # the extra figures' runs (ftc)
+            if r not in run_names:
+                raise ScenarioError(f"[study] {key}: no variant {r!r} (variants: "
+                                    f"{', '.join(sorted(run_names))})")
     known = KNOWN_METRICS | _shipped_metric_names()
     for i, c in enumerate(settings["claim"]["checks"]):
         for key in ("metric", "ref"):

@@ -16,6 +16,7 @@ from .dataset import Dataset, Experiment, save_dataset
 from .lab import LabSetup, chirp, excitation_filter, multisine, run_experiment, true_plant
 from .modal import add_modes, find_modes, refine_io
 from .modelfile import load_model, save_model, scenario_snippet
+from .oe import refine_low_poles
 from .pipeline import IdentificationResult, identify, virtual_lab_model
 from .rates import decimate_dataset, decimation_factor, to_rate
 from .readers import load_dataset
@@ -61,6 +62,7 @@ __all__ = [
     "multisine",
     "order_table",
     "refine_io",
+    "refine_low_poles",
     "resonances",
     "run_experiment",
     "save_dataset",

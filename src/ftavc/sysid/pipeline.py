@@ -478,7 +478,8 @@ def virtual_lab_model(pairs: Sequence[int] = (0, 2, 4), order: int = 36, seed: i
     Cost (one BLAS thread): ``quick=False`` records 60 s per experiment (7 x 150 000
     samples), tries ARX orders 12/16/20 and runs the low-band mode search, the
     output-error pole refinement and the refit (all nine peaks within 0.3 % on the six
-    seeds measured in docs/sysid.md): about 8-14 s CPU on the shared 2-core machine (5 s with fixed poles).
+    seeds measured in docs/sysid.md): about 8-14 s CPU on the shared 2-core machine
+    (5 s with fixed poles).
     ``quick=True`` records 6 s per experiment, ARX order 10, no order search, no
     low-band search: about 0.5 s, for CI (disturbance paths still fit 94-97 %, but the
     6.5/26 Hz modes are missing and the 58.6 Hz mode is 3 % off).
