@@ -209,7 +209,7 @@ def test_fig_4_6_cross_residual_checks_can_fail(tmp_path):
     assert g < 0
     # recomputed from the file: least squares of r2 on r1 over u1's window minus the
     # fault-free cross moment (0.1 s after each fault edge left out)
-    with np.load(tmp_path / "shipped" / "timeseries.npz") as z:
+    with np.load(tmp_path / "shipped" / s["runs"]["fig-4-6"]["timeseries"]) as z:
         t, r, fa = z["t"], z["residual_raw"], z["fault_active"].astype(bool)
     edge = t[np.flatnonzero(np.any(np.diff(fa, axis=0), axis=1)) + 1]
     near = np.any((t[:, None] >= edge) & (t[:, None] < edge + 0.1), axis=1)
@@ -245,7 +245,7 @@ def test_fig_5_4_5_7_5_10_checks_can_fail(tmp_path):
         assert (tmp_path / "shipped" / f).stat().st_size > 10_000, f
     m = s["runs"]["fig-5-7"]["metrics"]
     assert len(m["sensor_rms_ratio"]) == 3
-    with np.load(tmp_path / "shipped" / "timeseries.npz") as z:  # finite state 1 -> 3
+    with np.load(tmp_path / "shipped" / s["runs"]["fig-5-7"]["timeseries"]) as z:  # 1 -> 3
         assert list(np.unique(xf.finite_state(z["mode"]))) == [1, 3]
         assert z["discrete"][-1].tolist() == [False, True]
 

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from ._common import add_output_flags, report_written, staged_output, tty_progress
+
+DEFAULT_LOW_BAND = [3.0, 70.0]
+"""``--low-band`` default (Hz), as ``ftavc.sysid.identify``'s ``low_band``."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--unweighted", action="store_true",
                    help="plain balanced truncation (no excitation weighting)")
     p.add_argument("--low-band", type=float, nargs=2, metavar=("F_LO", "F_HI"),
-                   default=[3.0, 70.0],
+                   default=list(DEFAULT_LOW_BAND),
                    help="band (Hz) searched for weak modes missing from the reduced model; "
                    "found ones are added as modal blocks (default 3 70; see docs/sysid.md)")
     p.add_argument("--no-low-band", action="store_true",
@@ -82,12 +86,22 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError(f"--arx-orders {args.arx_orders}: must be positive integers")
     if not 0 < args.val_fraction < 1:
         raise InputError(f"--val-fraction = {args.val_fraction}: must lie in (0, 1)")
+    if not args.no_low_band:
+        lo, hi = args.low_band
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+            raise InputError(f"--low-band {lo:g} {hi:g}: give finite F_LO < F_HI, both >= 0 Hz")
 
 
-def _check_orders(args: argparse.Namespace, n_outputs: int) -> None:
-    """Refuse before the fit an --order no candidate ARX realisation can reach (na x ny)."""
+def _check_orders(args: argparse.Namespace, n_outputs: int, rate_hz: float) -> None:
+    """Refuse before the fit an --order no candidate ARX realisation can reach (na x ny),
+    and a --low-band above the dataset's Nyquist frequency."""
     from ..exceptions import InputError
 
+    nyquist = rate_hz / 2
+    if (not args.no_low_band and list(args.low_band) != DEFAULT_LOW_BAND
+            and args.low_band[1] > nyquist):  # the default is left to the library
+        raise InputError(f"--low-band {args.low_band[0]:g} {args.low_band[1]:g}: F_HI must not "
+                         f"exceed the dataset's Nyquist frequency {nyquist:g} Hz")
     reach = max(args.arx_orders) * n_outputs
     if args.order > reach:
         need = -(-args.order // n_outputs)
@@ -105,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     staged = staged_output(args.out, command="identify", force=args.force)  # before the fit
     ds = load_dataset(args.dataset)
     print(ds.summary())
-    _check_orders(args, ds.n_outputs)
+    _check_orders(args, ds.n_outputs, ds.rate_hz)
     weighted = not args.unweighted
     if weighted and ds.band_hz is None:  # a plain lab recording: no excitation band stored
         weighted = False

@@ -5,7 +5,10 @@ Used by ``m1-parity-vs-bj``, ``m2-high-order``, ``m2-truncated``, ``m2-feedthrou
 ``m3-discrete``, ``m4-h2-ftc`` and the demo. Besides the standard run metrics
 (:mod:`ftavc.studies.events`) it measures, per run, the stability of every library
 controller on the simulated plant, and for the primary run the closed-loop frequency
-responses disturbance -> sensor 1 for every fault mode (Figures 2-2, 3-3, 5-11).
+responses disturbance -> sensor 1 for every fault mode (Figures 2-2, 3-3, 5-11). The
+figures and metrics ``[study]`` asks for (Figures 4-6, 5-4, 5-7, 5-10) come from
+:mod:`ftavc.studies.extra_figures`; ``[controller] reconfigure = false`` keeps the
+nominal controller in every mode (detection only).
 """
 
 from __future__ import annotations
