@@ -83,7 +83,7 @@ def test_debug_flag_before_and_after_the_command():
     assert p.parse_args(["model"]).debug is False
 
 
-_NOT_YET_WRAPPED = {"export", "hil"}  # their owners' files: RawDescriptionHelpFormatter
+_NOT_YET_WRAPPED: set[str] = set()
 
 
 @pytest.mark.parametrize("name", [

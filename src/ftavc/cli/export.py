@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._common import add_output_flags, check_int_range, report_written, staged_output
+from ._common import (
+    HelpFormatter,
+    add_output_flags,
+    check_int_range,
+    report_written,
+    staged_output,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(recorded from the Python runtime now), Makefile and CMakeLists.txt. Static memory "
         "only. Prints the memory footprint. See docs/deploy.md.",
         epilog="example:\n  ftavc export demo --out build/demo && make -C build/demo check",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("scenario", help="shipped study name (ftavc study --list) or a .toml file")
     p.add_argument("--out", type=Path, required=True, help="output directory")

@@ -19,6 +19,7 @@ import argparse
 from pathlib import Path
 
 from ._common import (
+    HelpFormatter,
     InputError,
     add_output_flags,
     check_int_range,
@@ -63,7 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog="examples:\n  ftavc hil run m2-high-order --quick --seconds 0.3\n"
         "  ftavc hil plant demo --port 47000 --seconds 5 &\n"
         "  ftavc hil controller demo --port 47000",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        formatter_class=HelpFormatter)
     hs = p.add_subparsers(dest="hil_command", metavar="END", help="which end to run")
     pp = hs.add_parser("plant", help="the simulated plant at a fixed rate (UDP server)")
     _common(pp)
