@@ -29,12 +29,12 @@ from ._linalg import (
 )
 from .bj_design import design_beard_jones
 from .bj_faults import _Layout, _parse_faults
-from .bj_records import BeardJonesFilter, _json_safe
+from .bj_records import BeardJonesFilter, _json_safe, _MonitorRecord
 
 
 # --------------------------------------------------------------------------- dedicated bank
 @dataclass
-class DedicatedFilterBank:
+class DedicatedFilterBank(_MonitorRecord):
     """A bank of Beard-Jones filters, one per monitored fault, each blind to the others.
 
     ``filters[i]`` is a Beard-Jones filter (:func:`design_beard_jones`) whose design
@@ -79,14 +79,6 @@ class DedicatedFilterBank:
     cross_h2: np.ndarray
     noise_covariance: np.ndarray
     info: dict[str, Any]
-
-    @property
-    def dt(self) -> float | None:
-        return self.monitor.dt if is_discrete(self.monitor) else None
-
-    @property
-    def input_labels(self) -> list[str]:
-        return list(self.monitor.input_labels)
 
     def summary(self) -> dict[str, Any]:
         """JSON-safe description of the bank."""

@@ -336,8 +336,23 @@ def _fmt_any(v: Any) -> str:
 
 
 # --------------------------------------------------------------------------- filter bank
+class _MonitorRecord:
+    """``dt`` and ``input_labels`` of a design record that holds a ``monitor``
+    StateSpace (the filter banks)."""
+
+    monitor: control.StateSpace
+
+    @property
+    def dt(self) -> float | None:
+        return self.monitor.dt if is_discrete(self.monitor) else None
+
+    @property
+    def input_labels(self) -> list[str]:
+        return list(self.monitor.input_labels)
+
+
 @dataclass
-class FilterBank:
+class FilterBank(_MonitorRecord):
     """A bank of Beard-Jones filters run in parallel, with its isolation logic.
 
     Filter ``i`` confines the directions :attr:`blind_to` ``[i]`` (plus every unmonitored
@@ -403,14 +418,6 @@ class FilterBank:
     noise_h2: np.ndarray
     fault_h2: np.ndarray
     info: dict[str, Any]
-
-    @property
-    def dt(self) -> float | None:
-        return self.monitor.dt if is_discrete(self.monitor) else None
-
-    @property
-    def input_labels(self) -> list[str]:
-        return list(self.monitor.input_labels)
 
     def internal_form(self, model: control.StateSpace | None = None, known: bool = False
                       ) -> control.StateSpace:

@@ -7,7 +7,7 @@ thresholds) and the true plant sampled at the control rate (exact ZOH), for the 
 exporter (:mod:`ftavc.export`) and the hardware-in-the-loop harness.
 
 It follows the study's own design path (:mod:`ftavc.studies.build`,
-:func:`ftavc.studies.ftc._thresholds`): the deployed loop is the study's loop. A
+:func:`ftavc.studies.ftc.calibrated_thresholds`): the deployed loop is the study's loop. A
 scenario whose loop is continuous in time (no ``[controller] sample_rate_hz``, a
 modal plant: the demo, ``m2-high-order``) is deployed as its **sampled-data version**:
 ``sample_rate_hz = 1 / [run] dt``, the controllers and the filter designed on the ZOH
@@ -167,7 +167,7 @@ def build_deployment(scenario: str | Path, *, seed: int = 0,
     from ..runtime import FaultTolerantRuntime
     from ..supervisor.guard import Guard
     from . import build
-    from .ftc import _noise_rms, _thresholds
+    from .ftc import calibrated_thresholds
     from .runner import Context, get_scenario
 
     sc = get_scenario(scenario)
@@ -190,12 +190,7 @@ def build_deployment(scenario: str | Path, *, seed: int = 0,
     else:
         pd = discretize(plant, dt)
     _check_stable(sc.name, pd, lib, converted)
-    noise_rms = _noise_rms(s, plant, lib, mon, ctx)
-    cplant = cmon = None
-    if s["thresholds"]["calibrate_on"] == "design_model":
-        cplant = fmodel
-        cmon, _ = build.residual_generator(s, ctx, fmodel, lib)
-    thr, _ = _thresholds(s, plant, lib, mon, noise_rms, ctx, cplant, cmon)
+    noise_rms, thr, _ = calibrated_thresholds(s, plant, lib, mon, fmodel, ctx)
     sup = build.supervisor_of(s, thr)
     guard = Guard()
     rt = FaultTolerantRuntime(lib, mon, sup, dt=dt, guard=guard)

@@ -85,6 +85,20 @@ def _noise_rms(s: dict, plant, lib, mon, ctx: Context) -> Any:
     return rms * yrms
 
 
+def calibrated_thresholds(s: dict, plant, lib, mon, fmodel, ctx: Context) -> tuple:
+    """``(noise_rms, thresholds, calibration record)`` of a loop: the sensor noise level
+    (:func:`_noise_rms`) and the thresholds from fault-free calibration runs on the plant,
+    or on the FDI design model (``[thresholds] calibrate_on = "design_model"``, with a
+    monitor designed there). The one calibration path of studies and deployments."""
+    noise_rms = _noise_rms(s, plant, lib, mon, ctx)
+    cplant = cmon = None
+    if s["thresholds"]["calibrate_on"] == "design_model":
+        cplant = fmodel
+        cmon, _ = build.residual_generator(s, ctx, fmodel, lib)
+    thr, calib = _thresholds(s, plant, lib, mon, noise_rms, ctx, cplant, cmon)
+    return noise_rms, thr, calib
+
+
 def _thresholds(s: dict, plant, lib, mon, noise_rms, ctx: Context, calib_plant=None,
                 calib_mon=None):
     """Residual thresholds of the run: the one rule of every study (``[thresholds]``).
@@ -218,12 +232,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
             mon, finfo = build.residual_generator(s, ctx, fmodel, lib)
             bar.update()
             ctx.stage("calibration")
-            noise_rms = _noise_rms(s, plant, lib, mon, ctx)
-            cplant = cmon = None
-            if s["thresholds"]["calibrate_on"] == "design_model":
-                cplant = fmodel
-                cmon, _ = build.residual_generator(s, ctx, fmodel, lib)
-            thr, calib = _thresholds(s, plant, lib, mon, noise_rms, ctx, cplant, cmon)
+            noise_rms, thr, calib = calibrated_thresholds(s, plant, lib, mon, fmodel, ctx)
             sup = build.supervisor_of(s, thr)
             faults = build.fault_events(s)
             bar.update()
