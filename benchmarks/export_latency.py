@@ -37,6 +37,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from runtime_latency import drive  # noqa: E402  (the same drive, same directory)
+
 DT = 2e-4
 
 BENCH_C = r"""
@@ -121,19 +123,6 @@ def plate_loop():
     sup = Supervisor(threshold=0.05, debounce=0.0, clear_debounce=0.0, policy="follow",
                      conditioning=cond, fault_names=["u1", "u2"], actuators=[0, 1])
     return FaultTolerantRuntime(lib, bj, sup)
-
-
-def drive(n: int, my: int, seed: int = 0) -> np.ndarray:
-    """runtime_latency.py's drive: noise, 30-sample 500 Hz bursts on alternating
-    sensors every 60 samples, 40 NaN glitches."""
-    rng = np.random.default_rng(seed)
-    y = 1e-3 * rng.standard_normal((n, my))
-    t = np.arange(n) * DT
-    for j, k0 in enumerate(range(100, n - 30, 60)):
-        y[k0:k0 + 30, j % 2] += 0.5 * np.sin(2 * np.pi * 500 * t[k0:k0 + 30])
-    y[rng.integers(0, n, 20), 0] = np.nan
-    y[rng.integers(0, n, 20), 1] = np.nan
-    return y
 
 
 def build_c(rt, where: Path) -> Path:
