@@ -11,9 +11,10 @@ Prints, measured in the same process:
   * the per-step cost of the simulation inside the campaign (worker CPU seconds per
     step) against the single-run engine (one warm ``Simulator.run`` of the same length);
   * the per-run evaluation (decision-level metrics on the run's change points +
-    residual-level sweep over all ROC scales) as a share of the workers' time, and the
-    sweep against the obvious alternative (re-evaluating every run once per threshold
-    scale);
+    residual-level sweep over all ROC scales) in ms per run and as a share of the
+    workers' time, and the sweep against the obvious alternatives (the same sweep with
+    the scipy reference debounce instead of the numba kernel; re-evaluating every run
+    once per threshold scale);
   * "ROC + metrics" = that per-run share + the aggregation in the main process
     (``campaign.json``, the ROC table, the confusion matrix) as a share of the wall time;
     the files, figures and report.html are printed separately ("all outputs").
@@ -77,15 +78,28 @@ def single_run(sc, thr, duration: float) -> tuple[float, list]:
     return best / n * 1e6, runs
 
 
-def roc_alternatives(runs, thr, scales, debounce) -> tuple[float, float]:
-    t0 = time.perf_counter()
-    for r in runs:
-        threshold_sweep(r, thr, scales, min_duration=debounce)
-    t_sweep = time.perf_counter() - t0
-    t0 = time.perf_counter()
+def roc_alternatives(runs, thr, scales, debounce) -> tuple[float, float, float]:
+    """CPU s of the sweep over all scales (numba debounce), of the same sweep with the
+    scipy reference debounce, and of re-evaluating every run once per scale."""
+    from ftavc.evaluation import performance as perf
+
+    def sweep() -> float:
+        t0 = time.thread_time()
+        for r in runs:
+            threshold_sweep(r, thr, scales, min_duration=debounce)
+        return time.thread_time() - t0
+
+    sweep()  # warm (the numba kernel is loaded from its on-disk cache once per process)
+    t_sweep = min(sweep() for _ in range(3))
+    fast, perf._held = perf._held, perf._held_reference
+    try:
+        t_ref = min(sweep() for _ in range(3))
+    finally:
+        perf._held = fast
+    t0 = time.thread_time()
     for s in scales:
         detection_performance(runs, np.asarray(thr) * s, min_duration=debounce)
-    return t_sweep, time.perf_counter() - t0
+    return t_sweep, t_ref, time.thread_time() - t0
 
 
 def main() -> None:
@@ -110,7 +124,7 @@ def main() -> None:
     eval_share = tm["eval_cpu_s"] / (tm["sim_cpu_s"] + tm["eval_cpu_s"] + tm["setup_cpu_s"])
     out_share = tm["outputs_s"] / wall
     agg_share = tm["roc_metrics_s"] / wall
-    t_sweep, t_loop = roc_alternatives(runs, res.campaign["thresholds"], spec.scales,
+    t_sweep, t_ref, t_loop = roc_alternatives(runs, res.campaign["thresholds"], spec.scales,
                                        spec.settings["supervisor"]["debounce"])
     print(f"campaign: {a.runs} faulty + {a.calibration_runs} calibration runs x "
           f"{a.duration:g} s at 5 kHz ({steps:,} steps), --jobs {a.jobs}; measured on a "
@@ -123,16 +137,22 @@ def main() -> None:
     print(f"  per step in campaign {us_campaign:8.3f} us  (worker CPU / steps, first runs incl.)")
     print(f"  single-run engine    {us_engine:8.3f} us  (same process, warm, CPU, best of 3)")
     print(f"  ratio                {us_campaign / us_engine:8.2f}     (target <= 1.3)")
-    print(f"  per-run evaluation   {100 * eval_share:8.1f} %   of worker time "
-          "(decision metrics + sweep over all ROC scales)")
+    n_runs = max(a.runs - tm.get("resumed_runs", 0), 1)
+    print(f"  per-run evaluation   {1e3 * tm['eval_cpu_s'] / n_runs:8.3f} ms  CPU per faulty run "
+          f"= {100 * eval_share:.1f} % of worker time (decision metrics + sweep over all "
+          "ROC scales)")
     print(f"  ROC table + metrics  {100 * agg_share:8.1f} %   of wall time (campaign.json, "
           "roc.csv, confusion; in the main process)")
-    print(f"  ROC + metrics        {100 * (eval_share + agg_share):8.1f} %   (target <= 10 %: "
-          "per-run share of the workers + aggregation share of the wall)")
+    share = 100 * (eval_share + agg_share)
+    print(f"  ==> ROC + metrics share of the campaign total: {share:.1f} % "
+          f"(target <= 10 %: {'met' if share <= 10 else 'NOT met'}; per-run share of the "
+          "workers + aggregation share of the wall)")
     print(f"  all outputs          {100 * out_share:8.1f} %   of wall time (aggregation, "
           "files, figures, report.html)")
-    print(f"  ROC of 20 runs x {len(spec.scales)} scales: sweep {t_sweep * 1e3:.1f} ms, "
-          f"re-evaluation per scale {t_loop * 1e3:.1f} ms (x{t_loop / t_sweep:.1f})")
+    print(f"  ROC of 20 runs x {len(spec.scales)} scales: sweep {t_sweep * 1e3:.1f} ms CPU "
+          f"(numba debounce), with the scipy reference debounce {t_ref * 1e3:.1f} ms "
+          f"(x{t_ref / t_sweep:.2f}), re-evaluation per scale {t_loop * 1e3:.1f} ms "
+          f"(x{t_loop / t_sweep:.1f})")
     print(f"  CPU/wall in faulty runs: {tm['sim_cpu_s'] + tm['eval_cpu_s']:.1f} s CPU / "
           f"{tm['faulty_runs_s']:.1f} s wall")
 

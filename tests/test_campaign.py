@@ -251,3 +251,30 @@ def test_variant_override_and_its_error():
     assert spec_of(sc, variant="lab").digest() != spec_of(sc).digest()
     with pytest.raises(ScenarioError, match="not a variant of 'm3-discrete'.*lab"):
         spec_of(sc, variant="nope")
+
+
+def test_failed_campaign_removes_an_empty_partial_dir_only(tmp_path, monkeypatch):
+    """An unreachable scheduler (here: the executor raising before any run) leaves no
+    empty ``.<out>.campaign-partial/``; a failure after calibration keeps it (resumable)."""
+    import ftavc.studies.campaign_runner as cr
+
+    calls = []
+    real = cr.execute_tasks
+
+    def failing(*a, **kw):
+        calls.append(1)
+        if len(calls) >= fail_at:
+            raise OSError("Timed out trying to connect to tcp://127.0.0.1:1")
+        return real(*a, **kw)
+
+    monkeypatch.setattr(cr, "execute_tasks", failing)
+    out = tmp_path / "c"
+    fail_at = 1
+    with pytest.raises(OSError, match="127.0.0.1:1"):
+        run_campaign(small_demo(0.4), out, runs=2, calibration_runs=2, progress=False)
+    assert not _partial_dir(out).exists() and not out.exists()
+    calls.clear()
+    fail_at = 2  # calibration finishes, the faulty runs fail
+    with pytest.raises(OSError):
+        run_campaign(small_demo(0.4), out, runs=2, calibration_runs=2, progress=False)
+    assert (_partial_dir(out) / "calibration.json").is_file()

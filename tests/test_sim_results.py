@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from ftavc.simulation import AdditiveFault, Disturbance, simulate
 from ftavc.supervisor import Supervisor
@@ -26,7 +27,9 @@ def test_event_summary_matches_the_time_histories():
     e0, e1 = s["events"]
     assert e0["target"] == "u1" and e0["monitored"] and e0["isolated_as"] == "u1"
     k = np.flatnonzero(r.discrete[:, 0])[0]
-    assert e0["detected_at"] == r.t[k] and 0 < e0["delay"] < 0.05
+    assert e0["detected_at"] == pytest.approx(k * DT, abs=1e-12) and 0 < e0["delay"] < 0.05
+    # on the sample grid: no float noise of t = k dt (0.18000000000000002) in the summary
+    assert e0["detected_at"] == round(k * DT, 12) and e0["delay"] == round(k * DT - 0.1, 12)
     assert 0.4 < e0["cleared_at"] < 0.55
     assert e1["target"] == "u3" and not e1["monitored"] and e1["detected_at"] is None
     assert s["n_switches"] == r.n_switches == 2 and s["mode_sequence"] == ["none", "u1", "none"]

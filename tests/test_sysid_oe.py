@@ -169,3 +169,25 @@ def test_spurious_low_mode_is_dropped_by_held_out_fit():
     assert np.all(np.abs(err) < 1.0), err
     f_id, _ = resonances(res.model, fmax=600.0)
     assert not np.any(np.abs(f_id - 8.3) < 0.3)  # the spurious mode is not in the model
+
+
+def test_low_modes_taking_every_state_leave_a_feedthrough_rest():
+    """A one-mode model whose only mode is in the low band: the rest has 0 states (D only).
+
+    Reference: the true 8 Hz pole of the plant built here (the refinement from a 3 % off
+    start must move to it); before the fix this raised ``sys has no states``.
+    """
+    fs = 100.0
+    true = _plant(((8.0, 0.03),), dt=1 / fs, nu=1, ny=1)
+    rng = np.random.default_rng(0)
+    from ftavc.sysid import simulate
+
+    u = rng.standard_normal((6000, 1))
+    y = simulate(true, u)
+    y = y + 0.01 * y.std() * rng.standard_normal(y.shape)
+    ds = Dataset((Experiment(u, y, "all"),), fs, ("u1",), ("y1",))
+    start = _plant(((8.0 * 0.97, 0.045),), dt=1 / fs, nu=1, ny=1)
+    out, info = oe.refine_low_poles(start, ds, _starts(ds), band=(3.0, 40.0))
+    assert out.nstates == 2
+    f, _ = resonances(out, zeta_max=0.3)
+    assert abs(f[0] / 8.0 - 1) < 0.005, info

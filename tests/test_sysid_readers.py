@@ -136,3 +136,25 @@ def test_cli_bad_files_exit_2_without_traceback(tmp_path, rec, capsys):
         err = capsys.readouterr().err
         assert "Traceback" not in err and msg.split(".")[0][:12] in err, (path, err)
         assert not out.exists()
+
+
+@pytest.mark.parametrize("sep", [";", "\t", " "])
+def test_csv_separator_of_the_header_row_is_used(tmp_path, rec, sep):
+    """Semicolon, tab and whitespace CSV read to the same samples as the comma form."""
+    u, y = rec
+    rows = [sep.join(["u1", "u2", "u3", "y1", "y2"])]
+    rows += [sep.join(repr(float(v)) for v in r) for r in np.hstack([u, y])]
+    (tmp_path / "s.csv").write_text("# rate_hz: 1000\n" + "\n".join(rows) + "\n")
+    ds = load_dataset(tmp_path / "s.csv")
+    assert ds.rate_hz == 1000.0
+    np.testing.assert_array_equal(ds.experiments[0].u, u)
+    np.testing.assert_array_equal(ds.experiments[0].y, y)
+
+
+def test_csv_decimal_comma_and_missing_rate_say_what_to_write(tmp_path):
+    (tmp_path / "dc.csv").write_text("# rate_hz: 10\nu1;y1\n0,5;1,0\n0,25;2,0\n")
+    with pytest.raises(DatasetError, match="semicolon-separated.*decimal commas"):
+        load_dataset(tmp_path / "dc.csv")
+    (tmp_path / "nr.csv").write_text("u1,y1\n0.5,1.0\n0.25,2.0\n")
+    with pytest.raises(DatasetError, match=r"# rate_hz: <Hz>.*'t'/'time' column"):
+        load_dataset(tmp_path / "nr.csv")

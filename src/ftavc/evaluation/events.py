@@ -21,7 +21,13 @@ Definitions
   ``isolated_as`` is the set of bits the mode gained at the first mode change after the
   onset (or the mode at onset if the bit was already set): correct isolation means it
   is exactly the fault's own bit.
+* ``mode_after`` is the mode entered at that first mode change after the onset (``None``
+  if the mode did not change before the clearance); ``mode_at_end`` the mode on the
+  event's last sample (just before the clearance, or the run's final mode).
 * **Recovery**: the first sample after the clearance at which the bit is clear again.
+* Times and delays are on the sample grid (:func:`grid_time`: no float noise such as
+  ``0.18000000000000002``); the exact sample indices are kept as ``onset_sample``,
+  ``detection_sample``, ``clearance_sample`` (false alarms: ``sample``).
 * A **false alarm** is a mode change that sets a bit whose fault is not active at that
   sample (after the start-up time ``settle``).
 * **Switches**: number of samples at which the mode changes.
@@ -42,6 +48,7 @@ from ..simulation.detection import (
     fault_free_mask,
     fault_intervals,
     first_flag,
+    grid_time,
     held_alarm,
     mode_bits,
     onsets,
@@ -49,7 +56,7 @@ from ..simulation.detection import (
 )
 
 __all__ = ["code_name", "distinct_sequence", "evaluate_run", "fault_events",
-           "fault_free_mask", "fault_intervals", "first_flag", "held_alarm",
+           "fault_free_mask", "fault_intervals", "first_flag", "grid_time", "held_alarm",
            "mode_bits", "onsets", "wrong_onsets"]
 
 
@@ -78,8 +85,8 @@ def fault_events(
     n = len(t)
     out = []
     for j, a, b in fault_intervals(fault_active):
-        clear = float(t[b]) if b < n else math.inf
-        out.append((j, float(t[a]), clear, a, b))
+        clear = grid_time(t[b]) if b < n else math.inf
+        out.append((j, grid_time(t[a]), clear, a, b))
     out.sort(key=lambda e: (e[1], e[0]))
     return out
 
@@ -132,7 +139,8 @@ def evaluate_run(
     for k in np.flatnonzero(_any_column(wrong)):
         if t[k] >= settle:
             mask = int(np.sum(weights[wrong[k]]))
-            false_alarms.append({"time": float(t[k]), "flagged": _bits_name(mask, bit_names)})
+            false_alarms.append({"time": grid_time(t[k]), "sample": int(k),
+                                 "flagged": _bits_name(mask, bit_names)})
     change = np.flatnonzero(mode[1:] != mode[:-1]) + 1
     active_mask = np.zeros(n, np.int64)
     for j in range(fa.shape[1]):  # column by column (a sum over a short axis is slow)
@@ -185,16 +193,19 @@ def _event(t, mode, flags, j, onset, clear, ia, ib, m, bit, name, bit_names, mod
     change after the onset), mode after it, recovery after the clearance."""
     n = len(t)
     i_det = first_flag(flags[:, bit], ia, ib)
-    ev: dict = {"fault": name, "column": j, "onset": onset,
-                "clearance": None if math.isinf(clear) else clear}
+    ev: dict = {"fault": name, "column": j, "onset": onset, "onset_sample": int(ia),
+                "clearance": None if math.isinf(clear) else clear,
+                "clearance_sample": int(ib) if ib < n else None}
     if i_det is not None:
         ev["detected"] = True
-        ev["detection_time"] = float(t[i_det])
-        ev["detection_delay"] = float(t[i_det] - onset)
+        ev["detection_time"] = grid_time(t[i_det])
+        ev["detection_delay"] = grid_time(t[i_det] - t[ia])
+        ev["detection_sample"] = int(i_det)
     else:
         ev["detected"] = False
         ev["detection_time"] = None
         ev["detection_delay"] = None
+        ev["detection_sample"] = None
     before = int(mode[ia - 1]) if ia > 0 else 0
     ch = np.flatnonzero(mode[ia:ib] != before)
     ev["flagged_before_onset"] = bool(ia > 0 and before & m)
@@ -208,13 +219,18 @@ def _event(t, mode, flags, j, onset, clear, ia, ib, m, bit, name, bit_names, mod
     ev["isolated_as"] = (_bits_name(int(gained), bit_names) if gained else
                          "(already flagged)" if ev["flagged_before_onset"] else None)
     ev["isolated_correctly"] = bool(gained == m)
-    ev["mode_after"] = (code_name(int(mode[ib - 1]), mode_codes, mode_names)
-                        if ib > ia else None)
+    # the mode entered at the first mode change after the onset (the supervisor's answer
+    # to this event; None if it never changed before the clearance), and the mode on the
+    # event's last sample (just before the clearance, or at the end of the run)
+    ev["mode_after"] = (code_name(int(mode[ia + int(ch[0])]), mode_codes, mode_names)
+                        if ch.size else None)
+    ev["mode_at_end"] = (code_name(int(mode[ib - 1]), mode_codes, mode_names)
+                         if ib > ia else None)
     if ib < n:
         rel = np.flatnonzero((mode[ib:] & m) == 0)
         ev["recovered"] = bool(rel.size)
-        ev["recovery_time"] = float(t[ib + int(rel[0])]) if rel.size else None
-        ev["recovery_delay"] = (float(t[ib + int(rel[0])] - clear) if rel.size else None)
+        ev["recovery_time"] = grid_time(t[ib + int(rel[0])]) if rel.size else None
+        ev["recovery_delay"] = (grid_time(t[ib + int(rel[0])] - t[ib]) if rel.size else None)
     return ev
 
 

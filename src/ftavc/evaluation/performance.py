@@ -157,7 +157,16 @@ class SweepCounts:
 def _held(r: np.ndarray, n_hold: int) -> np.ndarray:
     """``h (k, N)`` with ``h_i > c`` iff ``|r| > c`` held over samples
     ``i - n_hold + 1 .. i``: the trailing running minimum of ``|r|`` (``-inf`` for the
-    first ``n_hold - 1`` samples; exact, a minimum does not round)."""
+    first ``n_hold - 1`` samples), by the numba kernel
+    :func:`~ftavc.evaluation._kernels.held_levels` (bit-identical to
+    :func:`_held_reference`: a minimum does not round; tested)."""
+    from ._kernels import held_levels
+
+    return held_levels(r, n_hold)
+
+
+def _held_reference(r: np.ndarray, n_hold: int) -> np.ndarray:
+    """Pure numpy/scipy reference of :func:`_held` (``scipy.ndimage.minimum_filter1d``)."""
     a = np.ascontiguousarray(np.abs(np.asarray(r, float)).T)
     if n_hold <= 1:
         return a
@@ -210,7 +219,7 @@ def threshold_sweep(run: Any, thresholds: Any, scales: Sequence[float] | np.ndar
     sc = np.atleast_1d(np.asarray(scales, float))
     L = sc[None, :] * base[:, None]  # (k, S): the same products as base * s
     h = _held(r, max(1, int(round(min_duration / dt))))  # (k, N)
-    factT = np.ascontiguousarray(fact.T)
+    factT = fact.T  # a view: the rows are only read
     free = fault_free_mask(fact, dt, guard, settle)
     fa = np.zeros((k, sc.size), int)
     cross = np.zeros((k, sc.size), int)

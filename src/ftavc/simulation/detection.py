@@ -44,11 +44,27 @@ __all__ = [
     "fault_free_mask",
     "fault_intervals",
     "first_flag",
+    "grid_time",
     "held_alarm",
     "mode_bits",
     "onsets",
     "wrong_onsets",
 ]
+
+
+TIME_DECIMALS = 12  # 1 ps: far below any sample period, far above the noise of k * dt
+
+
+def grid_time(x: float) -> float:
+    """A time (or delay) on the sample grid without floating-point noise.
+
+    ``t = k * dt`` in floating point carries noise in the last bits (``0.18000000000000002``,
+    a delay of ``0.005199999999999982``); rounded to ``1e-12`` s it is the nearest double
+    to the decimal grid value (``0.18``, ``0.0052``). The noise of ``k * dt`` stays below
+    ``1e-13`` s up to ``t = 1e3`` s, and every sample period used is ``>= 1e-6`` s, so
+    rounding never merges two samples. The exact sample indices are kept alongside.
+    """
+    return float(round(float(x), TIME_DECIMALS))
 
 
 def _as2d(a: np.ndarray) -> np.ndarray:

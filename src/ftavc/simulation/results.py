@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .detection import first_flag, wrong_onsets
+from .detection import first_flag, grid_time, wrong_onsets
 
 __all__ = ["SimulationResult"]
 
@@ -97,7 +97,7 @@ class SimulationResult:
         """Onsets of a discrete residual while no fault is injected on it (the false alarm
         of :mod:`ftavc.simulation.detection`, on the supervisor's discrete residual)."""
         wrong = wrong_onsets(self.discrete == 1, self.fault_active)
-        return [{"fault": name, "time": float(self.t[k])}
+        return [{"fault": name, "time": grid_time(self.t[k])}
                 for c, name in enumerate(self.fault_names) for k in np.flatnonzero(wrong[:, c])]
 
     def events(self) -> list[dict]:
@@ -123,14 +123,14 @@ class SimulationResult:
             if c is not None and k0 < n:
                 kd = first_flag(self.discrete[:, c] == 1, k0, min(n, k1 + grace))
                 if kd is not None:
-                    e["detected_at"] = float(self.t[kd])
-                    e["delay"] = float(self.t[kd] - ev.start)
+                    e["detected_at"] = grid_time(self.t[kd])
+                    e["delay"] = grid_time(self.t[kd] - ev.start)
                     e["isolated_as"] = self.mode_names[int(self.mode[min(kd + 1, n - 1)])]
                     if ev.stop is not None and k1 < n:
                         kc = first_flag(self.discrete[:, c] == 0, k1, n)
                         if kc is not None:
-                            e["cleared_at"] = float(self.t[kc])
-                            e["clear_delay"] = float(self.t[kc] - ev.stop)
+                            e["cleared_at"] = grid_time(self.t[kc])
+                            e["clear_delay"] = grid_time(self.t[kc] - ev.stop)
             out.append(e)
         return out
 

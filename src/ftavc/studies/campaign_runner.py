@@ -54,6 +54,20 @@ def _partial_dir(out: Path) -> Path:
     return out.absolute().parent / f".{out.name}.campaign-partial"
 
 
+def _drop_if_empty(part: Path) -> None:
+    """Remove the partial directory of a failed campaign when it holds no finished run.
+
+    Finished work is a ``calibration.json`` or a non-empty ``runs.jsonl`` (what
+    ``--resume`` would reuse); anything else (e.g. an unreachable scheduler before the
+    first run) leaves nothing worth keeping.
+    """
+    rows = part / "runs.jsonl"
+    if (part / "calibration.json").exists() or (rows.exists() and rows.stat().st_size):
+        return
+    if all(p.name == "runs.jsonl" for p in part.iterdir()):
+        shutil.rmtree(part, ignore_errors=True)
+
+
 def _load_rows(d: Path, digest: str) -> tuple[dict | None, dict[int, dict]]:
     """``(calibration state, rows by index)`` found in ``d`` for campaign ``digest``."""
     state_p, rows_p = d / "calibration.json", d / "runs.jsonl"
@@ -166,6 +180,9 @@ def run_campaign(scenario: Any, out: str | Path, *, runs: int | None = None,
             execute_tasks(d, FAULTY, todo, state["thresholds"], jobs=jobs,
                           scheduler=scheduler, on_result=done)
             timing["faulty_runs_s"] = time.perf_counter() - t1
+    except BaseException:
+        _drop_if_empty(part)
+        raise
     finally:
         bar.close()
     workers = _workers(jobs, scheduler)

@@ -323,15 +323,35 @@ def _automaton_figure(sup, res, out_dir, study: str, run: str) -> tuple:
                  "6-5); also automaton.dot")
 
 
+def _band_rms_by_sensor(cl, f: np.ndarray) -> np.ndarray:
+    """Band RMS of ``|H(f)|`` of the first disturbance input to every output of ``cl``
+    (mean over the uniform grid ``f``: the RMS response to a flat-spectrum band-limited
+    disturbance, up to one common factor)."""
+    H = frequency_response(cl, f, inputs=[0])[:, :, 0]
+    return np.sqrt(np.mean(np.abs(H) ** 2, axis=0))
+
+
 def _reconfiguration_gain(pu, lib: dict, f: np.ndarray) -> dict:
-    """What switching the controller buys: for every fault mode, the band RMS of d -> y1
-    with the nominal controller after the mode's actuators are lost (their commands go
-    nowhere) over the band RMS with the mode's own controller, in dB (> 0: the
-    reconfigured controller attenuates more). An unstable loop counts as ``inf`` dB."""
+    """What switching the controller buys, per fault mode, in dB (> 0: the reconfigured
+    controller attenuates more): the band RMS of the closed loop with the nominal
+    controller after the mode's actuators are lost (their commands go nowhere) over the
+    band RMS with the mode's own controller. An unstable lost loop counts as ``inf`` dB.
+
+    ``reconfiguration_gain_db`` takes the disturbance -> *all sensors* band RMS (root sum
+    of squares over the sensors, the sensor term ``y^T W_s y`` of the Levine-Athans
+    criterion, eq. 3-6, with the scalar ``W_s``); ``reconfiguration_gain_y1_db`` takes
+    sensor 1 only (the frequency-response figure). The design trades the sensors against
+    each other, so sensor 1 alone can get worse where the criterion improves (demo, u2
+    failed: y1 -9.5 dB, all sensors +1.0 dB). Both are band figures on the simulated
+    plant; the criterion with ``x0 = "disturbance"`` is the H2 norm for a *white*
+    disturbance, which on strain-rate beams is mostly made above the band (demo: ~97 %),
+    so even the all-sensor band gain can be < 0 where J is lower (demo, u1: -0.7 dB).
+    """
     K0 = lib.get(FaultMode())
     if K0 is None or f.size == 0:
         return {}
     gains: dict[str, float] = {}
+    gains_y1: dict[str, float] = {}
     iu = input_indices(pu, "u")
     for m, K in lib.items():
         if not m.failed:
@@ -347,16 +367,18 @@ def _reconfiguration_gain(pu, lib: dict, f: np.ndarray) -> dict:
                           outputs=list(K0.output_labels))
         cl_lost = build.closed_loop(pu, lost)
         if not build.is_stable(cl_lost):
-            gains[m.name] = float("inf")
+            gains[m.name] = gains_y1[m.name] = float("inf")
             continue
-        r_lost, r_own = (float(np.sqrt(np.mean(np.abs(frequency_response(
-            cl, f, inputs=[0], outputs=[0])[:, 0, 0]) ** 2)))
-            for cl in (cl_lost, build.closed_loop(pu, K)))
-        gains[m.name] = float(20 * np.log10(r_lost / r_own))
+        r_lost, r_own = (_band_rms_by_sensor(cl, f)
+                         for cl in (cl_lost, build.closed_loop(pu, K)))
+        gains[m.name] = float(20 * np.log10(np.linalg.norm(r_lost) / np.linalg.norm(r_own)))
+        gains_y1[m.name] = float(20 * np.log10(r_lost[0] / r_own[0]))
     if not gains:
         return {}
     return {"reconfiguration_gain_db": gains,
-            "reconfiguration_gain_min_db": min(gains.values())}
+            "reconfiguration_gain_min_db": min(gains.values()),
+            "reconfiguration_gain_y1_db": gains_y1,
+            "reconfiguration_gain_y1_min_db": min(gains_y1.values())}
 
 
 def _model_facts(model, finfo: dict) -> dict:

@@ -88,7 +88,10 @@ def _records(sys, rest, data: Dataset, starts):
     for i, e in enumerate(data.experiments):
         n_est = int(starts[i]) if starts is not None else e.n_samples
         exc = np.flatnonzero(np.any(e.u != 0, axis=0))
-        recs.append((e.u, e.y - simulate(rest, e.u), n_est, exc))
+        # the low modes may take every state: the rest is then the feedthrough alone
+        y_rest = (simulate(rest, e.u) if rest.nstates else
+                  e.u @ np.asarray(rest.D, float).T)
+        recs.append((e.u, e.y - y_rest, n_est, exc))
     return recs
 
 

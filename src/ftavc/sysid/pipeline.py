@@ -265,8 +265,11 @@ def _reduction_weight(data: Dataset, weighted: bool) -> control.StateSpace | Non
     if not weighted:
         return None
     if data.band_hz is None:
-        raise ModelError("dataset has no band_hz: cannot weight the reduction by the "
-                         "excitation spectrum (set band_hz or use weighted=False)")
+        raise ModelError("dataset has no band_hz (excitation band): cannot weight the "
+                         "reduction by the excitation spectrum; store band_hz = [f_lo, f_hi] "
+                         "in the dataset, or pass weighted=False to identify() (the CLI "
+                         "'ftavc identify' does that by itself for such a file, with a "
+                         "note; its --unweighted option forces it)")
     if data.band_hz[1] < 0.999 * data.rate_hz / 2 or data.band_hz[0] > 0:
         filt_order = int(data.meta.get("excitation_filter_order", 8))
         return excitation_weight(data.band_hz, data.rate_hz, data.n_inputs, filt_order)

@@ -10,7 +10,8 @@ Accepted (by suffix):
   experiment index), ``excited`` (per experiment; default inferred: the one non-zero
   input, or ``"all"``), ``band_hz`` (excitation band), a JSON ``header`` (ftavc's
   own files: labels, excited, units, meta; its rate is used when no rate array is).
-* **CSV**: optional comment lines ``# key: <JSON>`` (``rate_hz`` / ``fs`` / ``dt``,
+* **CSV** (columns separated by ``,``, ``;``, tabs or whitespace: the separator of the
+  column-name row; decimal point ``.``): optional comment lines ``# key: <JSON>`` (``rate_hz`` / ``fs`` / ``dt``,
   ``samples``, ``band_hz``, ``excited``, ``inputs``, ``outputs``, ``units``, ``meta``),
   a header row of column names and one row per sample. Columns: ``experiment``
   (optional), inputs (``d*``/``u*`` or those named by ``# inputs``), outputs (``y*``
@@ -230,7 +231,7 @@ def _read_hdf5(path: Path, src: str) -> dict[str, Any]:
     return out
 
 
-def _csv_header(fh, src: str) -> tuple[dict[str, Any], list[str]]:
+def _csv_header(fh, src: str) -> tuple[dict[str, Any], list[str], str | None]:
     header: dict[str, Any] = {}
     line = fh.readline()
     while line.startswith("#"):
@@ -241,22 +242,34 @@ def _csv_header(fh, src: str) -> tuple[dict[str, Any], list[str]]:
             except json.JSONDecodeError as exc:
                 raise DatasetError(f"{src}: bad header line {line.strip()!r} ({exc})") from None
         line = fh.readline()
-    cols = [c.strip() for c in line.strip().split(",")]
     if not line.strip():
         raise DatasetError(f"{src}: no column-name row (the file is empty or only comments)")
-    return header, cols
+    delim = _delimiter(line)
+    cols = [c.strip() for c in line.strip().split(delim)]
+    return header, cols, delim
+
+
+def _delimiter(line: str) -> str | None:
+    """The column separator of the column-name row: ``,``, ``;``, tab or whitespace (None)."""
+    counts = {d: line.count(d) for d in (",", ";", "\t")}
+    best = max(counts, key=lambda d: counts[d])
+    return best if counts[best] else None
 
 
 def _read_csv(path: Path, src: str) -> dict[str, Any]:
     with open(path, errors="strict") as fh:
         try:
-            header, cols = _csv_header(fh, src)
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+            header, cols, delim = _csv_header(fh, src)
+            data = np.loadtxt(fh, delimiter=delim, ndmin=2)
         except UnicodeDecodeError:
             raise DatasetError(f"{src}: not a text (CSV) file") from None
         except ValueError as exc:
-            raise DatasetError(f"{src}: cannot parse the samples ({exc}); a truncated last "
-                               "row?") from None
+            name = {",": "comma", ";": "semicolon", "\t": "tab", None: "whitespace"}[delim]
+            hint = ("; decimal commas are not read: write numbers with a '.'"
+                    if delim != "," and "," in str(exc) else "; a truncated last row?")
+            raise DatasetError(f"{src}: cannot parse the samples as {name}-separated "
+                               f"columns (the separator of the column-name row) ({exc})"
+                               f"{hint}") from None
     if "samples" in header:
         want = int(_number(header["samples"], "samples", src))
         if data.shape[0] != want:
@@ -287,6 +300,10 @@ def _read_csv(path: Path, src: str) -> dict[str, Any]:
             raise DatasetError(f"{src}: the {tcol!r} column is not uniformly increasing: "
                                "give '# rate_hz: <Hz>'")
         fields["dt"] = float(np.mean(dts))
+    if all(fields[k] is None for k in RATE_KEYS):
+        raise DatasetError(f"{src}: no sample rate: add a comment line '# rate_hz: <Hz>' "
+                           "(or '# dt: <s>') above the column names, or a 't'/'time' "
+                           "column (s)")
     fields.update(u=data[:, [cols.index(c) for c in ins]],
                   y=data[:, [cols.index(c) for c in outs]],
                   input_labels=ins, output_labels=outs,
