@@ -13,7 +13,7 @@ Prints, measured in the same process:
   * the per-run evaluation (decision-level metrics on the run's change points +
     residual-level sweep over all ROC scales) in ms per run and as a share of the
     workers' time, and the sweep against the obvious alternatives (the same sweep with
-    the scipy reference debounce instead of the numba kernel; re-evaluating every run
+    the numpy/scipy references instead of the numba kernels; re-evaluating every run
     once per threshold scale);
   * "ROC + metrics" = that per-run share + the aggregation in the main process
     (``campaign.json``, the ROC table, the confusion matrix) as a share of the wall time;
@@ -39,6 +39,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import numpy as np  # noqa: E402
 
 from ftavc.evaluation import detection_performance, threshold_sweep  # noqa: E402
+from ftavc.evaluation.runs import as_run  # noqa: E402
 from ftavc.simulation._blas import single_thread_blas  # noqa: E402
 from ftavc.studies.campaign import FAULTY, _simulator, design, draw_events, spec_of  # noqa: E402
 from ftavc.studies.campaign_runner import run_campaign  # noqa: E402
@@ -74,13 +75,14 @@ def single_run(sc, thr, duration: float) -> tuple[float, list]:
             ev = build.fault_events({"faults": {"events": draw_events(spec, i)}})
             r = sim.run(duration, ev, disturbance=dist, sensor_noise=noise,
                         seed=derive_seed(spec.seed, FAULTY, i))
-            runs.append((r.t, r.residual, r.fault_active))
+            runs.append(as_run((r.t, r.residual, r.fault_active)))  # checked once, untimed
     return best / n * 1e6, runs
 
 
 def roc_alternatives(runs, thr, scales, debounce) -> tuple[float, float, float]:
-    """CPU s of the sweep over all scales (numba debounce), of the same sweep with the
-    scipy reference debounce, and of re-evaluating every run once per scale."""
+    """CPU s of the sweep over all scales (numba debounce and up-step kernels), of the
+    same sweep on their numpy/scipy references, and of re-evaluating every run once per
+    scale."""
     from ftavc.evaluation import performance as perf
 
     def sweep() -> float:
@@ -91,11 +93,14 @@ def roc_alternatives(runs, thr, scales, debounce) -> tuple[float, float, float]:
 
     sweep()  # warm (the numba kernel is loaded from its on-disk cache once per process)
     t_sweep = min(sweep() for _ in range(3))
-    fast, perf._held = perf._held, perf._held_reference
+    from ftavc.evaluation import _kernels
+
+    fast = perf._held, _kernels.up_steps  # the numba kernels -> their numpy references
+    perf._held, _kernels.up_steps = perf._held_reference, perf._up_steps_reference
     try:
         t_ref = min(sweep() for _ in range(3))
     finally:
-        perf._held = fast
+        perf._held, _kernels.up_steps = fast
     t0 = time.thread_time()
     for s in scales:
         detection_performance(runs, np.asarray(thr) * s, min_duration=debounce)
@@ -150,7 +155,7 @@ def main() -> None:
     print(f"  all outputs          {100 * out_share:8.1f} %   of wall time (aggregation, "
           "files, figures, report.html)")
     print(f"  ROC of 20 runs x {len(spec.scales)} scales: sweep {t_sweep * 1e3:.1f} ms CPU "
-          f"(numba debounce), with the scipy reference debounce {t_ref * 1e3:.1f} ms "
+          f"(numba kernels), on the numpy/scipy references {t_ref * 1e3:.1f} ms "
           f"(x{t_ref / t_sweep:.2f}), re-evaluation per scale {t_loop * 1e3:.1f} ms "
           f"(x{t_loop / t_sweep:.1f})")
     print(f"  CPU/wall in faulty runs: {tm['sim_cpu_s'] + tm['eval_cpu_s']:.1f} s CPU / "

@@ -235,7 +235,7 @@ def test_compressed_decision_evaluation_equals_the_full_one():
         k = change_points(mode, fa)
         assert k.size < t.size
         full = evaluate_run(t, mode, fa, *args, settle=0.05)
-        comp = evaluate_run(t[k], mode[k], fa[k], *args, settle=0.05)
+        comp = evaluate_run(t[k], mode[k], fa[k], *args, settle=0.05, samples=k)
         assert comp == full
 
 

@@ -258,7 +258,9 @@ def test_fmt_value_rules():
     assert unit_of("thresholds") == "fault units"
     assert unit_of("nominal_residual_peak_ratio") is None
     rows = fmt_value([{"true_hz": 6.5, "error_pct": 1.25}, {"true_hz": 26.1, "error_pct": 0.5}])
-    assert rows.startswith("<table>") and "true hz (Hz)" in rows and "error pct (%)" in rows
+    # the head gives the unit once: "true (Hz)", not "true hz (Hz)"
+    assert rows.startswith("<table>") and "true (Hz)" in rows and "error (%)" in rows
+    assert " hz" not in rows and " pct" not in rows
 
 
 @pytest.mark.skipif(not CHROMIUM.exists() or shutil.which("chromium") is None,

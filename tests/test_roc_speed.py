@@ -6,7 +6,9 @@ debounce of the ROC sweep) must equal, bit for bit, the numpy/scipy reference
 and integer alarm onsets of the one definition (:func:`ftavc.simulation.detection.
 held_alarm` / :func:`~ftavc.simulation.detection.onsets`) on many random runs; a
 sabotaged kernel (one sample too short a hold) must be caught by the same comparisons.
-The kernel is compiled with ``cache=True`` and once per process, not per run.
+The up-step kernel of the onset counts (:func:`~ftavc.evaluation._kernels.up_steps`) is
+checked the same way against its numpy reference. The kernels are compiled with
+``cache=True`` and once per process, not per run.
 """
 
 from __future__ import annotations
@@ -96,6 +98,7 @@ def test_sweep_counts_identical_with_kernel_and_reference(monkeypatch):
     runs = [_run_with_faults(s) for s in range(30)]
     fast = [_sweep(r) for r in runs]
     monkeypatch.setattr(perf, "_held", perf._held_reference)
+    monkeypatch.setattr(_kernels, "up_steps", perf._up_steps_reference)  # pure numpy path
     slow = [_sweep(r) for r in runs]
     assert all(_same(a, b) for a, b in zip(fast, slow))
     # sabotage: a one-sample-short debounce changes the counts of some run
@@ -122,3 +125,29 @@ def test_kernel_edges(n_hold):
     assert np.array_equal(h, perf._held_reference(r, n_hold))
     if n_hold > r.shape[0]:
         assert np.all(h == -np.inf)
+
+
+def _up_steps_disagreements(fn, seeds: range) -> int:
+    bad = 0
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        r, n = _random_run(rng)
+        h = _kernels.held_levels(r, n)[0]
+        mask = rng.random(h.size) < rng.uniform(0.2, 1.0)
+        floor = float(rng.uniform(-0.5, 2.0))
+        got = fn(h, mask, floor)
+        ref = perf._up_steps_reference(h, mask, floor)
+        bad += not (np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1]))
+    return bad
+
+
+def test_up_steps_kernel_equals_reference_and_sabotage_is_caught():
+    assert _up_steps_disagreements(_kernels.up_steps, range(400)) == 0
+
+    def shifted(h, mask, floor):  # sabotage: the mask one sample late
+        return _kernels.up_steps(h, np.r_[False, mask[:-1]], floor)
+
+    assert _up_steps_disagreements(shifted, range(400)) > 50
+    disp = _kernels._up_steps_kernel
+    assert disp._cache.__class__.__name__ != "NullCache"
+    assert len(disp.signatures) == 1

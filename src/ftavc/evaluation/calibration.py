@@ -633,7 +633,8 @@ def _shape_statement(names, tests, shape) -> str:
 def _calibration_statement(names, thr, rate, k, p_w, n_win, window, hours, resolved, emp,
                            obs, upper, ci, n_runs, gev, cluster) -> str:
     lines = [
-        f"Target: {rate:.3g} false alarms per hour in total ({rate / k:.3g}/h per residual, "
+        f"Target: {rate:.3g} false alarm{'' if rate == 1 else 's'} per hour in total "
+        f"({rate / k:.3g}/h per residual, "
         f"split equally over {k}); per {window:g}-s window p = {p_w:.3g}.",
         f"Data: {n_runs} fault-free runs, {n_win} windows, {hours * 60:.3g} min.",
     ]

@@ -52,7 +52,7 @@ def evaluate_faulty_run(arrays: Mapping[str, Any], scales: Sequence[float], *,
     keep = change_points(arrays["mode"], fact)
     ev = evaluate_run(t[keep], np.asarray(arrays["mode"])[keep], fact[keep],
                       arrays["fault_bits"], names, arrays["mode_codes"], arrays["mode_names"],
-                      settle=settle)
+                      settle=settle, samples=keep)
     per: dict[str, dict] = {n: {"events": 0, "detected": 0, "isolated": 0, "delays": [],
                                 "declared": []} for n in names}
     for e in ev["events"]:

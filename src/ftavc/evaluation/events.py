@@ -110,9 +110,16 @@ def evaluate_run(
     y: np.ndarray | None = None,
     settle: float = 0.0,
     bound: float = 1e3,
+    samples: np.ndarray | None = None,
 ) -> dict:
-    """Event table and scalar metrics of one run (see the module docstring)."""
+    """Event table and scalar metrics of one run (see the module docstring).
+
+    ``samples`` are the sample indices of the rows given (default ``0..N-1``; a run
+    compressed to its change points passes the indices it kept, so ``*_sample`` stay
+    indices of the full record).
+    """
     t = np.asarray(t, float)
+    idx = np.arange(len(t)) if samples is None else np.asarray(samples, np.int64)
     mode = np.asarray(mode).astype(np.int64)
     fa = np.asarray(fault_active, bool)
     if fa.ndim == 1:
@@ -127,7 +134,7 @@ def evaluate_run(
     active = np.zeros((n, n_bits), bool)
     for j, b in enumerate(bits):
         active[:, b] = fa[:, j]
-    events = [_event(t, mode, flags, j, onset, clear, ia, ib, masks[j], bits[j],
+    events = [_event(t, idx, mode, flags, j, onset, clear, ia, ib, masks[j], bits[j],
                      str(fault_names[j]), bit_names, mode_codes, mode_names)
               for j, onset, clear, ia, ib in fault_events(t, fa)]
 
@@ -139,7 +146,7 @@ def evaluate_run(
     for k in np.flatnonzero(_any_column(wrong)):
         if t[k] >= settle:
             mask = int(np.sum(weights[wrong[k]]))
-            false_alarms.append({"time": grid_time(t[k]), "sample": int(k),
+            false_alarms.append({"time": grid_time(t[k]), "sample": int(idx[k]),
                                  "flagged": _bits_name(mask, bit_names)})
     change = np.flatnonzero(mode[1:] != mode[:-1]) + 1
     active_mask = np.zeros(n, np.int64)
@@ -187,20 +194,20 @@ def evaluate_run(
     return {"events": events, "false_alarm_list": false_alarms, "metrics": metrics}
 
 
-def _event(t, mode, flags, j, onset, clear, ia, ib, m, bit, name, bit_names, mode_codes,
+def _event(t, idx, mode, flags, j, onset, clear, ia, ib, m, bit, name, bit_names, mode_codes,
            mode_names) -> dict:
     """One fault event's entry: detection, isolation (the bits gained at the first mode
     change after the onset), mode after it, recovery after the clearance."""
     n = len(t)
     i_det = first_flag(flags[:, bit], ia, ib)
-    ev: dict = {"fault": name, "column": j, "onset": onset, "onset_sample": int(ia),
+    ev: dict = {"fault": name, "column": j, "onset": onset, "onset_sample": int(idx[ia]),
                 "clearance": None if math.isinf(clear) else clear,
-                "clearance_sample": int(ib) if ib < n else None}
+                "clearance_sample": int(idx[ib]) if ib < n else None}
     if i_det is not None:
         ev["detected"] = True
         ev["detection_time"] = grid_time(t[i_det])
         ev["detection_delay"] = grid_time(t[i_det] - t[ia])
-        ev["detection_sample"] = int(i_det)
+        ev["detection_sample"] = int(idx[i_det])
     else:
         ev["detected"] = False
         ev["detection_time"] = None

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import ModelError
-from ..simulation.detection import fault_free_mask, fault_intervals
+from ..simulation.detection import _any_column, fault_free_mask, fault_intervals
 from .calibration import ThresholdCalibration
 from .runs import HOUR, Run, runs_of
 from .stats import poisson_upper, wilson_interval
@@ -178,6 +178,16 @@ def _held_reference(r: np.ndarray, n_hold: int) -> np.ndarray:
     return h
 
 
+def _up_steps_reference(h: np.ndarray, mask: np.ndarray,
+                        floor: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pure numpy reference of :func:`~ftavc.evaluation._kernels.up_steps`."""
+    prev = np.empty_like(h)
+    prev[0] = -np.inf
+    prev[1:] = h[:-1]
+    keep = mask & (h > prev) & (h > floor)
+    return prev[keep], h[keep]
+
+
 def _onset_counts(h: np.ndarray, mask: np.ndarray, levels: np.ndarray) -> np.ndarray:
     """Onsets of ``h > L`` at the samples of ``mask``, for every level ``L`` (exact).
 
@@ -185,15 +195,14 @@ def _onset_counts(h: np.ndarray, mask: np.ndarray, levels: np.ndarray) -> np.nda
     so ``count(L) = #{prev_i <= L} - #{h_i <= L}`` over the up-steps ``h_i > prev_i``;
     up-steps ending at or below the lowest level never count and are dropped first.
     """
-    prev = np.empty_like(h)
-    prev[0] = -np.inf
-    prev[1:] = h[:-1]
-    keep = mask & (h > prev) & (h > levels.min())
+    from ._kernels import up_steps
+
+    prev_up, h_up = up_steps(h, mask, levels.min())  # numba; = _up_steps_reference
     order = np.argsort(levels, kind="stable")
     ls = levels[order]
     n = ls.size
-    lo = np.bincount(np.searchsorted(ls, prev[keep], "left"), minlength=n + 1)[:n].cumsum()
-    hi = np.bincount(np.searchsorted(ls, h[keep], "left"), minlength=n + 1)[:n].cumsum()
+    lo = np.bincount(np.searchsorted(ls, prev_up, "left"), minlength=n + 1)[:n].cumsum()
+    hi = np.bincount(np.searchsorted(ls, h_up, "left"), minlength=n + 1)[:n].cumsum()
     out = np.empty(n, int)
     out[order] = lo - hi
     return out
@@ -223,7 +232,7 @@ def threshold_sweep(run: Any, thresholds: Any, scales: Sequence[float] | np.ndar
     free = fault_free_mask(fact, dt, guard, settle)
     fa = np.zeros((k, sc.size), int)
     cross = np.zeros((k, sc.size), int)
-    any_f = factT.any(axis=0) if cross_alarms else None
+    any_f = _any_column(fact) if cross_alarms else None
     for j in range(k):
         fa[j] = _onset_counts(h[j], free, L[j])
         if cross_alarms:

@@ -195,7 +195,8 @@ def _report(p: Path, spec, campaign: dict, checks: list[dict], verdict: str, sta
              f"<p>{campaign['runs']} faulty runs, {campaign['calibration_runs']} fault-free "
              f"calibration runs, seed {campaign['seed']}; thresholds "
              f"{_fmt(campaign['thresholds'])} frozen for a target of "
-             f"{campaign['false_alarm_target_per_hour']:g} false alarms per hour.</p>"]
+             f"{campaign['false_alarm_target_per_hour']:g} false alarm"
+             f"{'' if campaign['false_alarm_target_per_hour'] == 1 else 's'} per hour.</p>"]
     if checks:
         parts.append("<h2>Checks</h2><table><tr><th>metric</th><th>measured</th><th>op</th>"
                      "<th>required</th><th>verdict</th></tr>")

@@ -127,10 +127,13 @@ def _dec(n: int, limit: int = 8000) -> slice:
 
 def _onsets(ax, t, fa, names) -> None:
     for j, nm in enumerate(names):
-        on = np.flatnonzero(np.diff(np.r_[False, fa[:, j]].astype(int)) == 1)
-        for n, k in enumerate(on):
+        edges = np.diff(np.r_[False, fa[:, j]].astype(int))
+        for n, k in enumerate(np.flatnonzero(edges == 1)):
             ax.axvline(t[k], color=f"C{j}", ls=":", lw=1.0,
                        label=f"{nm} fails" if n == 0 else None)
+        for n, k in enumerate(np.flatnonzero(edges == -1)):
+            ax.axvline(t[k], color=f"C{j}", ls="-.", lw=0.8,
+                       label=f"{nm} restored" if n == 0 else None)
 
 
 @styled

@@ -228,11 +228,15 @@ def check_output_dir(out: str | Path, force: bool = False, option: str = "--out"
 
 
 def check_output_file(path: str | Path, force: bool = False, option: str = "--out",
-                      suffixes: Sequence[str] | None = None) -> Path:
+                      suffixes: Sequence[str] | None = None,
+                      make_parents: bool = False) -> Path:
     """Validate a data-file destination before any expensive work; returns it.
 
     Refuses a wrong suffix (when ``suffixes`` is given), an existing directory, an
-    existing file (unless ``force``) and a location that cannot be written.
+    existing file (unless ``force``), a location that cannot be written and (unless
+    ``make_parents``) a parent directory that does not exist: a typo in a file's
+    directory must not silently create directories (output *directories*, the ``--out
+    DIR`` of study / run / demo / campaign / identify, are created with their parents).
     """
     path = Path(path)
     if path.is_dir():
@@ -242,7 +246,11 @@ def check_output_file(path: str | Path, force: bool = False, option: str = "--ou
                           f"; use one of {', '.join(suffixes)}")
     if path.exists() and not force:
         raise OutputError(f"{option} {path}: file exists; pass --force to overwrite it")
-    _probe_writable(_nearest_existing(path.absolute().parent), path, option)
+    parent = path.absolute().parent
+    _probe_writable(_nearest_existing(parent), path, option)
+    if not make_parents and not parent.is_dir():
+        raise OutputError(f"{option} {path}: the directory {parent} does not exist; create "
+                          "it first (mkdir -p) or give a file in an existing directory")
     return path
 
 

@@ -67,6 +67,9 @@ GLOSSARY = {
     "frf_rms_d_y1": "band RMS of |d -> y1|",
     "attenuation_db": "band attenuation d -> y1 against open loop",
     "frf_order_ok": "attenuation ordered as the dissertation",
+    "reconfiguration_gain_db": "band gain of the fault mode's own controller over the "
+                               "nominal one with the actuators lost, d -> all sensors",
+    "reconfiguration_gain_y1_db": "the same band gain on d -> y1 only",
     "y_peak": "sensor peak", "y_rms": "sensor RMS", "y1_rms_by_mode": "y1 RMS by mode",
     "max_spectral_radius": "largest spectral radius (simulator)",
     "model_D_norm": "design model |D| (u columns)",
@@ -216,8 +219,30 @@ def _records_table(rows: Sequence[Mapping[str, Any]]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+_UNIT_TOKENS = {"db": "dB", "pct": "%", "percent": "%"}  # dropped anywhere in a label
+_UNIT_LAST = {"hz": "Hz", "s": "s"}  # dropped as the last word of a label
+
+
 def _words(key: str) -> str:
-    return GLOSSARY.get(str(key), str(key).replace("_", " "))
+    """Readable label of ``key``; a unit word the unit column (or head) gives is dropped
+    (``reconfiguration_gain_min_db`` -> "reconfiguration gain min", unit dB)."""
+    if str(key) in GLOSSARY:
+        return GLOSSARY[str(key)]
+    tok = str(key).split("_")
+    unit = unit_of(str(key))
+    kept = [t for t in tok if _UNIT_TOKENS.get(t.lower()) != unit or unit is None]
+    if len(kept) > 1 and unit is not None and _UNIT_LAST.get(kept[-1].lower()) == unit:
+        kept = kept[:-1]
+    return " ".join(kept or tok)
+
+
+def eigenvalue_unit(discrete: bool | None) -> str | None:
+    """Unit of eigenvalues: ``1/s`` (continuous time) or none (z-plane; unknown: None)."""
+    return None if discrete is None else ("z-plane, no unit" if discrete else "1/s")
+
+
+def _eig_key(key: str) -> bool:
+    return "eigenvalues" in str(key).rsplit(".", 1)[-1].lower()
 
 
 def _sentence(text: str | None) -> str:
@@ -378,11 +403,13 @@ def _mode(name: str) -> str:
     return mode_label(name)
 
 
-def _metric_table(rows: list[tuple[str, str, Any]]) -> str:
+def _metric_table(rows: list[tuple[str, str, Any]], discrete: bool | None = None) -> str:
     body = []
     for label, key, v in rows:
         unit = unit_of(key)
         u, k = display_unit(key, v if isinstance(v, list) else [v])
+        if _eig_key(key):
+            u = eigenvalue_unit(discrete)
         body.append(f"<tr><th>{_esc(label)}</th><td class='num'>"
                     f"{_fmt_scaled(v, unit, k)}</td>"
                     f"<td>{_esc(u or '')}</td></tr>")
@@ -465,7 +492,8 @@ def _merit(s: Mapping[str, Any]) -> str:
     multi = len(runs) > 1
     parts = ["<h2 id='merit'>Figures of merit</h2>"]
     if s.get("metrics"):
-        parts.append("<h3>Study</h3>" + _metric_table(_flat(s["metrics"])))
+        parts.append("<h3>Study</h3>" + _metric_table(
+            _flat(s["metrics"]), discrete=s["metrics"].get("model_discrete")))
     if runs:
         parts.append(("<h3>Runs</h3>" if multi else "<h3>Run</h3>") + _runs_table(runs))
     for name, run in runs.items():
@@ -484,10 +512,19 @@ def _notes(s: Mapping[str, Any]) -> str:
 def _record(d: Any, depth: int = 0) -> str:
     """A nested record as nested tables (the design record)."""
     if isinstance(d, Mapping) and not _is_complex(d) and d:
-        rows = "".join(f"<tr><th>{_esc(_words(k))}</th><td>{_record_value(k, v, depth)}</td>"
-                       "</tr>" for k, v in d.items())
+        discrete = (True if "movable_spectral_radius" in d else
+                    False if "movable_max_real_part" in d else None)
+        rows = "".join(f"<tr><th>{_esc(_words(k))}</th><td>{_record_value(k, v, depth)}"
+                       + _eig_suffix(k, v, discrete) + "</td></tr>" for k, v in d.items())
         return f"<table>{rows}</table>"
     return fmt_value(d)
+
+
+def _eig_suffix(key: str, v: Any, discrete: bool | None) -> str:
+    """`` 1/s`` after a non-empty list of eigenvalues (nothing for z-plane values)."""
+    unit = eigenvalue_unit(discrete) if _eig_key(key) and v else None
+    return f"&nbsp;{_esc(unit)}" if unit == "1/s" else (
+        f" <span class='muted'>({_esc(unit)})</span>" if unit else "")
 
 
 def _record_value(key: str, v: Any, depth: int) -> str:

@@ -327,9 +327,13 @@ def quick_changes(full: Scenario, quick: Scenario) -> list[str]:
     """What ``--quick`` shortens in a scenario (empty: it changes nothing)."""
     out = []
     for v0, v1 in zip(full.variants, quick.variants):
-        d0, d1 = v0["settings"]["run"]["duration"], v1["settings"]["run"]["duration"]
-        if d1 != d0:
-            out.append(f"run {v0['name']}: {d0:g} s -> {d1:g} s")
+        f0, f1 = _flat_settings(v0["settings"]), _flat_settings(v1["settings"])
+        unused = ("identification.",) + (() if "parametric" in (
+            full.kind, v0["settings"]["faults"]["kind"]) else ("parametric.",))
+        diff = [f"{k} {_show(f0[k])} -> {_show(f1.get(k))}" for k in f0
+                if not k.startswith(unused) and f1.get(k) != f0[k]]
+        if diff:  # every setting --quick changed: duration, fault onsets/clearances, settle
+            out.append(f"run {v0['name']}: " + ", ".join(diff))
     s0, s1 = full.primary["settings"], quick.primary["settings"]
     if sc_identifies(full):
         i0, i1 = s0["identification"], s1["identification"]
@@ -339,6 +343,25 @@ def quick_changes(full: Scenario, quick: Scenario) -> list[str]:
             out.append(f"identification: {before[0]:g} s records, ARX orders {before[1]} -> "
                        f"{after[0]:g} s, {after[1]}")
     return out
+
+
+def _flat_settings(d: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"run.duration": 1.0, "faults.events[0].onset": 0.3, ...}`` of nested settings."""
+    out: dict[str, Any] = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(_flat_settings(v, f"{prefix}{k}."))
+    elif isinstance(d, list) and any(isinstance(x, dict) for x in d):
+        for i, v in enumerate(d):
+            out.update(_flat_settings(v, f"{prefix[:-1]}[{i}]."))
+    else:
+        out[prefix[:-1]] = d
+    return out
+
+
+def _show(v: Any) -> str:
+    """A setting's value in a change list (times in s: every changed setting is one)."""
+    return f"{v:g} s" if isinstance(v, float) else str(v)
 
 
 def sc_identifies(sc: Scenario) -> bool:

@@ -133,6 +133,11 @@ def _seconds(x: float, dt: float | None) -> str:
     return txt
 
 
+#: Unit of the thresholds drawn: a detection filter's residual is in the unit of the fault
+#: signal it reconstructs ("fault units", as in the study reports).
+RESIDUAL_UNIT = "fault units"
+
+
 def _annotations(bound: BoundSupervisor, dt: float | None) -> tuple[str, ...]:
     sp = bound.spec
     out = [f"policy: {sp.policy}", f"set bit c: residual > th_on[c] for "
@@ -145,10 +150,11 @@ def _annotations(bound: BoundSupervisor, dt: float | None) -> tuple[str, ...]:
                    f"(dither {pr.frequency_hz:g} Hz on removed actuators)")
     else:
         out.append("clear bit c: never (latched until reset())")
+    u = RESIDUAL_UNIT
     for c, nm in enumerate(bound.fault_names):
-        out.append(f"{nm}: th_on {bound.threshold_on[c]:.4g}, th_off "
-                   f"{bound.threshold_off[c]:.4g}" + (f", release {bound.release[c]:.4g}"
-                                                      if sp.policy == "probe" else ""))
+        out.append(f"{nm}: th_on {bound.threshold_on[c]:.4g} {u}, th_off "
+                   f"{bound.threshold_off[c]:.4g} {u}"
+                   + (f", release {bound.release[c]:.4g} {u}" if sp.policy == "probe" else ""))
     if sp.min_dwell > 0:
         out.append(f"minimum dwell between switches: {_seconds(sp.min_dwell, dt)}")
     if sp.blanking > 0:

@@ -124,7 +124,7 @@ def scenario_snippet(model_path: str | Path, sys: control.StateSpace,
     """TOML lines that make a study simulate and design on the model in ``model_path``."""
     rate = 1.0 / float(sys.dt) if is_discrete(sys) else None
     lines = [
-        "# Use the identified model in a study (ftavc study <scenario.toml>):",
+        "# Use the identified model in a study (ftavc run <scenario.toml>):",
         f"# {sys.nstates} states, inputs {', '.join(sys.input_labels)}; outputs "
         f"{', '.join(sys.output_labels)}" + (f"; {rate:g} Hz" if rate else ""),
         "[plant]",

@@ -11,7 +11,8 @@ Accepted (by suffix):
   input, or ``"all"``), ``band_hz`` (excitation band), a JSON ``header`` (ftavc's
   own files: labels, excited, units, meta; its rate is used when no rate array is).
 * **CSV** (columns separated by ``,``, ``;``, tabs or whitespace: the separator of the
-  column-name row; decimal point ``.``): optional comment lines ``# key: <JSON>`` (``rate_hz`` / ``fs`` / ``dt``,
+  column-name row; decimal point ``.``): optional comment lines ``# key: <JSON>``
+  (``rate_hz`` / ``fs`` / ``dt``,
   ``samples``, ``band_hz``, ``excited``, ``inputs``, ``outputs``, ``units``, ``meta``),
   a header row of column names and one row per sample. Columns: ``experiment``
   (optional), inputs (``d*``/``u*`` or those named by ``# inputs``), outputs (``y*``
@@ -257,12 +258,15 @@ def _delimiter(line: str) -> str | None:
 
 
 def _read_csv(path: Path, src: str) -> dict[str, Any]:
+    delim: str | None = ","
     with open(path, errors="strict") as fh:
         try:
             header, cols, delim = _csv_header(fh, src)
             data = np.loadtxt(fh, delimiter=delim, ndmin=2)
         except UnicodeDecodeError:
             raise DatasetError(f"{src}: not a text (CSV) file") from None
+        except DatasetError:
+            raise
         except ValueError as exc:
             name = {",": "comma", ";": "semicolon", "\t": "tab", None: "whitespace"}[delim]
             hint = ("; decimal commas are not read: write numbers with a '.'"
