@@ -169,7 +169,7 @@ def evaluate_run(
         "isolated": bool(events) and all(e["isolated_correctly"] for e in events),
         "missed": sum(not e["detected"] for e in events),
         "max_detection_delay": max(delays) if delays else None,
-        "mean_detection_delay": float(np.mean(delays)) if delays else None,
+        "mean_detection_delay": grid_time(np.mean(delays)) if delays else None,
         "false_alarms": len(false_alarms),
         "switches": int(change.size),
         "mode_sequence": seq_names,
