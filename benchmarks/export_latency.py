@@ -125,10 +125,10 @@ def plate_loop():
     return FaultTolerantRuntime(lib, bj, sup)
 
 
-def build_c(rt, where: Path) -> Path:
+def build_c(rt, where: Path, precision: str = "double") -> Path:
     from ftavc.export import generate
 
-    generate(rt, where, name="bench")
+    generate(rt, where, name="bench", precision=precision)
     (where / "bench.c").write_text(BENCH_C)
     so = where / "libbench.so"
     subprocess.run(["gcc", "-O2", "-std=c99", "-Wall", "-Werror", "-fPIC", "-shared",
@@ -167,7 +167,7 @@ def time_steps(step, rows, drows) -> np.ndarray:
     return lat / 1e3
 
 
-def bench(label: str, rt, steps: int, repeats: int) -> dict:
+def bench(label: str, rt, steps: int, repeats: int, precision: str = "double") -> dict:
     from ftavc.export import CRuntime
 
     nx = rt._M3.shape[1] - rt.mu - rt.kz
@@ -176,7 +176,7 @@ def bench(label: str, rt, steps: int, repeats: int) -> dict:
     y = drive(steps, rt.my)
     d = np.zeros((steps, max(rt.nd, 1)))
     with tempfile.TemporaryDirectory(prefix="ftavc-bench-") as tmp:
-        so = build_c(rt, Path(tmp))
+        so = build_c(rt, Path(tmp), precision)
         lib = ctypes.CDLL(str(so))
         lib.ftavc_bench.restype = ctypes.c_double
         lat = np.zeros(steps)
@@ -199,7 +199,11 @@ def bench(label: str, rt, steps: int, repeats: int) -> dict:
             rt.step(rows[k], drows[k])
         rt.reset()
         res["python"] = stats(time_steps(rt.step, rows, drows), swb)
-        assert rt.n_switches == int(swb.sum()) == c.n_switches, "C and Python diverged"
+        if rt.n_switches != int(swb.sum()) or int(swb.sum()) != c.n_switches:
+            msg = f"C ({precision}) and Python switched {c.n_switches} / {rt.n_switches} times"
+            if precision != "single":  # all-float may drift (docs/deploy.md)
+                raise AssertionError(msg)
+            print("  note: " + msg)
     nsw = int(swb.sum())
     print(f"  {steps} steps, {nsw} switches; clock_gettime itself {clk:.0f} ns (included "
           "in the C numbers)")
@@ -216,10 +220,13 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-plate", action="store_true", help="only the demo loop")
+    ap.add_argument("--float", dest="precision", default="double",
+                    choices=("double", "single", "mixed"), help="precision of the C loop")
     args = ap.parse_args()
-    res = {"demo": bench("demo", demo_loop(), args.steps, args.repeats)}
+    print(f"C loop precision: {args.precision}")
+    res = {"demo": bench("demo", demo_loop(), args.steps, args.repeats, args.precision)}
     if not args.no_plate:
-        res["plate"] = bench("plate", plate_loop(), args.steps, args.repeats)
+        res["plate"] = bench("plate", plate_loop(), args.steps, args.repeats, args.precision)
     q = res["demo"]["c_min"]
     worst = max(q["p99"], q.get("sw_p99", 0.0))
     print(f"target p99 <= 2 us at 40 states (switching steps included): "

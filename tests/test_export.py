@@ -24,7 +24,7 @@ from ftavc.export import (
     replay,
 )
 from ftavc.modes import FaultMode
-from ftavc.runtime import FaultTolerantRuntime
+from ftavc.runtime import _NKMAX, FaultTolerantRuntime
 from ftavc.supervisor import Conditioning, Guard, Probing, Supervisor
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
@@ -35,6 +35,10 @@ DOUBLE_TOL = 1e-12
 #: a guarantee of the mode sequence in general: m2-high-order over 1e5 samples switches
 #: 3 samples early once (docs/deploy.md)
 SINGLE_TOL = {"u": 1e-4, "residual": 1e-2}
+#: mixed precision (float tables except the monitor-state columns; double state and
+#: sums): measured <= 1.4e-7 (commands), <= 1.8e-6 (residuals) on demo, m2-high-order
+#: and m3-discrete over 1e5 samples, same mode sequence on all three (docs/deploy.md)
+MIXED_TOL = {"u": 1e-6, "residual": 1e-4}
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
@@ -214,6 +218,41 @@ def test_single_precision_tolerance_and_modes(demo, demo_record, tmp_path):
     assert (fp["state_bytes"], fp["const_bytes"]) == (c.state_bytes, c.const_bytes)
 
 
+def test_mixed_precision_tolerance_and_modes(demo, demo_record, tmp_path):
+    rec = {k: v[:30_000] for k, v in demo_record.items()}
+    c = _c_runtime(demo.runtime, tmp_path / "mixed", precision="mixed")
+    got = replay(c, rec["y"], rec["d"])
+    assert np.array_equal(got["mode"], rec["mode"])
+    err = {k: _rel(got[k], rec[k]) for k in ("u", "residual")}
+    assert err["u"] <= MIXED_TOL["u"] and err["residual"] <= MIXED_TOL["residual"], err
+    assert err["u"] > DOUBLE_TOL  # the tables are float: the check sees the rounding
+    fp, fd = footprint(demo.runtime, "mixed"), footprint(demo.runtime, "double")
+    assert (fp["state_bytes"], fp["const_bytes"]) == (c.state_bytes, c.const_bytes)
+    assert fp["state_bytes"] == fd["state_bytes"] and fp["const_bytes"] < fd["const_bytes"]
+
+
+@pytest.mark.slow
+def test_m2_mixed_precision_keeps_the_mode_sequence(tmp_path):
+    """m2-high-order over 1e5 samples (12 switches): mixed keeps the double mode
+    sequence; all-float (single) does not (its third switch comes 3 samples early: the
+    float-rounded transition columns of the filter's marginal modes), which shows the
+    check can fail."""
+    from ftavc.studies.deploy import build_deployment, record_of
+
+    dep = build_deployment("m2-high-order")
+    rec = record_of(dep, 100_000)
+    assert rec["switched"].sum() >= 10
+    got = replay(_c_runtime(dep.runtime, tmp_path / "mixed", precision="mixed"),
+                 rec["y"], rec["d"])
+    assert np.array_equal(got["mode"], rec["mode"])
+    assert np.array_equal(got["switched"], rec["switched"])
+    assert _rel(got["u"], rec["u"]) <= MIXED_TOL["u"]
+    assert _rel(got["residual"], rec["residual"]) <= MIXED_TOL["residual"]
+    single = replay(_c_runtime(dep.runtime, tmp_path / "single", precision="single"),
+                    rec["y"], rec["d"])
+    assert not np.array_equal(single["mode"], rec["mode"])
+
+
 def test_sabotage_one_coefficient_is_detected(demo, demo_record, tmp_path):
     """Perturb one generated coefficient (the largest residual-row entry of the no-fault
     mode, by 1e-9 relative) in ftavc_data.c: the comparison must fail."""
@@ -225,10 +264,13 @@ def test_sabotage_one_coefficient_is_detected(demo, demo_record, tmp_path):
     M = rt._M3[0]
     i, j = np.unravel_index(np.argmax(np.abs(M[rt.mu:rt.mu + rt.kz])), (rt.kz, M.shape[1]))
     i += rt.mu
+    nk, nx = int(rt._Ib[_NKMAX]), int(rt._Ib[0])  # monitor-state columns are in FTAVC_MX
+    table, jj = (("ftavc_real FTAVC_MX", j - nk) if nk <= j < nx else
+                 ("ftavc_table FTAVC_MT", j if j < nk else j - (nx - nk)))
     src = (path / "ftavc_data.c").read_text()
     lines = src.splitlines()
-    first = next(n for n, line in enumerate(lines) if line.startswith("const ftavc_real "
-                                                                       "FTAVC_MT")) + 1
+    first = next(n for n, line in enumerate(lines) if line.startswith("const " + table)) + 1
+    j = jj
     nums = re.findall(r"[^{}, ]+", lines[first + j])
     assert float(nums[i]) == M[i, j]
     nums[i] = f"{float(M[i, j]) * (1 + 1e-9):.17g}"

@@ -40,6 +40,18 @@ def test_export_demo_builds_and_its_selftest_passes(tmp_path, capsys):
 
 
 @needs_gcc
+def test_export_mixed_precision_selftest(tmp_path, capsys):
+    """--float mixed: float tables (monitor-state columns excepted), double state."""
+    out = tmp_path / "mixed"
+    assert main(["export", "demo", "--quick", "--out", str(out), "--float", "mixed",
+                 "--check"]) == 0
+    assert "mode sequence equal" in capsys.readouterr().out
+    assert json.loads((out / "ftavc_export.json").read_text())["precision"] == "mixed"
+    head = (out / "ftavc_loop.h").read_text()
+    assert "typedef double ftavc_real;" in head and "typedef float ftavc_table;" in head
+
+
+@needs_gcc
 def test_cmake_build_and_ctest(tmp_path):
     if shutil.which("cmake") is None:
         pytest.skip("needs cmake")

@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", help="shipped study name (ftavc study --list) or a .toml file")
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--float", dest="precision", choices=("double", "single"),
+    p.add_argument("--float", dest="precision", choices=("double", "single", "mixed"),
                    default="double", help="precision of the tables and the state "
                    "(the API stays double)")
     p.add_argument("--seed", type=int, default=0, help="run seed (calibration seeds derive "

@@ -28,11 +28,12 @@ from . import ctemplate, ctemplate_build
 __all__ = ["CompileError", "ExportInfo", "PRECISIONS", "compile_shared", "footprint", "generate",
            "write_vectors"]
 
-PRECISIONS = ("double", "single")
+PRECISIONS = ("double", "single", "mixed")
 #: self-test tolerance (max |error| / max |reference| over the record): measured
-#: errors are ~1e-15 (double) and ~1e-5 (single) on the shipped scenarios; these
-#: bounds leave room for another compiler / FMA contraction.
-SELFTEST_TOL = {"double": 1e-9, "single": 5e-2}
+#: errors are ~1e-15 (double), ~1e-5 (single) and ~1e-6 (mixed: float32 matrix tables,
+#: double state and sums) on the shipped scenarios; these bounds leave room for another
+#: compiler / FMA contraction.
+SELFTEST_TOL = {"double": 1e-9, "single": 5e-2, "mixed": 1e-3}
 CFLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror")
 
 
@@ -101,14 +102,20 @@ def _loop_data(rt) -> dict:
 def footprint(rt, precision: str = "double") -> dict:
     """Bytes of the exported loop: ``const`` tables and the ``ftavc_state`` struct
     (computed from the dimensions as the C compiler lays them out on LP64 targets)."""
+    from ..runtime import _NKMAX
+
     _check_precision(precision)
-    r = 4 if precision == "single" else 8
+    r = 4 if precision == "single" else 8          # state and small tables
+    rt_ = 4 if precision in ("single", "mixed") else 8  # matrix tables MT, Q
     nm, rows, ncol = rt._M3.shape
     nx, ny, nd, nu, nz = int(rt._Ib[0]), rt.my, rt.nd, rt.mu, rt.kz
     ncode = rt._v["code2idx"].size
     nd1 = max(nd, 1)
     rpad = -(-rows // 8) * 8
-    const = ((nm * ncol * rpad + nm * nu + 4 * nz + 9 * nz) * r
+    nk = int(rt._Ib[_NKMAX])
+    nmon = nx - nk  # monitor-state columns: FTAVC_MX, in the state's precision
+    const = ((nm * (ncol - nmon) * rpad + nm * nu) * rt_ + nm * max(nmon, 1) * rpad * r
+             + (4 * nz + 9 * nz) * r
              + (ny + nd1 + nu) * 8 + nz * 8 + ncode * 4 + nm * 4 + nm * nm
              + 3 * nz * 8 + 5 * 8)
     reals = (ncol + nx + rows + rpad + ny + nd1 + 2 * nz + 9 * nz) * r
@@ -130,16 +137,24 @@ def _mode_table(codes) -> str:
 def _fields(rt, L: dict, precision: str, name: str, scenario: str, seed: int,
             tol: float) -> dict:
     single = precision == "single"
+    f32 = precision in ("single", "mixed")  # the matrix tables are float
     nm, rows, ncol = L["M3"].shape
     nz = rt.kz
     fp, ip = L["fpar"], L["ipar"]
     rpad = -(-rows // 8) * 8
     M = np.zeros((nm, rpad, ncol))
     M[:, :rows] = L["M3"]
-    mt = ",\n".join(
-        "  {" + ",\n   ".join("{" + _arr(M[m][:, j], single) + "}"
-                             for j in range(ncol)) + "}" for m in range(nm))
-    q = ",\n".join("  {" + _arr(L["Q"][m], single) + "}" for m in range(nm))
+    nk, nx = L["nk"], L["nx"]
+    cols = [j for j in range(ncol) if not nk <= j < nx]  # FTAVC_MT; monitor states: FTAVC_MX
+
+    def table(js, rnd):
+        return ",\n".join("  {" + ",\n   ".join("{" + _arr(M[m][:, j], rnd) + "}" for j in js)
+                          + "}" for m in range(nm))
+
+    mt = table(cols, f32)
+    mx = table(range(nk, nx), single) if nx > nk else ",\n".join(
+        "  {{" + _arr(np.zeros(rpad), single) + "}}" for m in range(nm))
+    q = ",\n".join("  {" + _arr(L["Q"][m], f32) + "}" for m in range(nm))
     dfs = L["dfs"] if rt.nd else np.zeros(1)
     lim = (f"{L['yfs'].min():g}" if np.ptp(L["yfs"]) == 0 else
            ", ".join(f"{a:g}" for a in L["yfs"]))
@@ -148,7 +163,9 @@ def _fields(rt, L: dict, precision: str, name: str, scenario: str, seed: int,
     dt = float(rt.dt)
     return dict(
         name=name, version=__version__, scenario=scenario, seed=seed, precision=precision,
-        real="float" if single else "double", single=int(single), dt=_num(dt, False),
+        real="float" if single else "double", single=int(single),
+        table="float" if f32 else "double", mixed=int(precision == "mixed"),
+        dt=_num(dt, False),
         rate=f"{1 / dt:g}", y_labels=", ".join(rt.y_labels) or "-",
         d_labels=", ".join(rt.d_labels) or "(none)", u_labels=", ".join(rt.u_labels),
         fault_names=", ".join(rt.fault_names), mode_table=_mode_table(L["codes"]),
@@ -156,7 +173,7 @@ def _fields(rt, L: dict, precision: str, name: str, scenario: str, seed: int,
         hold_text="last good value" if L["hold"] else "0",
         ny=rt.my, nd=rt.nd, nu=rt.mu, nz=nz, nx=L["nx"], nk=L["nk"], rows=rows, rpad=rpad,
         nv=ncol - rt.mu, nm=nm, ncode=L["code2idx"].size,
-        mt=mt, q=q, yfs=_arr(L["yfs"]), dfs=_arr(dfs), ulim=_arr(L["ulim"]),
+        mt=mt, mx=mx, q=q, yfs=_arr(L["yfs"]), dfs=_arr(dfs), ulim=_arr(L["ulim"]),
         th=", ".join("{" + _arr(row, single) + "}" for row in L["th"].reshape(4, nz)),
         act_bits=_arr(L["act_bits"], ints=True), code2idx=_arr(L["code2idx"], ints=True),
         codes=_arr(L["codes"], ints=True),
@@ -183,8 +200,10 @@ def generate(rt, out: str | Path, *, precision: str = "double", name: str = "fta
     ----------
     rt : FaultTolerantRuntime
         The loop (left untouched: its state is restored after reading the reset state).
-    precision : {"double", "single"}
-        ``ftavc_real`` of the tables and the state (the API stays ``double``).
+    precision : {"double", "single", "mixed"}
+        ``single``: tables, state and arithmetic in ``float``; ``mixed``: the matrix
+        tables (``ftavc_table``) in ``float``, the state and every dot product in
+        ``double`` (the API stays ``double``).
     vectors : dict, optional
         A record of the Python runtime (:func:`ftavc.export.record.replay`) written to
         ``vectors.txt`` for the self-test.
