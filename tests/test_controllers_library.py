@@ -109,3 +109,21 @@ def test_bad_input():
         ControllerLibrary(s, method="lqr")
     with pytest.raises(ModelError, match="evaluation plant"):
         ControllerLibrary(s, evaluation=preset("sysid6", n_modes=3).statespace())
+
+
+def test_unconverged_sof_design_warns():
+    """A Levine-Athans design stopped by max_iter is returned (stabilising, usable) but
+    never silently: a DesignWarning names the mode and the record says converged = False."""
+    import warnings as _w
+
+    from ftavc.controllers import ControllerLibrary
+    from ftavc.exceptions import DesignWarning
+    from ftavc.models import preset
+
+    sys = preset("m1", n_modes=6).statespace()
+    with pytest.warns(DesignWarning, match="did not converge"):
+        lib = ControllerLibrary(sys, [0, 1], "sof", sof_options={"max_iter": 1})
+    assert any(not lib.record(m).get("converged", True) for m in lib.modes)
+    with _w.catch_warnings():
+        _w.simplefilter("error", DesignWarning)
+        ControllerLibrary(sys, [0, 1], "sof")  # converges: no warning

@@ -48,3 +48,8 @@ class InputError(FtavcError, ValueError):
 
 class DatasetError(ModelError):
     """A data or model file cannot be read: empty, truncated, wrong format, bad field."""
+
+
+class DesignWarning(UserWarning):
+    """A design returned a usable but not fully converged result (the record says why);
+    e.g. a Levine-Athans iteration stopped at ``max_iter`` with a stabilising gain."""

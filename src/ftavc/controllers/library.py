@@ -14,6 +14,7 @@ commands ``u1..um`` with zero rows for the failed actuators (a static gain is a
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ import numpy as np
 
 from .._json import jsonable as _jsonable
 from .._validation import check_statespace, is_discrete
-from ..exceptions import DesignError, ModelError
+from ..exceptions import DesignError, DesignWarning, ModelError
 from ..lti.interconnect import closed_loop
 from ..models.frequency import frequency_response
 from ..models.signals import input_indices, output_indices
@@ -316,6 +317,14 @@ class ControllerLibrary(Mapping):
         st = structure if structure is None or isinstance(structure, str) else (
             np.asarray(structure)[working])
         res = output_feedback(sub, self._Q, Rw, X0=self._X0, structure=st, **opts)
+        if not res.record.get("converged", True):
+            names = [self.plant.input_labels[c] for c in cols]
+            warnings.warn(
+                f"SOF design with working actuators {names} did not converge "
+                f"({res.record.get('stop_reason')}, relative gradient "
+                f"{res.record.get('rel_gradient', float('nan')):.3g} after "
+                f"{res.record.get('iterations')} iterations): the gain is the best stabilising "
+                "one found; its record says converged = False", DesignWarning, stacklevel=3)
         Kf = np.zeros((m, p))
         Kf[working] = res.gain
         rec = dict(res.record)
