@@ -185,8 +185,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scale-only", action="store_true", help="only the plate scaling rows")
     ap.add_argument("--sizes", type=int, nargs="+", default=[80, 200, 400, 640])
+    ap.add_argument("--keep-memory", action="store_true",
+                    help="then repeat the scaling rows with glibc keeping freed memory "
+                    "(ftavc.simulation._alloc.keep_freed_memory, as the campaign workers do)")
     args = ap.parse_args()
     scale_rows(args.sizes)
+    if args.keep_memory:
+        from ftavc.simulation._alloc import keep_freed_memory
+
+        print(f"\nsame rows with the allocator keeping freed memory "
+              f"(applied: {keep_freed_memory()}):")
+        scale_rows(args.sizes)
     if args.scale_only:
         return
     beam_rows()

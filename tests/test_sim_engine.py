@@ -387,3 +387,47 @@ def test_automatic_block_is_shortened_on_a_non_normal_loop():
     long = Config(Phi, Gam, H, J, (n, 0, 0, 0), True, 0.95)
     long.lift(auto_block(n, 2, 3))
     assert long.probe_error() > 100 * LIFT_TOL
+
+
+def test_keep_freed_memory_removes_the_per_run_page_faults():
+    """Repeated runs of one Simulator page-fault on fresh result arrays under glibc's default
+    policy; with ``keep_freed_memory`` (what the campaign workers apply) they reuse the heap.
+    Run in a subprocess: the allocator setting is process-wide."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import resource, sys
+        import numpy as np
+        from ftavc.models import preset
+        from ftavc.controllers import static_library
+        from ftavc.simulation import Simulator
+        from ftavc.simulation._alloc import keep_freed_memory
+        P = preset("m1", n_modes=20).statespace()
+        lib = static_library(np.zeros((3, 3)), [0, 1], None)
+        sim = Simulator(P, lib, None, None, dt=2e-4)
+        def faults():
+            f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+            sim.run(10.0, seed=1)
+            return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+        for _ in range(3):
+            faults()
+        before = min(faults() for _ in range(3))
+        if not keep_freed_memory():
+            print("skip"); sys.exit(0)
+        for _ in range(2):
+            faults()
+        after = max(faults() for _ in range(3))
+        print(before, after)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()
+    if out == ["skip"]:
+        pytest.skip("not glibc")
+    before, after = int(out[0]), int(out[1])
+    # measured: 2072 -> 1 (10 s at 5 kHz, 20-mode beam); the default policy must page-fault
+    # (else this test could not fail) and the kept heap must not
+    if before <= 500:
+        pytest.skip(f"this allocator already reuses the run records ({before} faults/run)")
+    assert after <= max(50, before // 10), (before, after)

@@ -413,7 +413,12 @@ def _pool(jobs: int):
 
     method = os.environ.get("FTAVC_MP_START") or (
         "fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context(method))
+    from ..simulation._alloc import keep_freed_memory
+
+    # workers are processes we own: keep freed run records in the heap (no page faults
+    # per run; ftavc.simulation._alloc)
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context(method),
+                               initializer=keep_freed_memory)
 
 
 def _run_pool(blob, key, stream, indices, thr, jobs, take, chunk) -> None:
