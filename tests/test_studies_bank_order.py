@@ -76,10 +76,7 @@ def _reduced(name: str, calibration_runs: int = 3):
 
 
 def _each(sc, fn: Callable[[dict], None]):
-    sc = copy.deepcopy(sc)
-    for st in [sc.settings] + [v["settings"] for v in sc.variants]:
-        fn(st)
-    return sc
+    return sc.edited(fn)
 
 
 def _verdict(sc, out: Path) -> str:

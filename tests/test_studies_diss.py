@@ -155,10 +155,7 @@ def _reduced(name, keep, calibration_runs=3):
 
 
 def _sabotaged(sc, fn):
-    sc = copy.deepcopy(sc)
-    for st in [sc.settings] + [v["settings"] for v in sc.variants]:
-        fn(st)
-    return sc
+    return sc.edited(fn)
 
 
 @pytest.mark.slow

@@ -190,9 +190,7 @@ def _reduced(name: str, keep: list[str], checks: list[str], quick_duration=None)
 
 
 def _verdict(sc, out, fn=None) -> tuple[str, dict]:
-    sc = copy.deepcopy(sc)
-    for st in [sc.settings] + [v["settings"] for v in sc.variants] if fn else []:
-        fn(st)
+    sc = sc.edited(fn) if fn else sc
     res = run_scenario(sc, out, quick=True, progress=False)
     return res.verdict, json.loads((out / "summary.json").read_text())
 

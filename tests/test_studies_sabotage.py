@@ -44,10 +44,7 @@ def _reduced(name: str, keep: list[str] | None = None, calibration_runs: int = 3
 
 
 def _each(sc, fn: Callable[[dict], None]):
-    sc = copy.deepcopy(sc)
-    for st in [sc.settings] + [v["settings"] for v in sc.variants]:
-        fn(st)
-    return sc
+    return sc.edited(fn)
 
 
 def no_faults(st: dict) -> None:

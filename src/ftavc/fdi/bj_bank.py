@@ -29,7 +29,7 @@ from ._linalg import (
 )
 from .bj_design import design_beard_jones
 from .bj_faults import _Layout, _parse_faults
-from .bj_records import BeardJonesFilter, _json_safe, _MonitorRecord
+from .bj_records import BeardJonesFilter, _MonitorRecord
 
 
 # --------------------------------------------------------------------------- dedicated bank
@@ -92,10 +92,7 @@ class DedicatedFilterBank(_MonitorRecord):
             "noise_h2": self.noise_h2.tolist(),
             "fault_h2": self.fault_h2.tolist(),
             "snr": self.snr.tolist(),
-            "monitor_inputs": list(self.monitor.input_labels),
-            "monitor_outputs": list(self.monitor.output_labels),
-            "filters": [f.summary() for f in self.filters],
-            "info": _json_safe(self.info),
+            **self._monitor_summary(),
         }
 
     def __repr__(self) -> str:

@@ -350,6 +350,13 @@ class _MonitorRecord:
     def input_labels(self) -> list[str]:
         return list(self.monitor.input_labels)
 
+    def _monitor_summary(self) -> dict[str, Any]:
+        """The summary entries every bank shares: monitor signals, filters, info."""
+        return {"monitor_inputs": list(self.monitor.input_labels),
+                "monitor_outputs": list(self.monitor.output_labels),
+                "filters": [f.summary() for f in self.filters],
+                "info": _json_safe(self.info)}
+
 
 @dataclass
 class FilterBank(_MonitorRecord):
@@ -499,10 +506,7 @@ class FilterBank(_MonitorRecord):
             "single_filter": _json_safe(self.single_filter),
             "groups": [list(g) for g in self.groups],
             "snr": _json_safe(self.snr),
-            "monitor_inputs": list(self.monitor.input_labels),
-            "monitor_outputs": list(self.monitor.output_labels),
-            "filters": [f.summary() for f in self.filters],
-            "info": _json_safe(self.info),
+            **self._monitor_summary(),
         }
 
     def __repr__(self) -> str:

@@ -36,7 +36,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -316,26 +316,32 @@ class Scenario:
                 return v
         return self.variants[0]
 
+    def edited(self, fn: Callable[[dict], object]) -> Scenario:
+        """A copy with ``fn(settings)`` applied to the base settings and to every variant's
+        (an edit that must hold in every run of the study)."""
+        out = copy.deepcopy(self)
+        for st in [out.settings] + [v["settings"] for v in out.variants]:
+            fn(st)
+        return out
+
     def with_seed(self, seed: int | None) -> Scenario:
         if seed is None:
             return self
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ScenarioError(f"seed = {seed!r}: must be an integer >= 0")
-        out = copy.deepcopy(self)
-        for st in [out.settings] + [v["settings"] for v in out.variants]:
+
+        def reseed(st: dict) -> None:
             st["run"]["seed"] = seed
             st["identification"]["seed"] = -1  # derived from the run seed (build.identified)
-        return out
+        return self.edited(reseed)
 
     def quick(self) -> Scenario:
         """The ``--quick`` form: shorter records, fault times scaled alike."""
-        out = copy.deepcopy(self)
-        for v in out.variants:
-            _quicken(v["settings"])
-            _quick_ident(v["settings"])
-        _quicken(out.settings)
-        _quick_ident(out.settings)
-        return out
+
+        def shorten(st: dict) -> None:
+            _quicken(st)
+            _quick_ident(st)
+        return self.edited(shorten)
 
 
 def _quicken(s: dict) -> None:
