@@ -96,3 +96,18 @@ def test_unstable_sampled_loop_is_refused_before_calibration():
     does not stabilise the 100-mode plate: a named error, not NaN thresholds."""
     with pytest.raises(ScenarioError, match="do not stabilise the true plant"):
         build_deployment("plate-ftc", quick=True)
+
+
+def test_no_reconfiguration_is_deployed_as_studied(tmp_path, demo):
+    """``[controller] reconfigure = false`` (Chapter IV: detection only) reaches the deployed
+    runtime as in the study: the nominal controller in every fault mode."""
+    text = scenario_text("demo").replace("[controller]\n", "[controller]\nreconfigure = false\n", 1)
+    p = tmp_path / "frozen.toml"
+    p.write_text(text)
+    dep = build_deployment(p, quick=True)
+    nominal = [m for m in dep.library if not m.failed][0]
+    K0 = np.asarray(dep.library[nominal].D)
+    assert all(np.array_equal(np.asarray(K.D), K0) for K in dep.library.values())
+    # the reconfiguring deployment of the same scenario does switch controllers
+    assert not all(np.array_equal(np.asarray(K.D), np.asarray(demo.library[nominal].D))
+                   for K in demo.library.values())

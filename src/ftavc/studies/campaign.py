@@ -201,8 +201,7 @@ def design(spec: CampaignSpec, progress: Callable[[str], None] | None = None
     fmodel = build.design_models(s, ctx, "fdi")
     mon, finfo = build.residual_generator(s, ctx, fmodel, lib)
     noise_rms = ftc._noise_rms(s, plant, lib, mon, ctx)
-    if not s["controller"].get("reconfigure", True):  # detection only (ftc._frozen)
-        lib = ftc._frozen(lib)
+    lib = ftc.loop_library(s, lib)
     cal_plant, cal_mon = plant, mon
     if s.get("thresholds", {}).get("calibrate_on") == "design_model":
         cal_plant = fmodel

@@ -167,7 +167,7 @@ def build_deployment(scenario: str | Path, *, seed: int = 0,
     from ..runtime import FaultTolerantRuntime
     from ..supervisor.guard import Guard
     from . import build
-    from .ftc import calibrated_thresholds
+    from .ftc import calibrated_thresholds, loop_library
     from .runner import Context, get_scenario
 
     sc = get_scenario(scenario)
@@ -193,6 +193,7 @@ def build_deployment(scenario: str | Path, *, seed: int = 0,
     noise_rms, thr, _ = calibrated_thresholds(s, plant, lib, mon, fmodel, ctx)
     sup = build.supervisor_of(s, thr)
     guard = Guard()
+    lib = loop_library(s, lib)  # [controller] reconfigure = false: nominal in every mode
     rt = FaultTolerantRuntime(lib, mon, sup, dt=dt, guard=guard)
     return Deployment(runtime=rt, plant=pd, dt=dt, settings=s,
                       thresholds=[float(x) for x in np.atleast_1d(thr)],

@@ -218,7 +218,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
     bar = ctx.bar(total=steps * len(sc.variants), desc=sc.name)
     try:
         for v in sc.variants:
-            s, reconfigure = _design_view(v["settings"])
+            s = _design_view(v["settings"])
             bar.set_description(f"{sc.name} [{v['name']}]")
             ctx.stage("plant")
             plant, pinfo = build.simulated_plant(s, ctx)
@@ -237,7 +237,7 @@ def execute(sc, ctx: Context) -> StudyOutput:
             faults = build.fault_events(s)
             bar.update()
             ctx.stage("simulation")
-            res = _simulate(s, plant, lib if reconfigure else _frozen(lib), mon, sup, faults,
+            res = _simulate(s, plant, loop_library(v["settings"], lib), mon, sup, faults,
                             seed=s["run"]["seed"], noise_rms=noise_rms)
             bar.update()
             mode = np.asarray(res.mode, np.int64)
@@ -291,15 +291,22 @@ def execute(sc, ctx: Context) -> StudyOutput:
     return StudyOutput(runs=runs, metrics=study_metrics, figures=figures, notes=notes)
 
 
-def _design_view(settings: dict) -> tuple[dict, bool]:
-    """The settings the designs and calibrations are keyed on (without ``[controller]
-    reconfigure``, which changes only the simulated loop), and that flag."""
+def _design_view(settings: dict) -> dict:
+    """The settings the designs and calibrations are keyed on: without ``[controller]
+    reconfigure``, which changes only the simulated loop (:func:`loop_library`)."""
     c = settings["controller"]
     if "reconfigure" not in c:
-        return settings, True
+        return settings
     s = dict(settings)
     s["controller"] = {k: v for k, v in c.items() if k != "reconfigure"}
-    return s, bool(c["reconfigure"])
+    return s
+
+
+def loop_library(settings: dict, lib: dict) -> dict:
+    """The controller library the loop runs: ``lib``, or with ``[controller] reconfigure =
+    false`` the nominal controller in every fault mode (:func:`_frozen`). The one place that
+    reads the flag for studies, campaigns and deployments."""
+    return lib if settings["controller"].get("reconfigure", True) else _frozen(lib)
 
 
 def _frozen(lib: dict) -> dict:
