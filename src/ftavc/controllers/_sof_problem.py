@@ -17,6 +17,7 @@ import scipy.linalg as sla
 from scipy.linalg.lapack import zgecon
 
 from ..lti import balance
+from ..lti._stein import stein_triangular
 from ..lti._sylvester import trlyap
 from ._lyap import LyapunovPair, lyap_residual
 
@@ -206,31 +207,52 @@ class _Problem:
         return (H + H.T) / 2
 
     def _hessian_discrete(self, ev: _Eval) -> np.ndarray:
-        """Discrete time: two Lyapunov (Stein) solves per free entry of ``K``."""
+        """Discrete time: the same form as :meth:`_hessian_continuous`, one Stein solve
+        per free entry of ``K``.
+
+        Differentiating ``dJ/dK = 2 (R_e K M - B^T P A L C^T)`` along ``Delta = e_i e_j^T``
+        (``R_e = R + B^T P B`` depends on ``K`` through ``P``) gives
+        ``dG = B^T dP U + R_e Delta M + V dL C^T`` with ``U = B K M - A L C^T``
+        (``= -A_c L C^T``) and ``V = R_e K C - B^T P A``, where ``dL_ij`` solves
+        ``A_c dL A_c^T - dL + b_i u_j^T + u_j b_i^T = 0`` and ``dP_ij`` the dual Stein
+        equation with right-hand side ``c_j v_i^T + v_i c_j^T``. The adjoint identity
+        of the two Stein operators turns ``b_k^T dP_ij u_l`` into ``v_i dL_kl c_j^T``, so
+        no ``dP`` is solved and (rows ``kl``, columns ``ij``)::
+
+            H = 2 (R_e (x) M + N + N^T),    N[kl, ij] = v_k dL_ij c_l^T,
+
+        with every ``dL_ij`` kept in complex Schur coordinates (rank-2 right-hand side,
+        :func:`ftavc.lti._stein.stein_triangular`) and only ``V dL C^T`` formed. With
+        ``hessian_method = "eigen"`` the ``m p`` solves become four products in the
+        eigenvector basis of the Schur factor (:func:`_coupling_eigen`, Schur path as
+        the fallback when that basis is ill-conditioned).
+        """
         assert ev.pair is not None and ev.P is not None and ev.L is not None
         A, B, C = self.A, self.B, self.C
         K, P, L, M, Re = ev.K, ev.P, ev.L, ev.M, ev.Re
+        assert Re is not None and M is not None
         m, p = K.shape
-        Ac = self.closed(K)
-        RKC = self.R @ K @ C
-        cols = []
-        entries = range(m * p) if self.idx is None else self.idx
-        for idx in entries:
-            i, j = divmod(int(idx), p)
-            dAc = -np.outer(B[:, i], C[j, :])
-            dQ = np.outer(C[j, :], RKC[i, :])
-            dQ = dQ + dQ.T
-            Delta = np.zeros((m, p))
-            Delta[i, j] = 1.0
-            X = dAc @ L @ Ac.T
-            dL = ev.pair.covariance(X + X.T)
-            Y = dAc.T @ P @ Ac
-            dP = ev.pair.cost_matrix(Y + Y.T + dQ)
-            dG = (B.T @ dP @ B @ K @ M + Re @ (Delta @ M + K @ C @ dL @ C.T)
-                  - B.T @ dP @ A @ L @ C.T - B.T @ P @ A @ dL @ C.T)
-            dG = dG.ravel()
-            cols.append(2.0 * (dG if self.idx is None else dG[self.idx]))
-        H = np.column_stack(cols)
+        T, Z = ev.pair.T, ev.pair.Z
+        U = B @ K @ M - A @ (L @ C.T)
+        V = Re @ K @ C - (B.T @ P) @ A
+        Zh = Z.conj().T
+        Bh, Uh = Zh @ B, Zh @ U
+        Ch, Vh = C @ Z, V @ Z
+        N = (_coupling_eigen(T, Bh, Uh, Ch, Vh, discrete=True)
+             if self.hessian_method == "eigen" else None)
+        self.hessian_paths.append("schur" if N is None else "eigen")
+        if N is None:
+            entries = range(m * p) if self.idx is None else self.idx
+            N = np.zeros((m * p, m * p))
+            ChH = Ch.conj().T
+            for idx in entries:
+                i, j = divmod(int(idx), p)
+                X = np.outer(Bh[:, i], Uh[:, j].conj())
+                Y = stein_triangular(T, X + X.conj().T)
+                N[:, int(idx)] = (Vh @ Y @ ChH).real.ravel()
+        H = 2.0 * (np.kron(Re, M) + N + N.T)
+        if self.idx is not None:
+            H = H[np.ix_(self.idx, self.idx)]
         return (H + H.T) / 2
 
     def residuals(self, ev: _Eval) -> dict[str, float]:
@@ -248,7 +270,7 @@ EIG_COND_MAX = 1e6
 
 
 def _coupling_eigen(T: np.ndarray, Bh: np.ndarray, Wh: np.ndarray, Ch: np.ndarray,
-                    Vh: np.ndarray) -> np.ndarray | None:
+                    Vh: np.ndarray, discrete: bool = False) -> np.ndarray | None:
     """The coupling ``N[kl, ij] = v_k dL_ij c_l^T`` of the continuous Hessian in the
     eigenvector basis of the Schur factor; ``None`` when that basis is ill-conditioned.
 
@@ -261,6 +283,11 @@ def _coupling_eigen(T: np.ndarray, Bh: np.ndarray, Wh: np.ndarray, Ch: np.ndarra
     thread: 0.06 s against 0.14 s; one ``eig`` of the quasi-triangular factor
     dominates). The rounding error grows with ``cond(S)``: above :data:`EIG_COND_MAX`
     (estimated by LAPACK ``zgecon``) the caller solves the Lyapunov equations instead.
+
+    Discrete (``T`` the complex Schur factor, ``Bh = Z^H B``, ``Wh = Z^H U``,
+    ``Ch = C Z``, ``Vh = V Z``): ``T Y T^H - Y + b w^H + w b^H = 0`` gives
+    ``Y = S ((b' w'^H + w' b'^H) o D) S^H`` with ``D_ab = 1 / (1 - lambda_a conj(lambda_b))``,
+    so the right-hand factors are conjugated.
     """
     lam, S = sla.eig(T, check_finite=False)
     if not np.all(np.isfinite(lam)) or not np.all(np.isfinite(S)):
@@ -273,13 +300,18 @@ def _coupling_eigen(T: np.ndarray, Bh: np.ndarray, Wh: np.ndarray, Ch: np.ndarra
     wq = sla.lu_solve((lu, piv), Wh, check_finite=False)  # n x p
     vq = Vh @ S  # m x n
     cq = Ch @ S  # p x n
-    D = 1.0 / (lam[:, None] + lam[None, :])
+    if discrete:  # Y = S (F' o D) S^H: the right-hand factors enter conjugated
+        D = 1.0 / (1.0 - lam[:, None] * lam[None, :].conj())
+        cq, wq_r, bq_r = cq.conj(), wq.conj(), bq.conj()
+    else:
+        D = 1.0 / (lam[:, None] + lam[None, :])
+        wq_r, bq_r = wq, bq
     m, p = Bh.shape[1], Wh.shape[1]
     # term 1: (v'_k b'_i) D (c'_l w'_j); term 2: (v'_k w'_j) D (c'_l b'_i)
     F1 = (vq[:, None, :] * bq.T[None, :, :]).reshape(m * m, -1)
-    G1 = (cq[:, None, :] * wq.T[None, :, :]).reshape(p * p, -1)
+    G1 = (cq[:, None, :] * wq_r.T[None, :, :]).reshape(p * p, -1)
     F2 = (vq[:, None, :] * wq.T[None, :, :]).reshape(m * p, -1)
-    G2 = (cq[:, None, :] * bq.T[None, :, :]).reshape(p * m, -1)
+    G2 = (cq[:, None, :] * bq_r.T[None, :, :]).reshape(p * m, -1)
     t1 = ((F1 @ D) @ G1.T).real.reshape(m, m, p, p)  # [k, i, l, j]
     t2 = ((F2 @ D) @ G2.T).real.reshape(m, p, p, m)  # [k, j, l, i]
     N = t1.transpose(0, 2, 1, 3) + t2.transpose(0, 2, 3, 1)  # [k, l, i, j]

@@ -29,6 +29,7 @@ from ..lti.interconnect import closed_loop
 from ..models.frequency import frequency_response
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode, all_modes, mode_from_code, mode_from_name
+from ._sof_noise import add_sensor_noise
 from ._sof_shaping import shape_disturbance
 from .h2 import generalized_plant, h2_design, h2_norm
 from .output_feedback import output_feedback, static_controller
@@ -120,6 +121,13 @@ class ControllerLibrary(Mapping):
         gains are designed on the filter-augmented plant (``self.design_plant``) and
         remain static gains on ``y``; every check (``design_loop``, undetected failures,
         evaluation) runs on the plant itself. Default ``None``: white disturbance.
+    sensor_noise, noise_band_hz : optional
+        SOF only: the sensor-noise criterion of :func:`output_feedback` (RMS per sensor,
+        or one for all; ``noise_band_hz`` its first-order bandwidth, required for a
+        continuous plant). The design model gets the noise states (after the
+        disturbance filter's, if any); gains stay static on ``y`` and every check runs
+        on the plant. Unlike ``noise`` (the H2 generalized plant's sensor-noise level)
+        it is a physical RMS in the sensors' units. Default ``None``: noise-free.
 
     Every mode's record holds ``"undetected_failures"``: for each non-empty set of
     further monitored actuators that can fail while that mode's controller still runs
@@ -156,6 +164,8 @@ class ControllerLibrary(Mapping):
         structure: object = None,
         disturbance_band_hz: float | None = None,
         disturbance_filter: control.StateSpace | None = None,
+        sensor_noise: object = None,
+        noise_band_hz: float | None = None,
     ) -> None:
         t0 = time.perf_counter()
         self.plant = check_statespace(plant, "plant")
@@ -196,6 +206,7 @@ class ControllerLibrary(Mapping):
         self._Q = state_weight(self.plant, Ws, Wm) if method == "sof" else None
         self._X0 = self._initial_covariance(X0)
         self._shaped = self._shaping(disturbance_band_hz, disturbance_filter, X0)
+        self._noisy = self._sensor_noise(sensor_noise, noise_band_hz)
         self.evaluation = self._prepare_evaluation(evaluation)
         self._modes = all_modes(self.monitored)
         self._riccati_cache: dict = {}  # filter Riccati solution shared by the H2 modes
@@ -238,8 +249,25 @@ class ControllerLibrary(Mapping):
     # ------------------------------------------------------------------ design
     @property
     def design_plant(self) -> control.StateSpace:
-        """The SOF design model: the plant, or the plant with the disturbance filter."""
+        """The SOF design model: the plant, with the disturbance filter and/or noise states."""
+        if self._noisy is not None:
+            return self._noisy.sys
         return self.plant if self._shaped is None else self._shaped.sys
+
+    def _sensor_noise(self, sigma: object, band_hz: float | None):
+        """The sensor-noise criterion of :func:`output_feedback` (SOF only)."""
+        if sigma is None and band_hz is None:
+            return None
+        if self.method != "sof":
+            raise ModelError("sensor_noise / noise_band_hz apply to method='sof' only (the "
+                             "H2 design's sensor noise is `noise`)")
+        base = self.plant if self._shaped is None else self._shaped.sys
+        noisy = add_sensor_noise(base, sigma, band_hz)
+        self._Q = noisy.weight(self._Q)
+        self._X0 = noisy.covariance(self._X0)
+        self.options["sensor_noise"] = noisy.info["rms"]
+        self.options["noise_band_hz"] = noisy.info["band_hz"]
+        return noisy
 
     def _shaping(self, band_hz: float | None, filt: object, X0: object):
         if band_hz is None and filt is None:
@@ -363,6 +391,8 @@ class ControllerLibrary(Mapping):
         rec["gain"] = res.gain
         if self._shaped is not None:
             rec["shaping"] = dict(self._shaped.info)
+        if self._noisy is not None:
+            rec["sensor_noise"] = dict(self._noisy.info)
         return static_controller(Kf, self.dt, ins, outs, name="sof"), rec
 
     def _design_h2(self, working: list[int], decentralised: bool = False):

@@ -60,6 +60,7 @@ from ..lti import gap_rank
 from ..models.signals import input_indices
 from ._sof_problem import _Problem
 from ._sof_search import _iterate, _stabilising_start
+from ._sof_noise import add_sensor_noise, check_sensor_noise
 from ._sof_shaping import shape_disturbance
 from .weights import check_weight
 
@@ -270,6 +271,34 @@ def _plant_matrices(sys: control.StateSpace, Q: object, R: object, X0: object | 
     return A, B, C, cols, Qm, Rm, X0m
 
 
+def _design_model(sys: control.StateSpace, Q: object, X0: object | None,
+                  band_hz: float | None, filt: control.StateSpace | None,
+                  sensor_noise: object, noise_band_hz: float | None):
+    """``(sys, Q, X0, record entries)`` of the design model: the plant, augmented with
+    the disturbance filter (:mod:`._sof_shaping`) and/or the sensor-noise states
+    (:mod:`._sof_noise`); every argument is checked before any design work."""
+    extra: dict[str, Any] = {}
+    noisy = sensor_noise is not None or noise_band_hz is not None
+    if noisy:  # validate first: named errors before the shaping or any solve
+        check_sensor_noise(sensor_noise, sys.noutputs, noise_band_hz, is_discrete(sys))
+    if band_hz is not None or filt is not None:
+        if X0 is not None:
+            raise ModelError("with a shaped disturbance X0 is B_w B_w^T of the augmented "
+                             "model: leave X0 = None")
+        shaped = shape_disturbance(sys, band_hz, filt)
+        Q = shaped.weight(check_weight(Q, "Q", sys.nstates))
+        sys, X0 = shaped.sys, shaped.covariance()
+        extra["shaping"] = dict(shaped.info)
+    if noisy:
+        n = sys.nstates
+        nz = add_sensor_noise(sys, sensor_noise, noise_band_hz)
+        X0 = nz.covariance(None if X0 is None else check_weight(X0, "X0", n))
+        Q = nz.weight(check_weight(Q, "Q", n))
+        sys = nz.sys
+        extra["sensor_noise"] = dict(nz.info)
+    return sys, Q, X0, extra
+
+
 def output_feedback(
     sys: control.StateSpace,
     Q: object,
@@ -280,6 +309,8 @@ def output_feedback(
     structure: object = None,
     disturbance_band_hz: float | None = None,
     disturbance_filter: control.StateSpace | None = None,
+    sensor_noise: object = None,
+    noise_band_hz: float | None = None,
     **options: Any,
 ) -> OutputFeedbackResult:
     """Levine-Athans optimal static output feedback ``u = -K y`` (eq. 2-4/2-5, 3-5/3-6).
@@ -326,6 +357,22 @@ def output_feedback(
     disturbance_filter : StateSpace, optional
         A user shaping filter instead of the Butterworth one (stable; SISO or square
         over the ``d`` inputs; ZOH-discretised at a discrete plant's ``dt``).
+    sensor_noise : float or array_like (p,), optional
+        Sensor-noise criterion (:mod:`ftavc.controllers._sof_noise`): RMS of a noise
+        ``v`` on each sensor (one value: all), entering as ``u = -K (y + v)``; the design
+        model gets ``p`` noise states (``y = C x + x_v``, ``Q`` zero and ``X0`` the
+        noise covariance on them), so the cost is ``E[x^T Q x + u^T R u]`` of the loop
+        driven by ``X0`` and the noise, ``tr(R K V K^T)`` included. It removes the
+        degenerate noise-free optima on collocated plates (high gains; discrete poles
+        at ``z -> -1``). Discrete plants: white at the sample rate (or band-limited by
+        ``noise_band_hz``); continuous plants need ``noise_band_hz``. Composes with
+        ``disturbance_band_hz`` (noise states after the filter states).
+        ``record["sensor_noise"]`` describes it, ``record["plant_loop"]`` the plant's
+        own loop. Not the ``noise`` of :func:`generalized_plant` (H2 design).
+    noise_band_hz : float, optional
+        First-order bandwidth (Hz) of the sensor noise: ``x_v' = -a x_v + sigma
+        sqrt(2 a) w``, ``a = 2 pi noise_band_hz`` (stationary RMS ``sigma``; exactly
+        sampled for a discrete plant).
     **options
         ``tol`` (1e-7): stop when the relative gradient
         ``||R_e K M - B^T P (A) L C^T|| / max(||R_e K M||, ||B^T P (A) L C^T||) <= tol``;
@@ -392,14 +439,9 @@ def output_feedback(
         raise ModelError(f"step must be 'line_search' or 'fixed', got {opts['step']!r}")
     sys = check_statespace(sys)
     discrete = is_discrete(sys)
-    shaped = None
-    if disturbance_band_hz is not None or disturbance_filter is not None:
-        if X0 is not None:
-            raise ModelError("with a shaped disturbance X0 is B_w B_w^T of the augmented "
-                             "model: leave X0 = None")
-        shaped = shape_disturbance(sys, disturbance_band_hz, disturbance_filter)
-        Q = shaped.weight(check_weight(Q, "Q", sys.nstates))
-        sys, X0 = shaped.sys, shaped.covariance()
+    n_plant = sys.nstates
+    sys, Q, X0, extra = _design_model(sys, Q, X0, disturbance_band_hz, disturbance_filter,
+                                      sensor_noise, noise_band_hz)
     labels_in = list(sys.input_labels)
     A, B, C, cols, Qm, Rm, X0m = _plant_matrices(sys, Q, R, X0)
     m, p = B.shape[1], C.shape[0]
@@ -451,9 +493,9 @@ def output_feedback(
         record["spectral_radius"] = float(np.max(np.abs(poles)))
     else:
         record["max_real_part"] = float(np.max(poles.real))
-    if shaped is not None:
-        record["shaping"] = dict(shaped.info)
-        n = shaped.n_plant
+    if extra:
+        record.update(extra)
+        n = n_plant
         pp = np.linalg.eigvals(A[:n, :n] - B[:n] @ ev.K @ C[:, :n])
         margin = float(np.max(np.abs(pp)) if discrete else np.max(pp.real))
         record["plant_loop"] = {"spectral_radius" if discrete else "max_real_part": margin,

@@ -8,8 +8,11 @@ the eigenvalues (stability test) for free:
   ``scipy.linalg.solve_continuous_lyapunov`` but with one Schur factorisation for the two
   equations, and the triangular stage by the recursive blocked solver
   :func:`ftavc.lti._sylvester.trlyap`, ~3.5x faster than LAPACK ``dtrsyl`` at 400 states);
-* discrete (Stein): complex Schur form ``A_c = Z T Z^H`` and a column recursion on
-  the triangular ``T`` (one triangular solve per column). This is about two orders
+* discrete (Stein): complex Schur form ``A_c = Z T Z^H`` (real Schur, then the unitary
+  ``rsf2csf`` rotations) and the column recursion of Bartels-Stewart on the triangular
+  ``T``, reordered into blocks (:func:`ftavc.lti._stein.stein_triangular`: matrix
+  products, numba leaves; 0.05 s per solve at 400 states against 0.31 s for the
+  column-by-column recursion :func:`_stein`, kept as the reference). This is about two orders
   more accurate on the sampled 20-mode beam than the Cayley (bilinear) route used by
   ``scipy.linalg.solve_discrete_lyapunov`` (measured ``tr(P X0)`` vs ``tr(Q L)``
   consistency 1e-8 against 1e-6; residual 1e-12 against 1e-8 on the 73-state
@@ -24,6 +27,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.lapack import ztrtrs
 
+from ._stein import stein_triangular
 from ._sylvester import trlyap
 
 __all__ = ["LyapunovPair", "is_stable", "lyap_residual", "lyapunov", "schur_eigenvalues"]
@@ -66,7 +70,10 @@ class LyapunovPair:
         n = self.Ac.shape[0]
         self.n = n
         if discrete:
-            T, Z = sla.schur(self.Ac, output="complex", check_finite=False)
+            # real Schur + the unitary rsf2csf rotations: 0.17 s at 400 states against
+            # 0.28 s for LAPACK zgees on the complex matrix (one BLAS thread)
+            T, Z = sla.schur(self.Ac, output="real", check_finite=False)
+            T, Z = sla.rsf2csf(T, Z, check_finite=False)
             self.eigs = np.diag(T).copy()
             self._Zr, self._Zi = Z.real.copy(), Z.imag.copy()
         else:
@@ -94,7 +101,7 @@ class LyapunovPair:
             Zr, Zi = self._Zr, self._Zi
             CZr, CZi = C @ Zr, C @ Zi
             Cc = (Zr.T @ CZr + Zi.T @ CZi) + 1j * (Zr.T @ CZi - Zi.T @ CZr)
-            Y = _stein_dual(T, Cc) if dual else _stein(T, Cc)
+            Y = stein_triangular(T, Cc, dual=dual)
             Yr, Yi = Y.real, Y.imag
             Wr = Zr @ Yr - Zi @ Yi
             Wi = Zr @ Yi + Zi @ Yr
