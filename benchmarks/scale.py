@@ -21,6 +21,12 @@ monitored (four fault modes). Prints, with one BLAS thread:
   into ``d``; the plate study's band is 600 Hz) with the white one (``X0 = B_d B_d^T``,
   rerun up to ``--sof-old-max`` states, above that the last session's 110.6 s at 400
   states is quoted), per mode: iterations, stop, seconds, ``max |K|``, fastest pole;
+* with ``--sof-dt DT`` the SOF rows are the discrete library on the plate sampled at
+  ``DT`` (the loop's 2e-4 s; a continuous static gain with ``C B != 0`` does not survive
+  sampling, see docs/plate.md): the blocked triangular Stein solver against the column
+  recursion and the whole solve against ``scipy.linalg.solve_discrete_lyapunov``, then
+  the library with the Schur-path Hessian (default) and the eigen-Hessian option in the
+  same run, the previous session's library quoted;
 * the H2 library (4 controllers) at ``--h2-sizes`` (default 100 / 200), ratio to one
   ``scipy.linalg.solve_continuous_are`` of that size (the library needs five CAREs);
 * the triangular Lyapunov stage at ``--sylvester-sizes`` (default 100 / 200 / 400): the
@@ -58,6 +64,9 @@ DT = 2e-4
 OLD_SOF = {400: (1086.6, 912.8)}
 #: previous session's white-criterion library with the plateau stop (wall s, CPU s, load ~2)
 WHITE_SOF = {400: (110.6, 92.4)}
+#: previous session's discrete SOF library at dt = 2e-4 (wall s, CPU s): complex zgees,
+#: column-by-column Stein recursion, Hessian with 2 m p Stein solves and dense products
+OLD_DISCRETE_SOF = {100: (23.3, 23.1), 200: (195.8, 82.0), 400: (464.9, 359.9)}
 
 
 def timed(fn, repeat: int = 1):
@@ -191,6 +200,63 @@ def sof_band_rows(sizes, band_hz: float, white_max: int) -> None:
                   "white / band-limited", flush=True)
 
 
+def sof_discrete_rows(sizes, dt: float) -> None:
+    """The discrete SOF library (the plate sampled at ``dt``, the design that runs at the
+    loop's rate): the triangular Stein stage (blocked :func:`ftavc.lti._stein.stein_triangular`
+    against the column recursion it reorders, on the same Schur factor) and the whole solve
+    against ``scipy.linalg.solve_discrete_lyapunov``; then the library (default: Schur-path
+    Hessian) and the eigen-Hessian option in the same run, per mode iterations, stop,
+    ``max |K|`` and ``1 - max |z|`` of the plant's loop; the previous session's library
+    (old solvers) quoted."""
+    from ftavc.lti import balance
+    from ftavc.lti._schur_lyap import LyapunovPair, _stein
+    from ftavc.lti._stein import stein_triangular
+    from ftavc.models.signals import discretize
+
+    print(f"{'discrete SOF, dt = ' + format(dt, 'g') + ' s':28s} {'states':>6s} {'time (s)':>9s} "
+          f"{'ref (s)':>8s} {'ratio':>7s} {'cpu (s)':>8s}  details")
+    for n in sizes:
+        Pd = discretize(plant(n), dt)
+        A = np.asarray(Pd.A)
+        s = balance(A)
+        A = A * s[None, :] / s[:, None]
+        Bu = np.asarray(Pd.B)[:, 1:] / s[:, None]
+        Ac = A - Bu @ (0.01 * np.eye(Bu.shape[1])) @ (np.asarray(Pd.C) * s[None, :])
+        pair = LyapunovPair(Ac, True)
+        W = pair.Z.conj().T @ Bu
+        Cm = W @ W.conj().T
+        t_blk, Y = timed(lambda T=pair.T, Cm=Cm: stein_triangular(T, Cm), 2)
+        t_col, Y0 = timed(lambda T=pair.T, Cm=Cm: _stein(T, Cm), 1)
+        Q = Bu @ Bu.T
+        t_pair, X = timed(lambda Ac=Ac, Q=Q: LyapunovPair(Ac, True).covariance(Q), 2)
+        t_sp, X0 = timed(lambda Ac=Ac, Q=Q: sla.solve_discrete_lyapunov(Ac, Q), 2)
+        print(f"{'  T Y T^H - Y + C = 0':28s} {n:6d} {t_blk:9.4f} {t_col:8.4f} "
+              f"{t_blk / t_col:7.2f} {'':8s}  blocked vs column recursion, rel. diff "
+              f"{np.linalg.norm(Y - Y0) / np.linalg.norm(Y0):.1e}; whole solve {t_pair:.4f} s "
+              f"vs scipy {t_sp:.4f} s ({t_pair / t_sp:.2f}), rel. diff "
+              f"{np.linalg.norm(X - X0) / np.linalg.norm(X0):.1e}", flush=True)
+        t_d = None
+        for label, opts in (("library (default)", None), ("eigen-Hessian option",
+                                                          {"hessian": "eigen"})):
+            t, cpu, lib = _library(Pd, "sof", opts)
+            t_d = t if t_d is None else t_d
+            info = []
+            for m in lib.modes:
+                r = lib.record(m)
+                K = np.asarray(lib[m].D)
+                z = np.max(np.abs(np.linalg.eigvals(
+                    np.asarray(Pd.A) + np.asarray(Pd.B)[:, 1:] @ K @ np.asarray(Pd.C))))
+                stop = "conv" if r.get("converged") else r.get("stop_reason", "")[:12]
+                info.append(f"{m.name}: {r.get('iterations')} it {stop} "
+                            f"|K| {np.max(np.abs(K)):.3g} 1-|z| {1 - z:.2e}")
+            print(f"{'  ' + label:28s} {n:6d} {t:9.2f} {t_d:8.2f} {t / t_d:7.2f} {cpu:8.2f}  "
+                  + "; ".join(info), flush=True)
+        if n in OLD_DISCRETE_SOF:
+            w, c = OLD_DISCRETE_SOF[n]
+            print(f"{'    old solvers':28s} {n:6d} {w:9.2f} {t_d:8.2f} {w / t_d:7.2f} {c:8.2f}  "
+                  "last session (zgees, column recursion, dense Hessian), not rerun", flush=True)
+
+
 def sylvester_rows(sizes) -> None:
     from scipy.linalg.lapack import dtrsyl
 
@@ -277,6 +343,9 @@ def main() -> None:
     ap.add_argument("--sof-old-max", type=int, default=200, metavar="N",
                     help="largest size at which the previous SOF search is rerun (default "
                     "200; above it the last session's time is quoted)")
+    ap.add_argument("--sof-dt", type=float, default=None, metavar="DT",
+                    help="discrete SOF rows: the plate sampled at DT s (the loop's 2e-4), "
+                    "instead of the continuous SOF rows")
     ap.add_argument("--sof-band-hz", type=float, default=None, metavar="F",
                     help="SOF rows with the band-limited disturbance criterion at F Hz "
                     "(the plate study's band: 600) beside the white one, instead of the "
@@ -289,7 +358,9 @@ def main() -> None:
         bj_rows((100, 200) if small else (100, 200, 400))
     if not args.skip_sylvester:
         sylvester_rows(args.sylvester_sizes or ((100, 200) if small else (100, 200, 400)))
-    if not args.skip_sof and args.sof_band_hz:
+    if not args.skip_sof and args.sof_dt:
+        sof_discrete_rows(args.sof_sizes or ((60,) if small else (100, 200)), args.sof_dt)
+    elif not args.skip_sof and args.sof_band_hz:
         sof_band_rows(args.sof_sizes or (100, 200), args.sof_band_hz, args.sof_old_max)
     elif not args.skip_sof:
         lib_rows(args.sof_sizes or ((60,) if small else (100, 200)), "sof", args.sof_old_max)

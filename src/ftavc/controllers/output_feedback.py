@@ -42,6 +42,12 @@ steps Anderson-Moore because the Hessian was indefinite) to 1.7 s; see
 CPU, 1023 s of it in the u1-failed design running to ``max_iter = 2000`` in an
 ill-conditioned valley; with the cost-plateau stop (:func:`._sof_search._plateau`, that
 design then stops *not converged* after 130 iterations) 111 s wall / 92 s CPU (load ~2).
+The discrete library on the same plate sampled at 5 kHz (well posed: a high gain pushes
+a pole to ``z = -1``) converges in every mode (13/8/7/6 iterations) in 48 s CPU (was
+360 s: complex Schur form by real Schur + ``rsf2csf``, the blocked triangular Stein
+solver :func:`ftavc.lti._stein.stein_triangular`, and the discrete Hessian in the
+continuous one's form with ``m p`` instead of ``2 m p`` Stein solves and no dense
+``n x n`` products per entry).
 """
 
 from __future__ import annotations
@@ -58,9 +64,9 @@ from .._validation import check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
 from ..lti import gap_rank
 from ..models.signals import input_indices
+from ._sof_noise import add_sensor_noise, check_sensor_noise
 from ._sof_problem import _Problem
 from ._sof_search import _iterate, _stabilising_start
-from ._sof_noise import add_sensor_noise, check_sensor_noise
 from ._sof_shaping import shape_disturbance
 from .weights import check_weight
 
@@ -389,13 +395,15 @@ def output_feedback(
         the cost fell by less than ``plateau_tol * J`` and the relative gradient stayed
         above a tenth of its best earlier value (an ill-conditioned valley where the
         search would creep to ``max_iter``; ``plateau_tol=None`` disables the test);
-        ``hessian`` (continuous time): ``"schur"`` (default: ``m p`` triangular
-        Lyapunov solves) or ``"eigen"`` (the same equations solved in the eigenvector
-        basis of the Schur factor, 2-4x faster at 400 states, equal to ~1e-14, with
-        the Schur path as the fallback when that basis is ill-conditioned; not the
-        default because on the 400-state plate the rounding-level difference sends
-        the nominal design down a degenerate valley instead of to the point the
-        default search stops at, see ``benchmarks/scale.py``).
+        ``hessian``: ``"schur"`` (default: ``m p`` triangular Lyapunov or Stein
+        solves) or ``"eigen"`` (the same equations solved in the eigenvector basis of
+        the Schur factor, equal to ~1e-14; continuous 2-4x, discrete ~25x faster at 400
+        states; the Schur path is the fallback when that basis is ill-conditioned).
+        Not the default because on degenerate plate optima the rounding-level
+        difference changes the path: continuous 400 states, the nominal design goes
+        down a high-gain valley; discrete 100 states (5 kHz), the nominal design
+        stalls with a pole on the unit circle instead of converging (see
+        ``benchmarks/scale.py``).
 
     Returns
     -------

@@ -309,6 +309,7 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
     if band and (c["type"] != "sof" or c["x0"] != "disturbance"):
         raise ScenarioError("[controller] disturbance_band_hz needs type = \"sof\" and x0 = "
                             "\"disturbance\"")
+    noise = _sensor_noise_kw(c, model)  # SOF sensor-noise criterion ({}: noise-free)
     Lib = getattr(controllers, "ControllerLibrary", None)
     iu0 = input_indices(model, "u")
     has_du = bool(np.any(np.asarray(model.D, float)[:, iu0] != 0))
@@ -316,6 +317,7 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
         extra = {"structure": c["structure"]} if c["type"] == "sof" else {}
         if band:
             extra["disturbance_band_hz"] = float(band)
+        extra.update(noise)
         built = Lib(model, monitored, c["type"], Ws=c["sensor_weight"],
                     Wm=c["modal_weight"] or None, R=c["control_weight"], X0=c["x0"],
                     noise=c["noise_weight"], **extra)
@@ -362,9 +364,9 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
             d_in = [model.input_labels[i] for i in input_indices(model, "d")]
             sub = select_io(design_model, d_in + working, y_labels)
             res = controllers.output_feedback(sub, Q, c["control_weight"],
-                                              disturbance_band_hz=float(band))
+                                              disturbance_band_hz=float(band), **noise)
         else:
-            res = controllers.output_feedback(sub, Q, c["control_weight"], X0=X0)
+            res = controllers.output_feedback(sub, Q, c["control_weight"], X0=X0, **noise)
         K = np.zeros((len(u_labels), len(y_labels)))
         for r, lab in enumerate(working):
             K[u_labels.index(lab)] = res.gain[r]
@@ -372,6 +374,24 @@ def _design_library(c: dict, model: control.StateSpace, monitored: list[int]):
                                                name=f"sof_{m.name}")
         records[m.name] = _short_record(res.record)
     return lib, records
+
+
+def _sensor_noise_kw(c: dict, model: control.StateSpace) -> dict:
+    """``[controller] sensor_noise / noise_band_hz`` as output_feedback keywords, checked."""
+    from ..controllers._sof_noise import check_sensor_noise
+    from ..exceptions import ModelError
+    sn, band = c.get("sensor_noise") or 0.0, c.get("noise_band_hz") or None
+    sn = sn[0] if isinstance(sn, list) and len(sn) == 1 else sn  # [s]: every sensor
+    if not np.any(np.asarray(sn, float) > 0) and band is None:
+        return {}
+    if c["type"] != "sof":
+        raise ScenarioError("[controller] sensor_noise / noise_band_hz need type = \"sof\"")
+    try:
+        check_sensor_noise(sn, len(output_indices(model, "y")), band,
+                           model.isdtime(strict=True))
+    except ModelError as exc:
+        raise ScenarioError(f"[controller] sensor_noise / noise_band_hz: {exc}") from exc
+    return {"sensor_noise": sn, "noise_band_hz": band}
 
 
 def h2_plant(model: control.StateSpace, working: list[str], c: dict) -> control.StateSpace:

@@ -127,6 +127,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                    "criterion, white noise through a 2nd-order Butterworth "
                                    "at this corner (Hz) into d (0 = white disturbance)",
                                    min=0.0),
+        "sensor_noise": Key("float|floats", 0.0, "SOF: sensor-noise RMS (one, or one per "
+                            "sensor) in the design criterion, u = -K (y + v) (0 = noise-free; "
+                            "not the H2 noise_weight)", min=0.0),
+        "noise_band_hz": Key("float", 0.0, "SOF: first-order bandwidth of that noise (Hz; "
+                             "required for continuous designs, 0 = white at the sample rate)",
+                             min=0.0),
         "noise_weight": Key("float", 0.01, "H2: sensor-noise level in the generalized plant",
                             min=0.0),
         "sample_rate_hz": Key("float", 0.0, "sampled-data control rate (0 = continuous)",
