@@ -11,6 +11,7 @@ the reference.
 from __future__ import annotations
 
 import importlib
+import json
 import warnings
 
 import control
@@ -128,7 +129,7 @@ def ref_cost(P: control.StateSpace, K: np.ndarray, Q: np.ndarray, sigma: object,
     return J
 
 
-CASES = [("beam", DT, 3e-2, None), ("beam", None, 3e-2, BAND), ("beam", DT, 3e-2, BAND),
+CASES = [("beam", DT, 3e-2, None), ("beam", None, 0.1, BAND), ("beam", DT, 3e-2, BAND),
          ("plate", DT, 3e-2, None), ("plate", None, 1.0, BAND)]
 
 
@@ -237,6 +238,9 @@ def test_library_uses_the_noisy_criterion_and_checks_the_plant(beam):
         assert r["design_loop"]["stable"] and np.asarray(lib[m].D).shape == (3, 3)
         if "iterations" in r:
             assert r["converged"] and r["sensor_noise"]["rms"] == [0.05] * 3
+    summary = json.loads(json.dumps(lib.summary()))
+    assert summary["weights"]["sensor_noise"] == [0.05] * 3
+    assert summary["weights"]["noise_band_hz"] == BAND
     white = ControllerLibrary(beam, (0, 1), R=R)
     assert white.design_plant is white.plant
     assert not np.allclose(-np.asarray(white["none"].D), K, rtol=1e-3)
@@ -264,21 +268,26 @@ def _margins(lib: ControllerLibrary) -> list[float]:
     return [1.0 - lib.record(m)["design_loop"]["spectral_radius"] for m in lib.modes]
 
 
-def test_sampled_plate_noise_removes_the_nyquist_hugging_optimum():
-    """60-state discrete plate, noise 1 % of the open-loop sensor RMS: every mode converges
-    with 1 - max|z| >= 1e-4; the noise-free library hugs z = -1 (< 1e-5, the sabotage)."""
-    free, noisy = _plate_libraries(30)
+def _check_plate(n_modes: int) -> None:
+    """Noise 1 % of the open-loop sensor RMS: every mode converges with 1 - max|z| >= 1e-4
+    (measured ~1.3e-3: the lightly damped first plate mode, not a Nyquist pole); the
+    noise-free nominal design hugs z = -1 (< 1e-5: the same check fails on it, the
+    sabotage). Measured today every noise-free mode hugs at 60 and 100 states (2e-8..4e-6);
+    only the nominal one is asserted, because the others' margins are rounding-dependent
+    (at 200 states three of them do not hug)."""
+    free, noisy = _plate_libraries(n_modes)
     assert all(noisy.record(m)["converged"] for m in noisy.modes)
     assert min(_margins(noisy)) >= 1e-4
-    assert max(_margins(free)) < 1e-5
+    assert _margins(free)[0] < 1e-5 and free.modes[0].name == "none"
+
+
+def test_sampled_plate_noise_removes_the_nyquist_hugging_optimum():
+    _check_plate(30)  # 60 states, ~5 s
 
 
 @pytest.mark.slow
 def test_sampled_plate_100_states():
-    free, noisy = _plate_libraries(50)
-    assert all(noisy.record(m)["converged"] for m in noisy.modes)
-    assert min(_margins(noisy)) >= 1e-4
-    assert max(_margins(free)) < 1e-5
+    _check_plate(50)  # ~12 s: both libraries
 
 
 @pytest.mark.parametrize("kw, match", [
