@@ -198,7 +198,7 @@ def test_stationary_for_the_independent_noisy_cost(name, dt, band):
     X0 = _disturbance_cov(P)
     sigma = 3e-2
     res = output_feedback(P, Q, R, X0=X0, sensor_noise=sigma, noise_band_hz=band)
-    free = output_feedback(P, Q, R, X0=X0)
+    free = output_feedback(P, Q, R, X0=X0, sensor_noise=None)
 
     def cost(K):
         return ref_cost(P, K, Q, sigma, band)
@@ -215,7 +215,7 @@ def test_small_noise_recovers_noise_free_design_and_gain_falls_with_noise(beam, 
     P = beam if dt is None else discretize(beam, dt)
     Q = state_weight(P, Ws=1.0)
     X0 = _disturbance_cov(P)
-    free = output_feedback(P, Q, R, X0=X0)
+    free = output_feedback(P, Q, R, X0=X0, sensor_noise=None)
     tiny = output_feedback(P, Q, R, X0=X0, sensor_noise=1e-8, noise_band_hz=band)
     assert np.linalg.norm(tiny.gain - free.gain) <= 1e-6 * np.linalg.norm(free.gain)
     norms = [np.linalg.norm(output_feedback(P, Q, R, X0=X0, sensor_noise=s,
@@ -241,7 +241,7 @@ def test_library_uses_the_noisy_criterion_and_checks_the_plant(beam):
     summary = json.loads(json.dumps(lib.summary()))
     assert summary["weights"]["sensor_noise"] == [0.05] * 3
     assert summary["weights"]["noise_band_hz"] == BAND
-    white = ControllerLibrary(beam, (0, 1), R=R)
+    white = ControllerLibrary(beam, (0, 1), R=R)  # continuous: "auto" is noise-free
     assert white.design_plant is white.plant
     assert not np.allclose(-np.asarray(white["none"].D), K, rtol=1e-3)
 
@@ -259,7 +259,7 @@ def _plate_libraries(n_modes: int):
     sn = 1e-2 * _open_loop_rms(P)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a noise-free design may not converge
-        free = ControllerLibrary(P, (0, 1), "sof", R=R)
+        free = ControllerLibrary(P, (0, 1), "sof", R=R, sensor_noise=None)
         noisy = ControllerLibrary(P, (0, 1), "sof", R=R, sensor_noise=sn)
     return free, noisy
 
@@ -295,13 +295,15 @@ def test_sampled_plate_100_states():
     ({"sensor_noise": -0.1}, ">= 0"),
     ({"sensor_noise": [0.1, np.nan, 0.1]}, "finite"),
     ({"sensor_noise": np.inf}, "finite"),
-    ({"sensor_noise": 0.0}, "zero on every sensor"),
+    ({"sensor_noise": [0.0, 0.0, 0.0]}, "zero on every sensor"),
+    ({"sensor_noise": 0.0, "noise_band_hz": 100.0}, "needs sensor_noise"),
+    ({"sensor_noise": "loud"}, "'auto', 'none'"),
     ({"sensor_noise": "0.1"}, "real numbers"),
     ({"sensor_noise": True}, "real numbers"),
     ({"sensor_noise": 0.1, "noise_band_hz": 0.0}, "positive"),
     ({"sensor_noise": 0.1, "noise_band_hz": -5.0}, "positive"),
     ({"sensor_noise": 0.1, "noise_band_hz": np.nan}, "positive"),
-    ({"noise_band_hz": 100.0}, "needs sensor_noise"),
+    ({"sensor_noise": None, "noise_band_hz": 100.0}, "needs sensor_noise"),
 ])
 def test_bad_noise_named_error_before_design_work(beam, monkeypatch, kw, match):
     of = importlib.import_module("ftavc.controllers.output_feedback")
@@ -337,14 +339,15 @@ def test_continuous_without_band_and_library_errors(beam, monkeypatch):
 
 
 def test_scenario_keys_reach_the_library(beam):
-    """``[controller] sensor_noise / noise_band_hz``: default 0 = noise-free (unchanged)."""
+    """``[controller] sensor_noise / noise_band_hz``: default "auto" (noise-free for this
+    continuous beam, as before)."""
     from ftavc.exceptions import ScenarioError
     from ftavc.studies import build, parse_scenario
 
     text = ('[study]\nname = "t-noise"\n[controller]\ncontrol_weight = 0.01\n'
             'x0 = "disturbance"\n{extra}\n')
     c0 = parse_scenario(text.format(extra=""), "t.toml").settings["controller"]
-    assert c0["sensor_noise"] == 0.0 and c0["noise_band_hz"] == 0.0
+    assert c0["sensor_noise"] == "auto" and c0["noise_band_hz"] == 0.0
     c1 = parse_scenario(text.format(extra="sensor_noise = 0.05\nnoise_band_hz = 1000.0"),
                         "t.toml").settings["controller"]
     lib1, _ = build._design_library(c1, beam, [0, 1])

@@ -45,7 +45,11 @@ import numpy as np
 from .._validation import check_statespace, is_discrete
 from ..exceptions import ModelError
 
-__all__ = ["NoisyPlant", "add_sensor_noise", "check_sensor_noise"]
+__all__ = ["AUTO_NOISE_FRACTION", "NoisyPlant", "add_sensor_noise", "auto_sensor_noise",
+           "check_sensor_noise", "resolve_sensor_noise"]
+
+#: ``sensor_noise="auto"``: this fraction of each sensor's open-loop RMS under ``X0``
+AUTO_NOISE_FRACTION = 1e-3
 
 
 def _number(x: object) -> bool:
@@ -94,6 +98,64 @@ def check_sensor_noise(sensor_noise: object, p: int, noise_band_hz: object,
             "the static gain K has infinite power E[u^T R u]; give the sensor noise's "
             "bandwidth (first-order low-pass, Hz)")
     return sig, None if noise_band_hz is None else float(noise_band_hz)
+
+
+def auto_sensor_noise(plant: control.StateSpace, X0: np.ndarray | None,
+                      noise_band_hz: float | None = None) -> np.ndarray | None:
+    """``sensor_noise="auto"``: ``AUTO_NOISE_FRACTION`` of each sensor's open-loop RMS.
+
+    The RMS is ``sqrt(diag(C W C^T))`` with ``W`` the open-loop Gramian of the design's
+    ``X0`` (``A W A^T - W + X0 = 0``: the per-sample sensor RMS for white disturbance of
+    covariance ``X0``; continuous ``A W + W A^T + X0 = 0``); an open loop that is not
+    stable uses ``W = X0``. A sensor with zero RMS gets the largest one's. Returns
+    ``None`` (noise-free) for a continuous plant without ``noise_band_hz`` (white noise
+    through a static gain has infinite power) or when no sensor sees ``X0``.
+
+    Why a default (measured, docs/controllers.md): without noise the discrete
+    criterion's optimum on collocated strain-rate structures puts a pole within
+    1e-7 .. 1e-15 of ``z = -1`` (a Nyquist oscillation ``X0`` never excites), and the
+    search ends wherever rounding sends it (the m2 deployment's u1+u2+u3 design: a pole
+    at ``1 - |z|`` = 4e-15 on one solver, 4e-7 on another). At 1e-3 of the sensor RMS
+    every such design converges with the plant's own margin, and costs of designs that
+    were interior change by ~1e-6.
+    """
+    from ..lti._schur_lyap import LyapunovPair
+
+    discrete = is_discrete(plant)
+    if not discrete and noise_band_hz is None:
+        return None
+    A, C = np.asarray(plant.A, float), np.asarray(plant.C, float)
+    n = A.shape[0]
+    X = np.eye(n) if X0 is None else np.asarray(X0, float)
+    pair = LyapunovPair(A, discrete) if n else None
+    W = X
+    if pair is not None and pair.stable():
+        try:
+            W = pair.covariance(X)
+        except np.linalg.LinAlgError:  # pragma: no cover - stable: nonsingular
+            W = X
+    rms = np.sqrt(np.maximum(np.diag(C @ W @ C.T), 0.0))
+    if not np.all(np.isfinite(rms)) or not np.any(rms > 0):
+        return None
+    rms = np.where(rms > 0, rms, rms.max())
+    return AUTO_NOISE_FRACTION * rms
+
+
+def resolve_sensor_noise(sensor_noise: object, plant: control.StateSpace,
+                         X0: np.ndarray | None,
+                         noise_band_hz: float | None) -> tuple[object, bool]:
+    """``(sensor_noise, auto)`` with ``"auto"`` replaced by :func:`auto_sensor_noise`
+    (``None``: noise-free) and ``"none"`` / ``0`` by ``None``."""
+    if isinstance(sensor_noise, str):
+        if sensor_noise == "auto":
+            return auto_sensor_noise(plant, X0, noise_band_hz), True
+        if sensor_noise == "none":
+            return None, False
+        raise ModelError(f"sensor_noise must be 'auto', 'none', None or real numbers (RMS "
+                         f"per sensor), got {sensor_noise!r}")
+    if _number(sensor_noise) and sensor_noise == 0:
+        return None, False
+    return sensor_noise, False
 
 
 @dataclass

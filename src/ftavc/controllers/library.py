@@ -29,7 +29,7 @@ from ..lti.interconnect import closed_loop
 from ..models.frequency import frequency_response
 from ..models.signals import input_indices, output_indices
 from ..modes import FaultMode, all_modes, mode_from_code, mode_from_name
-from ._sof_noise import add_sensor_noise
+from ._sof_noise import add_sensor_noise, resolve_sensor_noise
 from ._sof_shaping import shape_disturbance
 from .h2 import generalized_plant, h2_design, h2_norm
 from .output_feedback import output_feedback, static_controller
@@ -127,7 +127,9 @@ class ControllerLibrary(Mapping):
         continuous plant). The design model gets the noise states (after the
         disturbance filter's, if any); gains stay static on ``y`` and every check runs
         on the plant. Unlike ``noise`` (the H2 generalized plant's sensor-noise level)
-        it is a physical RMS in the sensors' units. Default ``None``: noise-free.
+        it is a physical RMS in the sensors' units. Default ``"auto"``: 1e-3 of each
+        sensor's open-loop RMS for discrete plants (well-posed discrete criterion, see
+        :func:`output_feedback`), noise-free for continuous ones; ``None``: noise-free.
 
     Every mode's record holds ``"undetected_failures"``: for each non-empty set of
     further monitored actuators that can fail while that mode's controller still runs
@@ -164,7 +166,7 @@ class ControllerLibrary(Mapping):
         structure: object = None,
         disturbance_band_hz: float | None = None,
         disturbance_filter: control.StateSpace | None = None,
-        sensor_noise: object = None,
+        sensor_noise: object = "auto",
         noise_band_hz: float | None = None,
     ) -> None:
         t0 = time.perf_counter()
@@ -255,18 +257,24 @@ class ControllerLibrary(Mapping):
         return self.plant if self._shaped is None else self._shaped.sys
 
     def _sensor_noise(self, sigma: object, band_hz: float | None):
-        """The sensor-noise criterion of :func:`output_feedback` (SOF only)."""
-        if sigma is None and band_hz is None:
-            return None
+        """The sensor-noise criterion of :func:`output_feedback` (SOF only; ``"auto"``:
+        :func:`ftavc.controllers._sof_noise.auto_sensor_noise` on the design plant)."""
+        auto = isinstance(sigma, str) and sigma == "auto"
         if self.method != "sof":
+            if auto and band_hz is None:
+                return None
             raise ModelError("sensor_noise / noise_band_hz apply to method='sof' only (the "
                              "H2 design's sensor noise is `noise`)")
         base = self.plant if self._shaped is None else self._shaped.sys
+        sigma, auto = resolve_sensor_noise(sigma, base, self._X0, band_hz)
+        if sigma is None and (auto or band_hz is None):
+            return None
         noisy = add_sensor_noise(base, sigma, band_hz)
         self._Q = noisy.weight(self._Q)
         self._X0 = noisy.covariance(self._X0)
         self.options["sensor_noise"] = noisy.info["rms"]
         self.options["noise_band_hz"] = noisy.info["band_hz"]
+        noisy.info["auto"] = auto
         return noisy
 
     def _shaping(self, band_hz: float | None, filt: object, X0: object):
@@ -376,7 +384,9 @@ class ControllerLibrary(Mapping):
         Rw = self._Rfull[np.ix_(working, working)]
         st = structure if structure is None or isinstance(structure, str) else (
             np.asarray(structure)[working])
-        res = output_feedback(sub, self._Q, Rw, X0=self._X0, structure=st, **opts)
+        # the design plant carries the library's noise states already (or none)
+        res = output_feedback(sub, self._Q, Rw, X0=self._X0, structure=st, sensor_noise=None,
+                              **opts)
         if not res.record.get("converged", True):
             names = [self.plant.input_labels[c] for c in cols]
             warnings.warn(

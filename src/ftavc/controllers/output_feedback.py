@@ -64,7 +64,7 @@ from .._validation import check_statespace, is_discrete
 from ..exceptions import DesignError, ModelError
 from ..lti import gap_rank
 from ..models.signals import input_indices
-from ._sof_noise import add_sensor_noise, check_sensor_noise
+from ._sof_noise import add_sensor_noise, check_sensor_noise, resolve_sensor_noise
 from ._sof_problem import _Problem
 from ._sof_search import _iterate, _stabilising_start
 from ._sof_shaping import shape_disturbance
@@ -284,9 +284,14 @@ def _design_model(sys: control.StateSpace, Q: object, X0: object | None,
     the disturbance filter (:mod:`._sof_shaping`) and/or the sensor-noise states
     (:mod:`._sof_noise`); every argument is checked before any design work."""
     extra: dict[str, Any] = {}
-    noisy = sensor_noise is not None or noise_band_hz is not None
-    if noisy:  # validate first: named errors before the shaping or any solve
+    auto = isinstance(sensor_noise, str) and sensor_noise == "auto"
+    if not auto:
+        sensor_noise, _ = resolve_sensor_noise(sensor_noise, sys, None, noise_band_hz)
+    noisy = auto or sensor_noise is not None or noise_band_hz is not None
+    if noisy and not auto:  # validate first: named errors before the shaping or any solve
         check_sensor_noise(sensor_noise, sys.noutputs, noise_band_hz, is_discrete(sys))
+    if auto and noise_band_hz is not None:
+        check_sensor_noise(1.0, sys.noutputs, noise_band_hz, is_discrete(sys))
     if band_hz is not None or filt is not None:
         if X0 is not None:
             raise ModelError("with a shaped disturbance X0 is B_w B_w^T of the augmented "
@@ -295,13 +300,17 @@ def _design_model(sys: control.StateSpace, Q: object, X0: object | None,
         Q = shaped.weight(check_weight(Q, "Q", sys.nstates))
         sys, X0 = shaped.sys, shaped.covariance()
         extra["shaping"] = dict(shaped.info)
+    if auto:  # AUTO_NOISE_FRACTION of the open-loop sensor RMS (None: noise-free)
+        X0 = None if X0 is None else check_weight(X0, "X0", sys.nstates)
+        sensor_noise, _ = resolve_sensor_noise("auto", sys, X0, noise_band_hz)
+        noisy = sensor_noise is not None
     if noisy:
         n = sys.nstates
         nz = add_sensor_noise(sys, sensor_noise, noise_band_hz)
         X0 = nz.covariance(None if X0 is None else check_weight(X0, "X0", n))
         Q = nz.weight(check_weight(Q, "Q", n))
         sys = nz.sys
-        extra["sensor_noise"] = dict(nz.info)
+        extra["sensor_noise"] = dict(nz.info, auto=auto)
     return sys, Q, X0, extra
 
 
@@ -315,7 +324,7 @@ def output_feedback(
     structure: object = None,
     disturbance_band_hz: float | None = None,
     disturbance_filter: control.StateSpace | None = None,
-    sensor_noise: object = None,
+    sensor_noise: object = "auto",
     noise_band_hz: float | None = None,
     **options: Any,
 ) -> OutputFeedbackResult:
@@ -363,7 +372,14 @@ def output_feedback(
     disturbance_filter : StateSpace, optional
         A user shaping filter instead of the Butterworth one (stable; SISO or square
         over the ``d`` inputs; ZOH-discretised at a discrete plant's ``dt``).
-    sensor_noise : float or array_like (p,), optional
+    sensor_noise : "auto", None, float or array_like (p,), optional
+        Default ``"auto"``: discrete plants (and continuous ones with ``noise_band_hz``)
+        get 1e-3 of each sensor's open-loop RMS under ``X0``
+        (:func:`ftavc.controllers._sof_noise.auto_sensor_noise`), which makes the
+        discrete criterion well posed on collocated structures (without it the optimum
+        can put a pole within rounding of ``z = -1``; measured in docs/controllers.md);
+        continuous plants without a band stay noise-free (the dissertation's criterion).
+        ``None``, ``"none"`` or ``0``: noise-free.
         Sensor-noise criterion (:mod:`ftavc.controllers._sof_noise`): RMS of a noise
         ``v`` on each sensor (one value: all), entering as ``u = -K (y + v)``; the design
         model gets ``p`` noise states (``y = C x + x_v``, ``Q`` zero and ``X0`` the

@@ -380,15 +380,20 @@ def _sensor_noise_kw(c: dict, model: control.StateSpace) -> dict:
     """``[controller] sensor_noise / noise_band_hz`` as output_feedback keywords, checked."""
     from ..controllers._sof_noise import check_sensor_noise
     from ..exceptions import ModelError
-    sn, band = c.get("sensor_noise") or 0.0, c.get("noise_band_hz") or None
+    sn, band = c.get("sensor_noise", "auto"), c.get("noise_band_hz") or None
     sn = sn[0] if isinstance(sn, list) and len(sn) == 1 else sn  # [s]: every sensor
-    if not np.any(np.asarray(sn, float) > 0) and band is None:
-        return {}
+    off = sn == "none" or (not isinstance(sn, str) and not np.any(np.asarray(sn, float) > 0))
     if c["type"] != "sof":
+        if (sn == "auto" or off) and band is None:
+            return {}
         raise ScenarioError("[controller] sensor_noise / noise_band_hz need type = \"sof\"")
+    if off:
+        if band is not None:
+            raise ScenarioError("[controller] noise_band_hz needs sensor_noise > 0 or \"auto\"")
+        return {"sensor_noise": None}
     try:
-        check_sensor_noise(sn, len(output_indices(model, "y")), band,
-                           model.isdtime(strict=True))
+        check_sensor_noise(1.0 if sn == "auto" else sn, len(output_indices(model, "y")),
+                           band, model.isdtime(strict=True) or sn == "auto")
     except ModelError as exc:
         raise ScenarioError(f"[controller] sensor_noise / noise_band_hz: {exc}") from exc
     return {"sensor_noise": sn, "noise_band_hz": band}

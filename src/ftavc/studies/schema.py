@@ -61,6 +61,7 @@ def _type_name(kind: str) -> str:
         "float": "a number", "int": "an integer", "str": "a string", "bool": "true or false",
         "floats": "a list of numbers", "ints": "a list of integers", "strs": "a list of strings",
         "float|floats": "a number or a list of numbers",
+        "auto|float|floats": '"auto", "none", a number or a list of numbers',
     }.get(kind, kind)
 
 
@@ -120,6 +121,13 @@ def _coerce(where: str, v: Any, key: Key) -> Any:
             raise ScenarioError(f"{where} = {v!r}: must be {_type_name(kind)}")
         item = Key(kind[:-1], None, "", key.choices, key.min, key.max, key.min_exclusive)
         return [_coerce(f"{where}[{i}]", x, item) for i, x in enumerate(v)]
+    if kind == "auto|float|floats":
+        if isinstance(v, str):
+            if v not in ("auto", "none"):
+                raise ScenarioError(f"{where} = {v!r}: must be {_type_name(kind)}")
+            return v
+        return _coerce(where, v, Key("float|floats", None, "", None, key.min, key.max,
+                                     key.min_exclusive))
     if kind == "float|floats":
         if isinstance(v, list):
             return _coerce(where, v, Key("floats", None, "", None, key.min, key.max,

@@ -127,9 +127,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                    "criterion, white noise through a 2nd-order Butterworth "
                                    "at this corner (Hz) into d (0 = white disturbance)",
                                    min=0.0),
-        "sensor_noise": Key("float|floats", 0.0, "SOF: sensor-noise RMS (one, or one per "
-                            "sensor) in the design criterion, u = -K (y + v) (0 = noise-free; "
-                            "not the H2 noise_weight)", min=0.0),
+        "sensor_noise": Key("auto|float|floats", "auto", "SOF: sensor-noise RMS (one, or "
+                            "one per sensor) in the design criterion, u = -K (y + v); \"auto\" "
+                            "= 1e-3 of each sensor's open-loop RMS for discrete designs "
+                            "(noise-free continuous ones), \"none\" or 0 = noise-free; not "
+                            "the H2 noise_weight", min=0.0),
         "noise_band_hz": Key("float", 0.0, "SOF: first-order bandwidth of that noise (Hz; "
                              "required for continuous designs, 0 = white at the sample rate)",
                              min=0.0),
