@@ -22,8 +22,13 @@ def _balanced(A, B, C, Q, X0):
             ti[:, None] * X0 * ti[None, :])
 
 
-def _independent_rel_gradient(A, B, C, Q, R, X0, K, discrete):
-    """Stationarity residual from solvers other than the design's own."""
+def _independent_rel_gradient(A, B, C, Q, R, X0, K, discrete, V=None):
+    """Stationarity residual from solvers other than the design's own.
+
+    Discrete with white sensor noise of covariance ``V`` (``u = -K (C x + v)``, the
+    ``sensor_noise`` criterion): ``J = tr(P (X0 + B K V K^T B^T)) + tr(R K V K^T)``, whose
+    gradient is ``2 ((R + B^T P B) K (C L C^T + V) - B^T P A L C^T)`` with ``L`` driven by
+    ``X0 + B K V K^T B^T`` (derived by hand here, independent of the augmented model)."""
     A, B, C, Q, X0 = _balanced(A, B, C, Q, X0)
     Ac = A - B @ K @ C
     Qk = Q + C.T @ K.T @ R @ K @ C
@@ -31,9 +36,10 @@ def _independent_rel_gradient(A, B, C, Q, R, X0, K, discrete):
         def stein(M, rhs, trana):
             out = slycot.sb03md57(M.copy(), None, -rhs.copy(), dico="D", job="X", trana=trana)
             return out[2] / out[3]
+        V = np.zeros((C.shape[0],) * 2) if V is None else V
         P = stein(Ac, Qk, "N")
-        L = stein(Ac, X0, "T")
-        lhs = (R + B.T @ P @ B) @ K @ C @ L @ C.T
+        L = stein(Ac, X0 + B @ K @ V @ K.T @ B.T, "T")
+        lhs = (R + B.T @ P @ B) @ K @ (C @ L @ C.T + V)
         rhs = B.T @ P @ A @ L @ C.T
     else:
         P = sla.solve_continuous_lyapunov(Ac.T, -Qk)
@@ -65,10 +71,21 @@ def test_library_sof_stationary_stable_monotone(n_modes, discrete):
         K = rec["gain"]
         assert rec["converged"], rec["stop_reason"]
         assert rec["rel_gradient"] <= 1e-6
+        # the discrete library's default criterion has sensor noise ("auto")
+        V = (np.diag(np.square(rec["sensor_noise"]["rms"])) if discrete else None)
+        assert discrete == ("sensor_noise" in rec)
         rel = _independent_rel_gradient(A, B[:, [iu[w] for w in work]], C, Q,
                                         lib.options["R"] * np.eye(len(work)), Bd @ Bd.T, K,
-                                        discrete)
-        assert rel <= (1e-5 if discrete else 1e-6), (mode.name, rel)
+                                        discrete, V)
+        assert rel <= 1e-6, (mode.name, rel)
+        if discrete and n_modes == 20:  # sabotage: the check without the noise terms
+            # or with 10x the noise fails (measured with the right V 1e-10..8e-9, without
+            # noise 4e-6..1.7e-5, 10x 4e-5..1.5e-4; at 3 modes the optimum is interior and
+            # the 1e-3 noise moves it by ~1e-7 only)
+            for Vbad, tol in ((None, 1e-6), (10 * V, 1e-5)):
+                assert _independent_rel_gradient(
+                    A, B[:, [iu[w] for w in work]], C, Q, lib.options["R"] * np.eye(len(work)),
+                    Bd @ Bd.T, K, discrete, Vbad) > tol, mode.name
         costs = np.asarray(rec["cost_history"])
         assert np.all(np.diff(costs) <= 0.0), "cost increased between iterations"
         eig = np.linalg.eigvals(A - B[:, [iu[w] for w in work]] @ K @ C)

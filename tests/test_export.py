@@ -233,15 +233,15 @@ def test_mixed_precision_tolerance_and_modes(demo, demo_record, tmp_path):
 
 @pytest.mark.slow
 def test_m2_mixed_precision_keeps_the_mode_sequence(tmp_path):
-    """m2-high-order over 1e5 samples (12 switches): mixed keeps the double mode
-    sequence; all-float (single) does not (its third switch comes 3 samples early: the
-    float-rounded transition columns of the filter's marginal modes), which shows the
-    check can fail."""
+    """m2-high-order over 1e5 samples (8 switches since the discrete SOF designs use the
+    default sensor-noise criterion; 12 before): mixed keeps the double mode sequence;
+    all-float (single) does not (a switch moves by a few samples: the float-rounded
+    transition columns of the filter's marginal modes), which shows the check can fail."""
     from ftavc.studies.deploy import build_deployment, record_of
 
     dep = build_deployment("m2-high-order")
     rec = record_of(dep, 100_000)
-    assert rec["switched"].sum() >= 10
+    assert rec["switched"].sum() >= 6
     got = replay(_c_runtime(dep.runtime, tmp_path / "mixed", precision="mixed"),
                  rec["y"], rec["d"])
     assert np.array_equal(got["mode"], rec["mode"])

@@ -15,7 +15,7 @@ def _triangular(n: int, crowd: bool, seed: int) -> tuple[np.ndarray, np.ndarray]
     rng = np.random.default_rng(seed)
     if crowd:  # lightly damped modes sampled fast: eigenvalues within 1e-3 of z = 1
         w = rng.uniform(1e-3, 3e-2, n // 2)
-        z = np.exp((-1e-4 * w + 1j * w))
+        z = np.exp(-1e-4 * w + 1j * w)
         A = sla.block_diag(*[np.array([[e.real, -e.imag], [e.imag, e.real]]) for e in z])
         Q = sla.qr(rng.standard_normal(A.shape))[0]
         A = Q @ A @ Q.T

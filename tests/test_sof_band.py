@@ -67,7 +67,9 @@ def test_cost_is_h2_norm_of_shaped_loop(beam, which, dt):
     base = beam if which == "beam" else plate_preset("plate4", n_modes=10).statespace()
     P = base if dt is None else discretize(base, dt)
     Q = state_weight(P, Ws=1.0)
-    res = output_feedback(P, Q, 1e-2, disturbance_band_hz=FC)
+    # noise-free (the reference is the shaped loop alone; "auto" would add sensor noise
+    # to the 5 kHz case: tests/test_sof_noise.py checks that composition)
+    res = output_feedback(P, Q, 1e-2, disturbance_band_hz=FC, sensor_noise=None)
     assert res.converged
     h2 = _h2_squared(P, res.gain, Q, 1e-2, FC, dt)
     assert abs(res.cost - h2) <= H2_RTOL * h2

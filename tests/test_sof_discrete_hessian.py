@@ -139,15 +139,15 @@ def test_sabotaged_discrete_coupling_is_caught(monkeypatch, path):
 
 
 def test_discrete_design_on_sampled_plate_is_stationary_by_scipy():
-    """A discrete design (60-state plate at 5 kHz, u1 failed) ends where the gradient
-    recomputed with scipy's solvers vanishes (relative 1e-6)."""
+    """A noise-free discrete design (60-state plate at 5 kHz, u1 failed) ends where the
+    gradient recomputed with scipy's solvers vanishes (relative 1e-6)."""
     from ftavc.controllers import output_feedback
 
     P = discretize(plate_preset("plate4", n_modes=30).statespace(), DT)
     Bd = np.asarray(P.B)[:, input_indices(P, "d")]
     sub = P[:, ["u2", "u3", "u4"]]
     Q = state_weight(P, 1.0)
-    res = output_feedback(sub, Q, 1e-2 * np.eye(3), X0=Bd @ Bd.T)
+    res = output_feedback(sub, Q, 1e-2 * np.eye(3), X0=Bd @ Bd.T, sensor_noise=None)
     assert res.converged
     A, B, C = (np.asarray(x, float) for x in (sub.A, sub.B, sub.C))
     K, R = res.gain, 1e-2 * np.eye(3)

@@ -1,29 +1,27 @@
 """Discrete-time SOF library on the sampled plate (issue 18, item 4).
 
 The 4-controller Levine-Athans library designed on the ZOH model of the 100-state ``plate4``
-plate at the studies' 5 kHz (``dt = 2e-4`` s): checked against independent references
-(scipy's discrete Lyapunov solver in diagonally balanced coordinates, numpy eigenvalues):
+plate at the studies' 5 kHz (``dt = 2e-4`` s), with the library's default criterion
+(``sensor_noise="auto"``: white sensor noise of 1e-3 of each sensor's open-loop RMS),
+checked against independent references (scipy's discrete Lyapunov solver in diagonally
+balanced coordinates, the noisy gradient derived by hand, numpy eigenvalues):
 
 * the library's ``converged`` flag is true to the design: a mode that says converged has
-  the relative gradient of eq. 3-6's discrete cost,
-  ``G = 2 ((R + Gamma^T P Gamma) K C L C^T - Gamma^T P Phi L C^T)``, recomputed here,
-  below ``GRAD_TOL`` (the design stops at 1e-7; the recomputation differs by rounding),
-  and far above it at ``1.1 K`` (sabotage); a mode that does not is reported with a
-  ``DesignWarning``. Every mode converges on this machine, but the optimum hugs ``z = -1``
-  (below), so whether the end game converges hangs on rounding (a reordered Stein solver
-  made u2 stall at gradient 5.6e-3): the test does not bet on it (another CPU);
-* every controller stabilises the sampled plant, ``max |z(Phi - Gamma K C)| < 1``. The
-  margin is tiny: measured ``1 - max |z|`` 2e-8 to 3e-7, a (near-)real pole at
-  ``z ~ -0.9999998`` (the high-gain rate-feedback direction, ``C Gamma != 0``, now stopped
-  by the Nyquist point ``z = -1`` instead of running to ``s -> -infinity``); the open-loop
-  sampled plate has ``1 - max |z|`` = 1.25e-3. The test checks stability, not robustness;
+  the relative gradient of the discrete cost with white sensor noise ``V``,
+  ``G = 2 ((R + Gamma^T P Gamma) K (C L C^T + V) - Gamma^T P Phi L C^T)`` with ``L``
+  driven by ``X0 + Gamma K V K^T Gamma^T``, recomputed here, below ``GRAD_TOL``, and far
+  above it at ``1.1 K`` (sabotage); a mode that does not is reported with a
+  ``DesignWarning``;
+* every controller stabilises the sampled plant with a real margin:
+  ``1 - max |z(Phi - Gamma K C)| >= MARGIN`` (measured 1.26e-3 .. 1.38e-3, the lightly damped
+  first plate mode; the open-loop sampled plate has 1.25e-3). Noise-free, the nominal
+  optimum put a pole at ``z ~ -1 + 1.7e-8`` and where the search ended hung on rounding;
 * the gains are bounded, ``max |K| < K_MAX = 1`` (measured 0.06-0.08);
 * sabotage: the continuous library's gains (high-gain rate feedback, fastest pole
   ~5e7 1/s on this plate) applied to the same sampled plant are unstable (``max |z|``
   measured 2.9 to 5.9e3), so the stability check can fail.
 
-The discrete library takes ~25 s CPU at 100 states (measured 23.5 s, one BLAS thread: the
-complex Schur / Stein column recursion of ``ftavc.lti._schur_lyap``), so those tests are
+The discrete library takes ~10 s CPU at 100 states (one BLAS thread), so those tests are
 ``slow``; the sabotage runs without it (~3 s).
 """
 
@@ -43,6 +41,7 @@ DT = 2e-4  # s: the plate-ftc sampling (5 kHz)
 R = 1e-2  # the library's and plate-ftc's control weight
 GRAD_TOL = 1e-5  # independent relative gradient (design tol 1e-7)
 K_MAX = 1.0  # bound on max |K| of every discrete controller (measured <= 0.08)
+MARGIN = 1e-4  # 1 - max|z| of every sampled loop (measured >= 1.26e-3)
 
 
 @pytest.fixture(scope="module")
@@ -71,9 +70,10 @@ def _spectral_radius(Pd, K: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(A - B[:, 1:] @ K @ C))))
 
 
-def _relative_gradient(Pd, K: np.ndarray, working: list[int]) -> float:
-    """Relative gradient of ``J = tr(P X0)``, ``X0 = Gamma_d Gamma_d^T``, ``Q = C^T C``,
-    in scipy-balanced coordinates (a diagonal similarity: ``J`` and ``dJ/dK`` unchanged)."""
+def _relative_gradient(Pd, K: np.ndarray, working: list[int], rms) -> float:
+    """Relative gradient of ``J = tr(P (X0 + Gamma K V K^T Gamma^T)) + tr(R K V K^T)``,
+    ``X0 = Gamma_d Gamma_d^T``, ``Q = C^T C``, ``V = diag(rms^2)``, in scipy-balanced
+    coordinates (a diagonal similarity: ``J`` and ``dJ/dK`` unchanged)."""
     A, B, C = (np.asarray(x, float) for x in (Pd.A, Pd.B, Pd.C))
     _, (s, _) = sla.matrix_balance(A, permute=False, separate=True)
     A = A * s[None, :] / s[:, None]
@@ -82,10 +82,11 @@ def _relative_gradient(Pd, K: np.ndarray, working: list[int]) -> float:
     Bd, Bu = B[:, :1], B[:, 1:][:, working]
     Kw = K[working, :]
     Rw = R * np.eye(len(working))
+    V = np.diag(np.square(rms))
     Ac = A - Bu @ Kw @ C
     P = sla.solve_discrete_lyapunov(Ac.T, C.T @ C + C.T @ Kw.T @ Rw @ Kw @ C)
-    L = sla.solve_discrete_lyapunov(Ac, Bd @ Bd.T)
-    M = C @ L @ C.T
+    L = sla.solve_discrete_lyapunov(Ac, Bd @ Bd.T + Bu @ Kw @ V @ Kw.T @ Bu.T)
+    M = C @ L @ C.T + V
     first = (Rw + Bu.T @ P @ Bu) @ Kw @ M
     second = Bu.T @ P @ A @ L @ C.T
     return float(np.linalg.norm(first - second)
@@ -104,11 +105,13 @@ def test_discrete_library_converged_flag_is_true(plants, discrete_lib):
             assert any(said in w for w in discrete_lib.caught_warnings), mode.name
             continue
         n_conv += 1
-        g = _relative_gradient(plants[1], K, working)
+        assert rec["sensor_noise"]["auto"] is True
+        rms = rec["sensor_noise"]["rms"]
+        g = _relative_gradient(plants[1], K, working, rms)
         assert g < GRAD_TOL, (mode.name, g)
         # sabotage: a gain 10 % off the optimum is no stationary point
-        assert _relative_gradient(plants[1], 1.1 * K, working) > 100 * GRAD_TOL, mode.name
-    assert n_conv >= 1  # the check above ran at least once
+        assert _relative_gradient(plants[1], 1.1 * K, working, rms) > 100 * GRAD_TOL, mode.name
+    assert n_conv == len(discrete_lib.modes)  # well posed with "auto": every mode converges
 
 
 @pytest.mark.slow
@@ -116,7 +119,7 @@ def test_discrete_library_stabilises_sampled_plant_with_bounded_gains(plants, di
     for mode in discrete_lib.modes:
         assert discrete_lib[mode].dt == DT
         K = _gain(discrete_lib, mode)
-        assert _spectral_radius(plants[1], K) < 1.0, mode.name
+        assert 1.0 - _spectral_radius(plants[1], K) >= MARGIN, mode.name
         assert np.max(np.abs(K)) < K_MAX, (mode.name, np.max(np.abs(K)))
 
 
