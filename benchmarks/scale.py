@@ -25,8 +25,9 @@ monitored (four fault modes). Prints, with one BLAS thread:
   ``DT`` (the loop's 2e-4 s; a continuous static gain with ``C B != 0`` does not survive
   sampling, see docs/plate.md): the blocked triangular Stein solver against the column
   recursion and the whole solve against ``scipy.linalg.solve_discrete_lyapunov``, then
-  the library with the Schur-path Hessian (default) and the eigen-Hessian option in the
-  same run, the previous session's library quoted;
+  the library with the Schur-path Hessian and ``sensor_noise="auto"`` (default), the
+  eigen-Hessian option and the noise-free criterion in the same run, the previous
+  session's library quoted;
 * the H2 library (4 controllers) at ``--h2-sizes`` (default 100 / 200), ratio to one
   ``scipy.linalg.solve_continuous_are`` of that size (the library needs five CAREs);
 * the triangular Lyapunov stage at ``--sylvester-sizes`` (default 100 / 200 / 400): the
@@ -205,9 +206,10 @@ def sof_discrete_rows(sizes, dt: float) -> None:
     loop's rate): the triangular Stein stage (blocked :func:`ftavc.lti._stein.stein_triangular`
     against the column recursion it reorders, on the same Schur factor) and the whole solve
     against ``scipy.linalg.solve_discrete_lyapunov``; then the library (default: Schur-path
-    Hessian) and the eigen-Hessian option in the same run, per mode iterations, stop,
+    Hessian, ``sensor_noise="auto"``), the eigen-Hessian option and the noise-free
+    criterion (``sensor_noise=None``) in the same run, per mode iterations, stop,
     ``max |K|`` and ``1 - max |z|`` of the plant's loop; the previous session's library
-    (old solvers) quoted."""
+    (old solvers, noise-free) quoted."""
     from ftavc.lti import balance
     from ftavc.lti._schur_lyap import LyapunovPair, _stein
     from ftavc.lti._stein import stein_triangular
@@ -236,9 +238,10 @@ def sof_discrete_rows(sizes, dt: float) -> None:
               f"vs scipy {t_sp:.4f} s ({t_pair / t_sp:.2f}), rel. diff "
               f"{np.linalg.norm(X - X0) / np.linalg.norm(X0):.1e}", flush=True)
         t_d = None
-        for label, opts in (("library (default)", None), ("eigen-Hessian option",
-                                                          {"hessian": "eigen"})):
-            t, cpu, lib = _library(Pd, "sof", opts)
+        for label, opts, kw in (("library (default)", None, {}),
+                                ("eigen-Hessian option", {"hessian": "eigen"}, {}),
+                                ("noise-free criterion", None, {"sensor_noise": None})):
+            t, cpu, lib = _library(Pd, "sof", opts, **kw)
             t_d = t if t_d is None else t_d
             info = []
             for m in lib.modes:
