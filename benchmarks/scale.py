@@ -25,9 +25,9 @@ monitored (four fault modes). Prints, with one BLAS thread:
   ``DT`` (the loop's 2e-4 s; a continuous static gain with ``C B != 0`` does not survive
   sampling, see docs/plate.md): the blocked triangular Stein solver against the column
   recursion and the whole solve against ``scipy.linalg.solve_discrete_lyapunov``, then
-  the library with the Schur-path Hessian and ``sensor_noise="auto"`` (default), the
-  eigen-Hessian option and the noise-free criterion in the same run, the previous
-  session's library quoted;
+  the library (default: ``sensor_noise="auto"``, eigen-basis Hessian), the Schur-path
+  Hessian and the noise-free criterion in the same run, the previous session's library
+  quoted;
 * the H2 library (4 controllers) at ``--h2-sizes`` (default 100 / 200), ratio to one
   ``scipy.linalg.solve_continuous_are`` of that size (the library needs five CAREs);
 * the triangular Lyapunov stage at ``--sylvester-sizes`` (default 100 / 200 / 400): the
@@ -166,6 +166,22 @@ def sof_old_row(P, n: int, t: float, cpu: float, lib, old_max: int) -> None:
               f"agree to {max(diffs, default=float('nan')):.1e}", flush=True)
 
 
+def _mode_info(P, lib) -> list[str]:
+    """Per mode: iterations, converged or the stop reason, seconds, ``max |K|`` and the
+    plant loop's fastest pole ``max |s|`` (continuous) or margin ``1 - max |z|``."""
+    info = []
+    for m in lib.modes:
+        r = lib.record(m)
+        K = np.asarray(lib[m].D)
+        ev = np.linalg.eigvals(np.asarray(P.A) + np.asarray(P.B)[:, 1:] @ K @ np.asarray(P.C))
+        stop = "conv" if r.get("converged") else r.get("stop_reason", "")[:12]
+        where = (f"1-|z| {1 - np.max(np.abs(ev)):.2e}" if P.isdtime(strict=True)
+                 else f"{np.max(np.abs(ev)):.2e}")
+        info.append(f"{m.name}: {r.get('iterations')} it {stop} {r.get('time_s', 0):.1f} s "
+                    f"|K| {np.max(np.abs(K)):.3g} {where}")
+    return info
+
+
 def sof_band_rows(sizes, band_hz: float, white_max: int) -> None:
     """The SOF library with the band-limited criterion (``disturbance_band_hz``: white noise
     through a 2nd-order Butterworth at ``band_hz`` into ``d``) against the white criterion
@@ -182,16 +198,7 @@ def sof_band_rows(sizes, band_hz: float, white_max: int) -> None:
         t_w = None
         for label, kw in rows:
             t, cpu, lib = _library(P, "sof", None, **kw)
-            info = []
-            for m in lib.modes:
-                r = lib.record(m)
-                K = np.asarray(lib[m].D)
-                pole = np.max(np.abs(np.linalg.eigvals(
-                    np.asarray(P.A) + np.asarray(P.B)[:, 1:] @ K @ np.asarray(P.C))))
-                stop = "conv" if r.get("converged") else r.get("stop_reason", "")[:12]
-                info.append(f"{m.name}: {r.get('iterations')} it {stop} "
-                            f"{r.get('time_s', 0):.1f} s |K| {np.max(np.abs(K)):.3g} "
-                            f"{pole:.2e}")
+            info = _mode_info(P, lib)
             t_w = t if t_w is None else t_w
             print(f"{'  ' + label:28s} {n:6d} {t:9.2f} {t / t_w:7.2f} {cpu:8.2f}  "
                   + "; ".join(info), flush=True)
@@ -205,9 +212,9 @@ def sof_discrete_rows(sizes, dt: float) -> None:
     """The discrete SOF library (the plate sampled at ``dt``, the design that runs at the
     loop's rate): the triangular Stein stage (blocked :func:`ftavc.lti._stein.stein_triangular`
     against the column recursion it reorders, on the same Schur factor) and the whole solve
-    against ``scipy.linalg.solve_discrete_lyapunov``; then the library (default: Schur-path
-    Hessian, ``sensor_noise="auto"``), the eigen-Hessian option and the noise-free
-    criterion (``sensor_noise=None``) in the same run, per mode iterations, stop,
+    against ``scipy.linalg.solve_discrete_lyapunov``; then the library (default:
+    ``sensor_noise="auto"``, eigen-basis Hessian), the Schur-path Hessian and the noise-free
+    criterion (``sensor_noise=None``, Schur path) in the same run, per mode iterations, stop,
     ``max |K|`` and ``1 - max |z|`` of the plant's loop; the previous session's library
     (old solvers, noise-free) quoted."""
     from ftavc.lti import balance
@@ -239,19 +246,11 @@ def sof_discrete_rows(sizes, dt: float) -> None:
               f"{np.linalg.norm(X - X0) / np.linalg.norm(X0):.1e}", flush=True)
         t_d = None
         for label, opts, kw in (("library (default)", None, {}),
-                                ("eigen-Hessian option", {"hessian": "eigen"}, {}),
+                                ("Schur-path Hessian", {"hessian": "schur"}, {}),
                                 ("noise-free criterion", None, {"sensor_noise": None})):
             t, cpu, lib = _library(Pd, "sof", opts, **kw)
             t_d = t if t_d is None else t_d
-            info = []
-            for m in lib.modes:
-                r = lib.record(m)
-                K = np.asarray(lib[m].D)
-                z = np.max(np.abs(np.linalg.eigvals(
-                    np.asarray(Pd.A) + np.asarray(Pd.B)[:, 1:] @ K @ np.asarray(Pd.C))))
-                stop = "conv" if r.get("converged") else r.get("stop_reason", "")[:12]
-                info.append(f"{m.name}: {r.get('iterations')} it {stop} "
-                            f"|K| {np.max(np.abs(K)):.3g} 1-|z| {1 - z:.2e}")
+            info = _mode_info(Pd, lib)
             print(f"{'  ' + label:28s} {n:6d} {t:9.2f} {t_d:8.2f} {t / t_d:7.2f} {cpu:8.2f}  "
                   + "; ".join(info), flush=True)
         if n in OLD_DISCRETE_SOF:

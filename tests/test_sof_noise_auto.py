@@ -132,3 +132,25 @@ def test_scenario_auto_and_none():
 
     with pytest.raises(ScenarioError, match="auto"):
         parse_scenario(text.format(extra='sensor_noise = "loud"'), "t.toml")
+
+
+def test_hessian_auto_rule_and_both_paths_agree_when_well_posed():
+    """"auto" takes the eigen-basis Hessian for a discrete design with sensor noise and the
+    Schur path otherwise; on the well-posed (noisy) 60-state sampled plate both paths end
+    at the same gains (the reason the faster one is the default there)."""
+    P = discretize(plate_preset("plate4", n_modes=30).statespace(), DT)
+    sub = P[:, ["u2", "u3", "u4"]]
+    Q, _, X0 = _setup(P)
+    R = 1e-2 * np.eye(3)
+    auto = output_feedback(sub, Q, R, X0=X0)
+    schur = output_feedback(sub, Q, R, X0=X0, hessian="schur")
+    free = output_feedback(sub, Q, R, X0=X0, sensor_noise=None)
+    assert auto.record["hessians"]["schur"] == 0 < auto.record["hessians"]["eigen"]
+    assert schur.record["hessians"]["eigen"] == 0 < schur.record["hessians"]["schur"]
+    assert free.record["hessians"]["eigen"] == 0
+    assert auto.converged and schur.converged
+    np.testing.assert_allclose(auto.gain, schur.gain, rtol=1e-6,
+                               atol=1e-9 * np.abs(schur.gain).max())
+    assert abs(auto.cost - schur.cost) <= 1e-10 * schur.cost
+    lib = ControllerLibrary(P, (0, 1), R=1e-2)
+    assert all(lib.record(m)["hessians"]["schur"] == 0 for m in lib.modes)

@@ -44,6 +44,7 @@ import numpy as np
 
 from .._validation import check_statespace, is_discrete
 from ..exceptions import ModelError
+from ._sof_shaping import pad_weight
 
 __all__ = ["AUTO_NOISE_FRACTION", "NoisyPlant", "add_sensor_noise", "auto_sensor_noise",
            "check_sensor_noise", "resolve_sensor_noise"]
@@ -184,10 +185,7 @@ class NoisyPlant:
 
     def weight(self, Q: np.ndarray) -> np.ndarray:
         """``blkdiag(Q, 0)``: no weight on the noise states."""
-        n = self.n_plant + self.n_noise
-        Qa = np.zeros((n, n))
-        Qa[: self.n_plant, : self.n_plant] = Q
-        return Qa
+        return pad_weight(Q, self.n_plant + self.n_noise)
 
     def covariance(self, X0: np.ndarray | None) -> np.ndarray:
         """``blkdiag(X0, X0_v)`` (``X0 = None``: identity on the augmented model's states)."""

@@ -33,7 +33,7 @@ from ..exceptions import ModelError
 from ..lti import zoh
 from ..models.signals import butterworth, input_indices
 
-__all__ = ["ShapedPlant", "shape_disturbance", "shaping_filter"]
+__all__ = ["ShapedPlant", "pad_weight", "shape_disturbance", "shaping_filter"]
 
 #: Butterworth order of the default shaping filter (roll-off 40 dB/decade above f_c)
 DEFAULT_ORDER = 2
@@ -52,6 +52,15 @@ def shaping_filter(band_hz: float, order: int = DEFAULT_ORDER,
         return control.ss(Af, Bf, Cf, Df, name="shaping")
     Phi, Gam = zoh(Af, Bf, float(dt))
     return control.ss(Phi, Gam, Cf, Df, float(dt), name="shaping")
+
+
+def pad_weight(Q: np.ndarray, n: int) -> np.ndarray:
+    """``blkdiag(Q, 0)`` of size ``n``: a state weight extended by unweighted states (the
+    design-model augmentations of this module and :mod:`._sof_noise`)."""
+    Qa = np.zeros((n, n))
+    k = Q.shape[0]
+    Qa[:k, :k] = Q
+    return Qa
 
 
 @dataclass
@@ -77,10 +86,7 @@ class ShapedPlant:
 
     def weight(self, Q: np.ndarray) -> np.ndarray:
         """``blkdiag(Q, 0)``: the plant's state weight, nothing on the filter states."""
-        n = self.n_plant + self.n_filter
-        Qa = np.zeros((n, n))
-        Qa[: self.n_plant, : self.n_plant] = Q
-        return Qa
+        return pad_weight(Q, self.n_plant + self.n_filter)
 
     def covariance(self) -> np.ndarray:
         """``X0 = B_w B_w^T`` of the augmented model (``w`` white, unit intensity)."""

@@ -384,7 +384,11 @@ class ControllerLibrary(Mapping):
         Rw = self._Rfull[np.ix_(working, working)]
         st = structure if structure is None or isinstance(structure, str) else (
             np.asarray(structure)[working])
-        # the design plant carries the library's noise states already (or none)
+        # the design plant carries the library's noise states already (or none); with
+        # them a discrete design is well posed: the eigen-basis Hessian ("auto" rule)
+        if opts.get("hessian", "auto") == "auto":
+            opts = dict(opts, hessian="eigen" if self.dt and self._noisy is not None
+                        else "schur")
         res = output_feedback(sub, self._Q, Rw, X0=self._X0, structure=st, sensor_noise=None,
                               **opts)
         if not res.record.get("converged", True):

@@ -42,12 +42,12 @@ steps Anderson-Moore because the Hessian was indefinite) to 1.7 s; see
 CPU, 1023 s of it in the u1-failed design running to ``max_iter = 2000`` in an
 ill-conditioned valley; with the cost-plateau stop (:func:`._sof_search._plateau`, that
 design then stops *not converged* after 130 iterations) 111 s wall / 92 s CPU (load ~2).
-The discrete library on the same plate sampled at 5 kHz (well posed: a high gain pushes
-a pole to ``z = -1``) converges in every mode (13/8/7/6 iterations) in 48 s CPU (was
-360 s: complex Schur form by real Schur + ``rsf2csf``, the blocked triangular Stein
-solver :func:`ftavc.lti._stein.stein_triangular`, and the discrete Hessian in the
-continuous one's form with ``m p`` instead of ``2 m p`` Stein solves and no dense
-``n x n`` products per entry).
+The discrete library on the same plate sampled at 5 kHz (well posed with the default
+sensor noise, ``sensor_noise="auto"``) converges in every mode (15/8/7/6 iterations) in
+29.7 s CPU (was 360 s: complex Schur form by real Schur + ``rsf2csf``, the blocked
+triangular Stein solver :func:`ftavc.lti._stein.stein_triangular`, and the discrete
+Hessian in the continuous one's form with ``m p`` instead of ``2 m p`` Stein solves, in
+the eigenvector basis by default; 53.7 s on the Schur path).
 """
 
 from __future__ import annotations
@@ -411,15 +411,20 @@ def output_feedback(
         the cost fell by less than ``plateau_tol * J`` and the relative gradient stayed
         above a tenth of its best earlier value (an ill-conditioned valley where the
         search would creep to ``max_iter``; ``plateau_tol=None`` disables the test);
-        ``hessian``: ``"schur"`` (default: ``m p`` triangular Lyapunov or Stein
+        ``hessian``: ``"auto"`` (default: ``"eigen"`` for a discrete design with sensor
+        noise, ``"schur"`` otherwise), ``"schur"`` (``m p`` triangular Lyapunov or Stein
         solves) or ``"eigen"`` (the same equations solved in the eigenvector basis of
-        the Schur factor, equal to ~1e-14; continuous 2-4x, discrete ~25x faster at 400
-        states; the Schur path is the fallback when that basis is ill-conditioned).
-        Not the default because on degenerate plate optima the rounding-level
-        difference changes the path: continuous 400 states, the nominal design goes
-        down a high-gain valley; discrete 100 states (5 kHz), the nominal design
-        stalls with a pole on the unit circle instead of converging (see
-        ``benchmarks/scale.py``).
+        the Schur factor, equal to ~1e-14; continuous 2-4x, discrete ~25x faster per
+        Hessian at 400 states; the Schur path is the fallback when that basis is
+        ill-conditioned). Continuous designs keep the Schur path because their plate
+        optima are degenerate and the rounding-level difference changes the path (400
+        states: the nominal design goes down a high-gain valley). Discrete designs
+        with the default ``sensor_noise="auto"`` are well posed and both paths reach
+        the same gains (plate at 5 kHz, 100-400 states: same iterations, margins and
+        gains; the 400-state library 29.7 s against 53.7 s CPU, see
+        ``benchmarks/scale.py --sof-dt``); noise-free (``sensor_noise=None``) the
+        discrete nominal plate design at 100 states stalls on the eigen path with a
+        pole on the unit circle, so pass ``hessian="schur"`` there.
 
     Returns
     -------
@@ -447,7 +452,7 @@ def output_feedback(
             "relax": 1.0, "c1": 1e-4,
             "newton": True, "newton_switch": 1.0, "modified_newton": True,
             "step_memory": True, "plateau_tol": 1e-8, "plateau_window": 10,
-            "hessian": "schur"}
+            "hessian": "auto"}
     unknown = set(options) - set(opts)
     if unknown:
         raise ModelError(f"unknown output_feedback option(s): {sorted(unknown)}")
@@ -457,8 +462,9 @@ def output_feedback(
             isinstance(ptol, (int, float, np.floating)) and np.isfinite(ptol) and ptol >= 0)):
         raise ModelError("plateau_window must be an integer >= 1 and plateau_tol None or a "
                          f"finite number >= 0, got {w!r} and {ptol!r}")
-    if opts["hessian"] not in ("eigen", "schur"):
-        raise ModelError(f"hessian must be 'eigen' or 'schur', got {opts['hessian']!r}")
+    if opts["hessian"] not in ("auto", "eigen", "schur"):
+        raise ModelError(f"hessian must be 'auto', 'eigen' or 'schur', got "
+                         f"{opts['hessian']!r}")
     if opts["step"] not in ("line_search", "fixed"):
         raise ModelError(f"step must be 'line_search' or 'fixed', got {opts['step']!r}")
     sys = check_statespace(sys)
@@ -473,7 +479,9 @@ def output_feedback(
     E = collocation_matrix([labels_in[i] for i in cols], list(sys.output_labels))
     free, struct_name = _structure_mask(structure, E, m, p)
     prob = _Problem(A, B, C, Qm, Rm, X0m, discrete, free)
-    prob.hessian_method = opts["hessian"]
+    well_posed = discrete and "sensor_noise" in extra  # discrete with sensor noise
+    prob.hessian_method = (("eigen" if well_posed else "schur") if opts["hessian"] == "auto"
+                           else opts["hessian"])
     if free is not None and E is not None:
         E = E * free
         E = E if E.any() else None
