@@ -44,10 +44,10 @@ ill-conditioned valley; with the cost-plateau stop (:func:`._sof_search._plateau
 design then stops *not converged* after 130 iterations) 111 s wall / 92 s CPU (load ~2).
 The discrete library on the same plate sampled at 5 kHz (well posed with the default
 sensor noise, ``sensor_noise="auto"``) converges in every mode (15/8/7/6 iterations) in
-29.7 s CPU (was 360 s: complex Schur form by real Schur + ``rsf2csf``, the blocked
+30.4 s CPU (was 360 s: complex Schur form by real Schur + ``rsf2csf``, the blocked
 triangular Stein solver :func:`ftavc.lti._stein.stein_triangular`, and the discrete
 Hessian in the continuous one's form with ``m p`` instead of ``2 m p`` Stein solves, in
-the eigenvector basis by default; 53.7 s on the Schur path).
+the eigenvector basis by default; 52.5 s on the Schur path).
 """
 
 from __future__ import annotations
@@ -421,7 +421,7 @@ def output_feedback(
         states: the nominal design goes down a high-gain valley). Discrete designs
         with the default ``sensor_noise="auto"`` are well posed and both paths reach
         the same gains (plate at 5 kHz, 100-400 states: same iterations, margins and
-        gains; the 400-state library 29.7 s against 53.7 s CPU, see
+        gains; the 400-state library 30.4 s against 52.5 s CPU, see
         ``benchmarks/scale.py --sof-dt``); noise-free (``sensor_noise=None``) the
         discrete nominal plate design at 100 states stalls on the eigen path with a
         pole on the unit circle, so pass ``hessian="schur"`` there.

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import ModelError
+from ..exceptions import DesignError, ModelError
 from ..models import discretize, frequency_response, input_indices
 from ..modes import FaultMode, all_modes
 from ..plotting import freq_grid, natural_frequencies_of
@@ -136,7 +136,16 @@ def _thresholds(s: dict, plant, lib, mon, noise_rms, ctx: Context, calib_plant=N
                                                                    "calibration", i),
                             noise_rms=noise_rms, duration=duration)
             keep = res.t >= s["run"]["settle"]
-            arrays.append(np.abs(np.asarray(res.residual, float)[keep]))
+            r = np.abs(np.asarray(res.residual, float)[keep])
+            if not np.all(np.isfinite(r)):  # a diverging loop: say so, not "NaN threshold"
+                k = int(np.argmax(~np.all(np.isfinite(r), axis=1)))
+                raise DesignError(
+                    f"fault-free calibration run {i + 1} diverged: the residual is not finite "
+                    f"from t = {float(res.t[keep][k]):.4g} s, so the loop (plant, fault-free "
+                    "controller, filter) is unstable on the simulated plant; check the "
+                    "controllers' stability on it (a design on fewer modes than the plant can "
+                    "spill over: [controller] design_modes)")
+            arrays.append(r)
             dt = float(res.t[1] - res.t[0])
         peak = np.max(np.vstack(arrays), axis=0)
         try:
