@@ -133,18 +133,22 @@ def test_plate_ftc_claim_holds(tmp_path):
     assert s["claim"]["verdict"] == "PASS", [c for c in s["claim"]["checks"]
                                              if not c["passed"]]
     assert res.passed
-    # sabotage: the band-limited variant's checks read its own run and can fail
+    # sabotage: the band-limited and sampled variants' checks read their own runs and can
+    # fail
     from ftavc.studies.claims import check_claims
 
     sc = parse_scenario(scenario_text("plate-ftc"), "plate-ftc.toml")
-    checks = [c for c in sc.settings["claim"]["checks"] if c["metric"].startswith("band-")]
-    assert len(checks) == 4
-    runs = json.loads(json.dumps(s["runs"]))
-    assert all(c["passed"] for c in check_claims(checks, runs, {}, "main"))
-    bad = runs["band-limited"]["metrics"]
-    bad.update(mode_sequence=["none", "u1"], controllers_stable_on_plant=False,
-               bounded=False, false_alarms=1)
-    assert not any(c["passed"] for c in check_claims(checks, runs, {}, "main"))
+    for variant in ("band-limited", "sampled"):
+        checks = [c for c in sc.settings["claim"]["checks"]
+                  if c["metric"].startswith(variant + ".")]
+        assert len(checks) == 4
+        runs = json.loads(json.dumps(s["runs"]))
+        assert all(c["passed"] for c in check_claims(checks, runs, {}, "main"))
+        bad = runs[variant]["metrics"]
+        bad.update(mode_sequence=["none", "u1"], controllers_stable_on_plant=False,
+                   bounded=False, false_alarms=1)
+        assert not any(c["passed"] for c in check_claims(checks, runs, {}, "main"))
+    assert s["runs"]["sampled"]["metrics"]["max_detection_delay"] <= 0.05
 
 
 def test_cli_model_plate(tmp_path, capsys):
