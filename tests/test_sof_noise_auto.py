@@ -154,3 +154,15 @@ def test_hessian_auto_rule_and_both_paths_agree_when_well_posed():
     assert abs(auto.cost - schur.cost) <= 1e-10 * schur.cost
     lib = ControllerLibrary(P, (0, 1), R=1e-2)
     assert all(lib.record(m)["hessians"]["schur"] == 0 for m in lib.modes)
+
+
+def test_h2_library_accepts_the_noise_free_spellings():
+    """``sensor_noise`` is SOF's: for H2 the default and the noise-free spellings are
+    accepted (nothing to add), an RMS is a named error."""
+    from ftavc.exceptions import ModelError
+
+    P = preset("m1", n_modes=3).statespace()
+    for off in ("auto", None, "none"):
+        assert ControllerLibrary(P, (0,), "h2", sensor_noise=off).design_plant is not None
+    with pytest.raises(ModelError, match="method='sof' only"):
+        ControllerLibrary(P, (0,), "h2", sensor_noise=0.1)

@@ -261,7 +261,8 @@ class ControllerLibrary(Mapping):
         :func:`ftavc.controllers._sof_noise.auto_sensor_noise` on the design plant)."""
         auto = isinstance(sigma, str) and sigma == "auto"
         if self.method != "sof":
-            if auto and band_hz is None:
+            off = auto or sigma is None or (isinstance(sigma, str) and sigma == "none")
+            if off and band_hz is None:
                 return None
             raise ModelError("sensor_noise / noise_band_hz apply to method='sof' only (the "
                              "H2 design's sensor noise is `noise`)")
