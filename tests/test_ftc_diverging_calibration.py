@@ -11,6 +11,7 @@ import pytest
 import ftavc.studies.ftc as ftc
 from ftavc.exceptions import DesignError
 from ftavc.studies import run_study
+from ftavc.studies.runner import Context
 
 
 def test_diverging_calibration_is_a_named_error(monkeypatch, tmp_path):
@@ -25,5 +26,7 @@ def test_diverging_calibration_is_a_named_error(monkeypatch, tmp_path):
         return res
 
     monkeypatch.setattr(ftc, "_simulate", diverging)
+    # the process-wide design cache may hold this study's calibration from another test
+    monkeypatch.setattr(Context, "_memo", {})
     with pytest.raises(DesignError, match="calibration run 1 diverged.*unstable"):
         run_study("m2-high-order", tmp_path / "out", quick=True, progress=False)
