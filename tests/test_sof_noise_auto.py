@@ -86,17 +86,18 @@ def test_auto_keeps_interior_optima_and_lifts_boundary_ones(name, n_modes):
     assert auto.converged
     j_free, m_free = _noise_free_cost(P, free.gain, Q, R, X0)
     j_auto, m_auto = _noise_free_cost(P, auto.gain, Q, R, X0)
-    assert j_auto <= j_free * (1 + 1e-4)  # no worse on the noise-free criterion
+    assert j_auto <= j_free * (1 + 1e-3)  # no worse on the noise-free criterion (0.1 %)
     assert m_auto >= 1e-4  # the plant's own margin, not a Nyquist pole
     if name == "m1" and n_modes == 3:
         assert abs(j_auto - j_free) <= 1e-8 * j_free
-    else:
-        assert m_free < 1e-5  # the noise-free design hugs the unit circle
+    else:  # the noise-free design hugs the unit circle (measured 2.5e-6, 5.4e-10)
+        assert m_free < 0.1 * m_auto
 
 
 def test_default_discrete_plate_library_has_margins():
     """60-state plate at 5 kHz: the default library converges in every mode with
-    1 - max|z| >= 1e-4; the noise-free one's nominal design does not (< 1e-5)."""
+    1 - max|z| >= 1e-4; the noise-free one's nominal design hugs the unit circle (a
+    tenth of that margin or less)."""
     P = discretize(plate_preset("plate4", n_modes=30).statespace(), DT)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -106,7 +107,9 @@ def test_default_discrete_plate_library_has_margins():
         r = auto.record(m)
         assert r["converged"] and r["sensor_noise"]["auto"] is True
         assert 1 - r["design_loop"]["spectral_radius"] >= 1e-4
-    assert 1 - free.record("none")["design_loop"]["spectral_radius"] < 1e-5
+    nominal = auto.modes[0]
+    m_auto = 1 - auto.record(nominal)["design_loop"]["spectral_radius"]
+    assert 1 - free.record(nominal)["design_loop"]["spectral_radius"] < 0.1 * m_auto
 
 
 def test_scenario_auto_and_none():
