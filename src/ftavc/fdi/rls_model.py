@@ -16,8 +16,8 @@ import numpy as np
 from .._validation import check_positive
 from ..exceptions import DesignError, ModelError
 
-__all__ = ["ModalRegressionModel", "RLSResult", "check_numerators", "hold_matrices",
-           "quadratic_unpack", "signal_matrix"]
+__all__ = ["ModalNumerators", "ModalRegressionModel", "RLSResult", "check_numerators",
+           "hold_matrices", "quadratic_unpack", "signal_matrix"]
 
 
 def check_numerators(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -97,7 +97,24 @@ def signal_matrix(inputs, names: Sequence[str], T: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------- model
 @dataclass(frozen=True)
-class ModalRegressionModel:
+class ModalNumerators:
+    """The fields both eq. 6-5 models share (:class:`ModalRegressionModel`,
+    :class:`ftavc.fdi.rls_pem.PartialFractionModel`): known numerators, nominal modal
+    parameters, signal names, sensing and the known remainder; validated by
+    :func:`check_numerators` in each model's ``__post_init__``."""
+
+    sensor_residues: np.ndarray  # (ny, N)
+    input_residues: np.ndarray  # (N, nu)
+    nominal_a: np.ndarray
+    nominal_w2: np.ndarray
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    sensing: str = "strain_rate"
+    residual: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class ModalRegressionModel(ModalNumerators):
     """Known numerators of eq. 6-5 and the nominal modal parameters.
 
     ``y = sensor_residues @ m`` with ``m`` the modal velocities (strain-rate
@@ -122,14 +139,6 @@ class ModalRegressionModel:
         (:meth:`from_beam` with ``n_estimated``).
     """
 
-    sensor_residues: np.ndarray
-    input_residues: np.ndarray
-    nominal_a: np.ndarray
-    nominal_w2: np.ndarray
-    input_names: tuple[str, ...]
-    output_names: tuple[str, ...]
-    sensing: str = "strain_rate"
-    residual: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     _pinv: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -66,7 +66,13 @@ import numpy as np
 from .._validation import check_positive
 from ..exceptions import DesignError, ModelError
 from .rls import HOLDS
-from .rls_model import RLSResult, check_numerators, hold_matrices, signal_matrix
+from .rls_model import (
+    ModalNumerators,
+    RLSResult,
+    check_numerators,
+    hold_matrices,
+    signal_matrix,
+)
 
 __all__ = ["PEMStream", "PartialFractionModel", "PartialFractionRLS"]
 
@@ -88,22 +94,13 @@ PROJECTION = ((1e-4, 1.0), (0.25, 4.0))
 
 # --------------------------------------------------------------------------- model
 @dataclass(frozen=True)
-class PartialFractionModel:
+class PartialFractionModel(ModalNumerators):
     """Known numerators of eq. 6-5 for all ``N`` estimated modes, and known remainder.
 
     ``y = sensor_residues @ s^k q`` with ``q_n'' + a_n q_n' + omega_n^2 q_n =
     input_residues[n] @ u`` (``k = 1`` strain-rate, ``0`` strain sensing). Unlike
     :class:`~ftavc.fdi.rls.ModalRegressionModel` no rank condition on the sensors.
     """
-
-    sensor_residues: np.ndarray  # (ny, N)
-    input_residues: np.ndarray  # (N, nu)
-    nominal_a: np.ndarray
-    nominal_w2: np.ndarray
-    input_names: tuple[str, ...]
-    output_names: tuple[str, ...]
-    sensing: str = "strain_rate"
-    residual: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         C, B, a, w2 = check_numerators(self)
