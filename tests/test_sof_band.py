@@ -20,6 +20,7 @@ from ftavc.controllers import ControllerLibrary, output_feedback, state_weight
 from ftavc.controllers._sof_shaping import shape_disturbance
 from ftavc.exceptions import ModelError
 from ftavc.models import discretize, plate_preset, preset
+from test_sof_helpers import assert_same_gains
 
 H2_RTOL = 1e-7  # cost vs independent squared H2 norm
 FC = 600.0  # Hz: the plate-ftc disturbance band [0, 600] Hz
@@ -163,10 +164,8 @@ def test_scenario_key_reaches_the_library(beam):
     lib1, rec1 = build._design_library(c1, beam, [0, 1])
     ref = ControllerLibrary(beam, (0, 1), Ws=1.0, R=0.01, disturbance_band_hz=FC)
     white = ControllerLibrary(beam, (0, 1), Ws=1.0, R=0.01)
-    for m in ref.modes:
-        assert np.allclose(np.asarray(lib1[m].D), np.asarray(ref[m].D), rtol=1e-9, atol=1e-12)
-        assert np.allclose(np.asarray(lib0[m].D), np.asarray(white[m].D), rtol=1e-9,
-                           atol=1e-12)
+    assert_same_gains(lib1, ref)
+    assert_same_gains(lib0, white)
     with pytest.raises(ScenarioError, match="disturbance_band_hz"):
         build._design_library(dict(c1, x0="identity"), beam, [0, 1])
     # identified models (actuator feed-through) take the per-mode path: same criterion

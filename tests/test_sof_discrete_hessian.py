@@ -22,6 +22,7 @@ from ftavc.controllers import state_weight
 from ftavc.controllers._sof_problem import _Problem
 from ftavc.models import input_indices, plate_preset
 from ftavc.models.signals import discretize
+from test_sof_helpers import fd_hessian
 
 DT = 2e-4
 
@@ -74,20 +75,6 @@ def _reference_hessian(prob: _Problem, K: np.ndarray) -> np.ndarray:
     return (H + H.T) / 2
 
 
-def _fd_hessian(prob: _Problem, K: np.ndarray) -> np.ndarray:
-    idx = np.arange(K.size) if prob.idx is None else prob.idx
-    h = 1e-7
-    cols = []
-    for k in idx:
-        E = np.zeros(K.size)
-        E[k] = h
-        E = E.reshape(K.shape)
-        cols.append((prob.evaluate(K + E).G.ravel() - prob.evaluate(K - E).G.ravel())[idx]
-                    / (2 * h))
-    H = np.column_stack(cols)
-    return (H + H.T) / 2
-
-
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
@@ -106,7 +93,7 @@ def test_discrete_hessian_matches_scipy_reference_and_finite_differences(working
     # measured: reference 8e-14..9e-14, eigen 1.7e-15, finite differences 4e-8..5e-8
     assert _rel(H_sch, H_ref) <= 1e-10
     assert _rel(H_eig, H_sch) <= 1e-12
-    assert _rel(H_sch, _fd_hessian(prob, K)) <= 1e-6
+    assert _rel(H_sch, fd_hessian(prob, K, h=1e-7)) <= 1e-6
     np.testing.assert_allclose(H_sch, H_sch.T, rtol=0, atol=1e-12 * np.abs(H_sch).max())
 
 

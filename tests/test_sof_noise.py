@@ -24,6 +24,7 @@ from ftavc.controllers import ControllerLibrary, output_feedback, state_weight
 from ftavc.exceptions import ModelError
 from ftavc.models import discretize, plate_preset, preset
 from ftavc.models.signals import input_indices
+from test_sof_helpers import assert_same_gains
 
 H2_RTOL = 1e-9  # design cost vs the independent squared H2 norm
 DT = 2e-4  # s: the plate studies' 5 kHz sampling
@@ -355,10 +356,8 @@ def test_scenario_keys_reach_the_library(beam):
                             noise_band_hz=BAND)
     lib0, _ = build._design_library(c0, beam, [0, 1])
     white = ControllerLibrary(beam, (0, 1), Ws=1.0, R=0.01)
-    for m in ref.modes:
-        assert np.allclose(np.asarray(lib1[m].D), np.asarray(ref[m].D), rtol=1e-9, atol=1e-12)
-        assert np.allclose(np.asarray(lib0[m].D), np.asarray(white[m].D), rtol=1e-9,
-                           atol=1e-12)
+    assert_same_gains(lib1, ref)
+    assert_same_gains(lib0, white)
     with pytest.raises(ScenarioError, match="sensor_noise"):
         parse_scenario(text.format(extra="sensor_noise = -0.1"), "t.toml")
     with pytest.raises(ScenarioError, match="noise_band_hz"):

@@ -26,6 +26,7 @@ from ftavc.controllers._sof_problem import _Problem
 from ftavc.controllers._sof_search import _plateau
 from ftavc.exceptions import DesignWarning, ModelError
 from ftavc.models import input_indices, plate_preset
+from test_sof_helpers import fd_hessian
 
 
 def _sub(states: int, working: list[int]):
@@ -52,20 +53,6 @@ def _problem(states: int, working: list[int], free=None) -> tuple[_Problem, np.n
     return prob, K
 
 
-def _fd_hessian(prob: _Problem, K: np.ndarray, h: float = 1e-6) -> np.ndarray:
-    """Central differences of the analytic gradient (free entries only)."""
-    idx = np.arange(K.size) if prob.idx is None else prob.idx
-    cols = []
-    for k in idx:
-        E = np.zeros(K.size)
-        E[k] = h
-        E = E.reshape(K.shape)
-        gp, gm = prob.evaluate(K + E).G.ravel(), prob.evaluate(K - E).G.ravel()
-        cols.append((gp - gm)[idx] / (2 * h))
-    H = np.column_stack(cols)
-    return (H + H.T) / 2
-
-
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
 
@@ -86,7 +73,7 @@ def test_eigen_hessian_matches_schur_and_finite_differences(working, structure):
     H_sch = prob.hessian(ev)
     assert prob.hessian_paths == ["eigen", "schur"]
     assert _rel(H_eig, H_sch) <= 1e-10
-    H_fd = _fd_hessian(prob, K)
+    H_fd = fd_hessian(prob, K)
     assert _rel(H_eig, H_fd) <= 1e-5
 
 
@@ -111,7 +98,7 @@ def test_sabotaged_eigen_coupling_is_caught(monkeypatch):
                         lambda *a: 0.5 * real(*a))
     H_bad = prob.hessian(ev)
     monkeypatch.undo()
-    assert _rel(H_bad, _fd_hessian(prob, K)) > 1e-3
+    assert _rel(H_bad, fd_hessian(prob, K)) > 1e-3
 
 
 def _opts(**kw):

@@ -44,6 +44,7 @@ import numpy as np
 
 from .._validation import check_statespace, is_discrete
 from ..exceptions import ModelError
+from ..lti._schur_lyap import LyapunovPair
 from ._sof_shaping import pad_weight
 
 __all__ = ["AUTO_NOISE_FRACTION", "NoisyPlant", "add_sensor_noise", "auto_sensor_noise",
@@ -120,8 +121,6 @@ def auto_sensor_noise(plant: control.StateSpace, X0: np.ndarray | None,
     every such design converges with the plant's own margin, and costs of designs that
     were interior change by ~1e-6.
     """
-    from ..lti._schur_lyap import LyapunovPair
-
     discrete = is_discrete(plant)
     if not discrete and noise_band_hz is None:
         return None

@@ -32,7 +32,7 @@ from ..modes import FaultMode, all_modes, mode_from_code, mode_from_name
 from ._sof_noise import add_sensor_noise, resolve_sensor_noise
 from ._sof_shaping import shape_disturbance
 from .h2 import generalized_plant, h2_design, h2_norm
-from .output_feedback import output_feedback, static_controller
+from .output_feedback import hessian_method, output_feedback, static_controller
 from .weights import check_weight, state_weight
 
 __all__ = ["ControllerLibrary", "closed_loop", "loop_poles"]
@@ -385,11 +385,10 @@ class ControllerLibrary(Mapping):
         Rw = self._Rfull[np.ix_(working, working)]
         st = structure if structure is None or isinstance(structure, str) else (
             np.asarray(structure)[working])
-        # the design plant carries the library's noise states already (or none); with
-        # them a discrete design is well posed: the eigen-basis Hessian ("auto" rule)
-        if opts.get("hessian", "auto") == "auto":
-            opts = dict(opts, hessian="eigen" if self.dt and self._noisy is not None
-                        else "schur")
+        # the design plant carries the library's noise states already (or none), so
+        # output_feedback's "auto" Hessian rule is applied here on the library's noise
+        opts = dict(opts, hessian=hessian_method(opts.get("hessian", "auto"),
+                                                 self.dt is not None, self._noisy is not None))
         res = output_feedback(sub, self._Q, Rw, X0=self._X0, structure=st, sensor_noise=None,
                               **opts)
         if not res.record.get("converged", True):

@@ -314,6 +314,15 @@ def _design_model(sys: control.StateSpace, Q: object, X0: object | None,
     return sys, Q, X0, extra
 
 
+def hessian_method(option: str, discrete: bool, noisy: bool) -> str:
+    """The Hessian path of option ``hessian``: ``"auto"`` is ``"eigen"`` for a discrete
+    design with sensor noise (well posed: both paths reach the same gains, the eigen one
+    faster), ``"schur"`` otherwise (degenerate optima follow rounding)."""
+    if option != "auto":
+        return option
+    return "eigen" if discrete and noisy else "schur"
+
+
 def output_feedback(
     sys: control.StateSpace,
     Q: object,
@@ -479,9 +488,7 @@ def output_feedback(
     E = collocation_matrix([labels_in[i] for i in cols], list(sys.output_labels))
     free, struct_name = _structure_mask(structure, E, m, p)
     prob = _Problem(A, B, C, Qm, Rm, X0m, discrete, free)
-    well_posed = discrete and "sensor_noise" in extra  # discrete with sensor noise
-    prob.hessian_method = (("eigen" if well_posed else "schur") if opts["hessian"] == "auto"
-                           else opts["hessian"])
+    prob.hessian_method = hessian_method(opts["hessian"], discrete, "sensor_noise" in extra)
     if free is not None and E is not None:
         E = E * free
         E = E if E.any() else None
