@@ -17,7 +17,18 @@ from .._validation import check_positive
 from ..exceptions import DesignError, ModelError
 
 __all__ = ["ModalNumerators", "ModalRegressionModel", "RLSResult", "check_numerators",
-           "hold_matrices", "quadratic_unpack", "signal_matrix"]
+           "hold_matrices", "input_columns", "quadratic_unpack", "signal_matrix"]
+
+
+def input_columns(msys, inputs: Sequence[str] | None) -> tuple[list[str], list[int]]:
+    """``(names, columns)`` of the beam model's inputs ``inputs`` (``None``: all), a
+    :class:`ModelError` naming the unknown ones (both eq. 6-5 models' ``from_beam``)."""
+    labels = list(msys.input_labels)
+    names = labels if inputs is None else list(inputs)
+    missing = [n for n in names if n not in labels]
+    if missing:
+        raise ModelError(f"inputs {missing} are not inputs of the beam model {labels}")
+    return names, [labels.index(n) for n in names]
 
 
 def check_numerators(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -187,12 +198,7 @@ class ModalRegressionModel(ModalNumerators):
             raise ModelError(f"n_estimated must be in 1..{N}, got {n_estimated}")
         w, _ = beam.eigen()
         z = beam.damping_ratios
-        labels = list(msys.input_labels)
-        names = labels if inputs is None else list(inputs)
-        missing = [n for n in names if n not in labels]
-        if missing:
-            raise ModelError(f"inputs {missing} are not inputs of the beam model {labels}")
-        cols = [labels.index(n) for n in names]
+        names, cols = input_columns(msys, inputs)
         Bm = np.asarray(msys.B)[N:, cols]
         Cfull = np.asarray(msys.C)
         Cm = Cfull[:, N:] if beam.sensing == "strain_rate" else Cfull[:, :N]

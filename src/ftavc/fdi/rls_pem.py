@@ -71,6 +71,7 @@ from .rls_model import (
     RLSResult,
     check_numerators,
     hold_matrices,
+    input_columns,
     signal_matrix,
 )
 
@@ -121,12 +122,7 @@ class PartialFractionModel(ModalNumerators):
             raise ModelError(f"n_modes = {n_modes}: the model has {N} modes (1..{N} can be "
                              "estimated; build the beam with more modes)")
         msys = beam.modal_statespace()
-        labels = list(msys.input_labels)
-        names = labels if inputs is None else list(inputs)
-        missing = [n for n in names if n not in labels]
-        if missing:
-            raise ModelError(f"inputs {missing} are not inputs of the beam model {labels}")
-        cols = [labels.index(n) for n in names]
+        names, cols = input_columns(msys, inputs)
         A, B, C = (np.asarray(m, float) for m in (msys.A, msys.B, msys.C))
         Cm = C[:, N:] if beam.sensing == "strain_rate" else C[:, :N]
         w, _ = beam.eigen()
