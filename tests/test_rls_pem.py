@@ -367,3 +367,20 @@ def test_rls20_over_seeds(controllers3):
     assert max(err2) < 0.5
     half = 2.262 * d[ok].std(ddof=1) / np.sqrt(ok.sum())
     assert d[ok].mean() - half > 1.07
+
+
+def test_both_models_name_unknown_beam_inputs():
+    """``from_beam(inputs=...)`` of both eq. 6-5 models (one shared selection,
+    ``rls_model.input_columns``): an unknown input is a named error listing the beam's."""
+    from ftavc.exceptions import ModelError
+    from ftavc.fdi.rls_model import ModalRegressionModel
+    from ftavc.fdi.rls_pem import PartialFractionModel
+    from ftavc.models import preset
+
+    b = preset("m1", n_modes=3)
+    for make in (lambda: ModalRegressionModel.from_beam(b, inputs=["d", "u9"]),
+                 lambda: PartialFractionModel.from_beam(b, inputs=["d", "u9"])):
+        with pytest.raises(ModelError, match=r"\['u9'\] are not inputs of the beam model"):
+            make()
+    ok = PartialFractionModel.from_beam(b, inputs=["u1", "d"])
+    assert list(ok.input_names) == ["u1", "d"]
